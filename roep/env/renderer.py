@@ -1,0 +1,135 @@
+"""SAPIEN 3 renderer of the tabletop: one scene holding the table, lights, a camera and all 21 objects.
+
+Objects are built once and parked far below the floor when a scene does not use them, so switching
+scenes only moves actors. Frames come with SAPIEN's actor segmentation, which counts the pixels of
+each object: the exact occlusion answer that the scene generator only approximates.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from roep.objects import CATALOG, NAMES
+from roep.scenes import Scene, validate_scene
+from roep.scenes.geometry import (
+    CAMERA_FOVY,
+    TABLE_HEIGHT,
+    TABLE_RADIUS,
+    camera_pose,
+    camera_quat,
+    check_view,
+)
+from roep.objects.primitives import quat_axis_angle
+
+SHADERS = ("minimal", "default")
+PARKED = (0.0, 0.0, -50.0)  # below the floor, out of every view
+TABLE_COLOR = (0.55, 0.60, 0.66)
+FLOOR_COLOR = (0.36, 0.33, 0.30)
+
+
+class RenderDeviceError(RuntimeError):
+    """No Vulkan device that SAPIEN can render with."""
+
+
+def _device_error(exc: Exception) -> RenderDeviceError:
+    return RenderDeviceError(
+        f"SAPIEN found no Vulkan rendering device ({str(exc).strip().splitlines()[0] if str(exc) else exc!r}). "
+        "Run ./scripts/setup.sh, which installs Mesa's lavapipe CPU driver (Mesa >= 24.3), "
+        "or install an NVIDIA driver."
+    )
+
+
+class TabletopRenderer:
+    """Renders scenes from the 12 viewpoints of the robot's ring.
+
+    `render(scene, view)` returns (rgb, visible): rgb a uint8 H x W x 3 array, visible a dict from
+    each object name in the scene to its number of pixels in the image.
+    """
+
+    def __init__(self, resolution: int = 256, shader: str = "minimal"):
+        if not isinstance(resolution, (int, np.integer)) or resolution < 16:
+            raise ValueError(f"resolution must be an integer >= 16, got {resolution!r}")
+        if shader not in SHADERS:
+            raise ValueError(f"unknown shader {shader!r}; valid shaders: {', '.join(SHADERS)}")
+        self.resolution = int(resolution)
+        self.shader = shader
+        try:
+            import sapien
+        except ImportError as exc:  # pragma: no cover - set-up problem
+            raise RenderDeviceError(f"SAPIEN is not installed ({exc}); run ./scripts/setup.sh") from exc
+        self._sapien = sapien
+        try:
+            sapien.render.set_camera_shader_dir(shader)
+            self._scene = sapien.Scene()
+        except RuntimeError as exc:
+            raise _device_error(exc) from exc
+        self._build_world()
+        self._actors = {name: self._build_object(name) for name in NAMES}
+        self._ids = {actor.per_scene_id: name for name, actor in self._actors.items()}
+        self._placed: set[str] = set()
+        self._camera = self._scene.add_camera("robot_eye", self.resolution, self.resolution, float(CAMERA_FOVY), 0.05, 20.0)
+
+    # ---- building ---------------------------------------------------------------------------
+    def _material(self, rgb):
+        return self._sapien.render.RenderMaterial(base_color=[*rgb, 1.0], roughness=0.7, metallic=0.0)
+
+    def _build_world(self) -> None:
+        scene, sapien = self._scene, self._sapien
+        scene.set_ambient_light([0.45, 0.45, 0.45])
+        scene.add_directional_light([0.3, 0.2, -1.0], [0.55, 0.55, 0.55])
+        scene.add_directional_light([-0.4, -0.3, -0.6], [0.25, 0.25, 0.25])
+        builder = scene.create_actor_builder()
+        builder.add_box_visual(sapien.Pose([0, 0, -0.01]), [8.0, 8.0, 0.01], self._material(FLOOR_COLOR))
+        up = quat_axis_angle((0, 1, 0), -np.pi / 2)
+        builder.add_cylinder_visual(sapien.Pose([0, 0, TABLE_HEIGHT - 0.015], up), TABLE_RADIUS, 0.015,
+                                    self._material(TABLE_COLOR))
+        builder.add_cylinder_visual(sapien.Pose([0, 0, (TABLE_HEIGHT - 0.03) / 2], up), 0.05,
+                                    (TABLE_HEIGHT - 0.03) / 2, self._material((0.25, 0.25, 0.27)))
+        builder.add_cylinder_visual(sapien.Pose([0, 0, 0.01], up), 0.3, 0.01, self._material((0.25, 0.25, 0.27)))
+        builder.build_static(name="table")
+
+    def _build_object(self, name: str):
+        sapien = self._sapien
+        builder = self._scene.create_actor_builder()
+        for part in CATALOG[name].parts:
+            pose, material = sapien.Pose(list(part.pos), list(part.quat)), self._material(part.color)
+            if part.kind == "box":
+                builder.add_box_visual(pose, list(part.dims), material)
+            elif part.kind == "cylinder":
+                builder.add_cylinder_visual(pose, *part.dims, material)
+            elif part.kind == "sphere":
+                builder.add_sphere_visual(pose, part.dims[0], material)
+            else:
+                builder.add_capsule_visual(pose, *part.dims, material)
+        actor = builder.build_kinematic(name=name)
+        actor.set_pose(sapien.Pose(PARKED))
+        return actor
+
+    # ---- rendering --------------------------------------------------------------------------
+    def place(self, scene: Scene) -> None:
+        """Move the scene's objects onto the table and park the others."""
+        sapien = self._sapien
+        wanted = {o[0] for o in validate_scene(scene).objects}
+        for name in self._placed - wanted:
+            self._actors[name].set_pose(sapien.Pose(PARKED))
+        for name, x, y, yaw in scene.objects:
+            self._actors[name].set_pose(sapien.Pose([x, y, TABLE_HEIGHT], list(quat_axis_angle((0, 0, 1), yaw))))
+        self._placed = wanted
+
+    def render(self, scene: Scene, view: int) -> tuple[np.ndarray, dict[str, int]]:
+        view = check_view(view)
+        self.place(scene)
+        position, _ = camera_pose(view)
+        self._camera.entity.set_pose(self._sapien.Pose(position + [0, 0, TABLE_HEIGHT], list(camera_quat(view))))
+        self._scene.update_render()
+        self._camera.take_picture()
+        rgba = self._camera.get_picture("Color")
+        rgb = (np.clip(rgba[..., :3], 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
+        seg = self._segmentation()
+        counts = np.bincount(seg.ravel(), minlength=max(self._ids) + 1)
+        visible = {name: int(counts[self._actors[name].per_scene_id]) for name in scene.names}
+        return rgb, visible
+
+    def _segmentation(self) -> np.ndarray:
+        if self.shader == "minimal":  # PositionSegmentation: xyz + actor id in the last channel
+            return self._camera.get_picture("PositionSegmentation")[..., 3].astype(np.int64)
+        return self._camera.get_picture("Segmentation")[..., 1].astype(np.int64)

@@ -1,0 +1,106 @@
+"""Table, camera ring and the pinhole projection shared by the scene generator and the renderer.
+
+All lengths in metres. The table frame has its origin at the centre of the table top, z up;
+the world frame (renderer) is the same frame shifted up by TABLE_HEIGHT.
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import ConvexHull, QhullError
+
+from roep.objects import CATALOG
+from roep.objects.primitives import quat_axis_angle, quat_matrix, quat_mul
+
+TABLE_RADIUS = 0.50
+TABLE_HEIGHT = 0.72
+PLACEMENT_RADIUS = 0.42  # object centres are drawn in this disk (0.08 m margin)
+RING_RADIUS = 1.00  # the robot circles the table on this ring, facing the centre
+CAMERA_HEIGHT = 1.082  # above the floor: 0.362 m above the table top
+NUM_VIEWS = 12
+VIEW_STEP = 2 * np.pi / NUM_VIEWS  # 30 degrees; view k sits at angle k * VIEW_STEP, anticlockwise
+# Not recorded by the authors. With these, the table top spans about 94% of the image width and the
+# top of a 0.30 m bottle at the far edge stays inside the image (see tests/test_renderer.py).
+CAMERA_FOVY = np.deg2rad(58.0)
+CAMERA_PITCH = np.deg2rad(25.0)  # downwards
+
+
+def check_view(view) -> int:
+    if not isinstance(view, (int, np.integer)) or isinstance(view, bool) or not 0 <= view < NUM_VIEWS:
+        raise ValueError(f"view must be an integer in 0..{NUM_VIEWS - 1}, got {view!r}")
+    return int(view)
+
+
+def camera_pose(view: int) -> tuple[np.ndarray, np.ndarray]:
+    """Camera position (table frame) and rotation whose columns are forward, left, up (SAPIEN's axes)."""
+    angle = check_view(view) * VIEW_STEP
+    position = np.array([RING_RADIUS * np.cos(angle), RING_RADIUS * np.sin(angle), CAMERA_HEIGHT - TABLE_HEIGHT])
+    forward = np.array([-np.cos(angle) * np.cos(CAMERA_PITCH), -np.sin(angle) * np.cos(CAMERA_PITCH), -np.sin(CAMERA_PITCH)])
+    left = np.array([np.sin(angle), -np.cos(angle), 0.0])
+    up = np.cross(forward, left)
+    return position, np.stack([forward, left, up], axis=1)
+
+
+def camera_quat(view: int) -> tuple[float, float, float, float]:
+    """SAPIEN quaternion (w, x, y, z) of the camera at `view`: yaw towards the centre, then pitch down."""
+    angle = check_view(view) * VIEW_STEP
+    yaw = quat_axis_angle((0, 0, 1), angle + np.pi)
+    pitch = quat_axis_angle((0, 1, 0), CAMERA_PITCH)  # about the camera's left axis: nose down
+    return quat_mul(yaw, pitch)
+
+
+def project(points: np.ndarray, view: int, resolution: int) -> tuple[np.ndarray, np.ndarray]:
+    """Pixel coordinates (u right, v down, N x 2) and depth along the optical axis of table-frame points."""
+    position, rot = camera_pose(view)
+    cam = (np.asarray(points) - position) @ rot  # columns: forward, left, up
+    depth = cam[:, 0]
+    focal = (resolution / 2) / np.tan(CAMERA_FOVY / 2)
+    uv = np.stack([resolution / 2 - focal * cam[:, 1] / depth, resolution / 2 - focal * cam[:, 2] / depth], axis=1)
+    return uv, depth
+
+
+def placed_part_points(name: str, x: float, y: float, yaw: float) -> list[np.ndarray]:
+    """Hull points of each part of object `name` placed at (x, y) with `yaw`, table frame."""
+    rot = quat_matrix(quat_axis_angle((0, 0, 1), yaw))
+    offset = np.array([x, y, 0.0])
+    return [p.points() @ rot.T + offset for p in CATALOG[name].parts]
+
+
+class Silhouette:
+    """The image region an object covers from one view: a union of convex polygons, one per part."""
+
+    def __init__(self, name: str, x: float, y: float, yaw: float, view: int = 0, resolution: int = 256):
+        self.polygons = []
+        for pts in placed_part_points(name, x, y, yaw):
+            uv, _ = project(pts, view, resolution)
+            try:
+                hull = ConvexHull(uv)
+            except QhullError:  # a part seen exactly edge-on has no area
+                continue
+            self.polygons.append(hull.equations)
+        position, _ = camera_pose(view)
+        self.distance = float(np.hypot(x - position[0], y - position[1]))
+        all_uv, _ = project(np.concatenate(placed_part_points(name, x, y, yaw)), view, resolution)
+        self.lo, self.hi = all_uv.min(axis=0), all_uv.max(axis=0)
+
+    def contains(self, uv: np.ndarray) -> np.ndarray:
+        inside = np.zeros(len(uv), dtype=bool)
+        for eq in self.polygons:
+            inside |= np.all(uv @ eq[:, :2].T + eq[:, 2] <= 1e-9, axis=1)
+        return inside
+
+    def samples(self, n: int = 32) -> np.ndarray:
+        """Points of an n x n grid over the bounding box that fall inside the silhouette."""
+        us = np.linspace(self.lo[0], self.hi[0], n)
+        vs = np.linspace(self.lo[1], self.hi[1], n)
+        grid = np.stack(np.meshgrid(us, vs), axis=-1).reshape(-1, 2)
+        return grid[self.contains(grid)]
+
+
+def visible_fraction(target: Silhouette, other: Silhouette) -> float:
+    """Share of `target`'s silhouette not hidden by `other` (which hides it only if nearer)."""
+    if other.distance >= target.distance or np.any(other.hi < target.lo) or np.any(other.lo > target.hi):
+        return 1.0
+    samples = target.samples()
+    if len(samples) == 0:
+        return 1.0
+    return float(1.0 - other.contains(samples).mean())

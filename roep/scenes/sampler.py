@@ -1,0 +1,193 @@
+"""Scene generation with controlled occlusion (paper section III-B, REFERENCE.md section 4).
+
+Plain numpy: a scene is decided from object footprints, heights and silhouettes projected from the
+fixed start view (view 0), without rendering. The renderer checks these claims (roep.env.verify).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Iterable
+
+import numpy as np
+
+from roep.objects import CATALOG, CATEGORIES, NAMES, get_object
+
+from .geometry import PLACEMENT_RADIUS, TABLE_RADIUS, Silhouette, camera_pose, visible_fraction
+from .holdout import Pair, check_pairs
+
+KINDS = ("one", "two_visible", "two_occluded")
+LEVELS = {"L1": ("one",), "L2": ("two_visible",), "L3": ("two_occluded",), "L4": KINDS}
+LEVEL_NAMES = {"L1": "L1-1-vis", "L2": "L2-2-vis", "L3": "L3-2-occ", "L4": "L4-overall"}
+PAIR_SETS = ("train", "holdout")
+GAP = 0.005  # minimum free space between footprints, metres
+
+
+@dataclass(frozen=True)
+class Scene:
+    """One episode's world: objects as (name, x, y, yaw) in the table frame, the query and its answer."""
+
+    objects: tuple[tuple[str, float, float, float], ...]
+    query: str
+    label: bool
+    kind: str
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(o[0] for o in self.objects)
+
+
+def check_level(level) -> str:
+    if level not in LEVELS:
+        raise ValueError(f"unknown level {level!r}; valid levels: {', '.join(LEVELS)}")
+    return level
+
+
+def _rank(name: str) -> int:
+    return CATEGORIES.index(CATALOG[name].category)  # 0 = large
+
+
+@dataclass
+class SceneSampler:
+    """Draws scenes of one curriculum level.
+
+    holdout_pairs: cross-category pairs that never appear together in `pairs="train"` scenes; with
+    `pairs="holdout"` two-object scenes use only these pairs (the paper's holdout test sets).
+    occluded_max_visible: in occlusion scenes, the share of the smaller object's silhouette that may
+    stay visible from the start view (the paper: "not necessarily fully occluded").
+    """
+
+    level: str
+    seed: int | None = None
+    holdout_pairs: Iterable = ()
+    pairs: str = "train"
+    occluded_max_visible: float = 0.35
+    max_tries: int = 2000
+    rng: np.random.Generator = field(init=False, repr=False)
+
+    def __post_init__(self):
+        check_level(self.level)
+        if self.pairs not in PAIR_SETS:
+            raise ValueError(f"unknown pair set {self.pairs!r}; valid: {', '.join(PAIR_SETS)}")
+        if not 0.0 <= self.occluded_max_visible < 1.0:
+            raise ValueError(f"occluded_max_visible must be in [0, 1), got {self.occluded_max_visible!r}")
+        if self.max_tries < 1:
+            raise ValueError(f"max_tries must be >= 1, got {self.max_tries!r}")
+        self.holdout_pairs = check_pairs(self.holdout_pairs)
+        if self.pairs == "holdout" and not self.holdout_pairs:
+            raise ValueError("pairs='holdout' needs a non-empty holdout_pairs")
+        self._pairs = {kind: self._allowed_pairs(kind) for kind in LEVELS[self.level] if kind != "one"}
+        for kind, allowed in self._pairs.items():
+            if not allowed:
+                raise ValueError(f"level {self.level} needs {kind} scenes, but no object pair is allowed "
+                                 f"(pairs={self.pairs!r}, {len(self.holdout_pairs)} pairs held out)")
+        self.reseed(self.seed)
+
+    def reseed(self, seed: int | None) -> None:
+        self.seed = seed
+        self.rng = np.random.default_rng(seed)
+
+    def _allowed_pairs(self, kind: str) -> list[Pair]:
+        out = []
+        for i, a in enumerate(NAMES):
+            for b in NAMES[i + 1:]:
+                cross = CATALOG[a].category != CATALOG[b].category
+                if kind == "two_occluded" and not cross:
+                    continue
+                held = frozenset((a, b)) in self.holdout_pairs
+                if (self.pairs == "train" and not held) or (self.pairs == "holdout" and held):
+                    out.append((a, b))
+        return out
+
+    # ---- sampling ---------------------------------------------------------------------------
+    def sample(self) -> Scene:
+        kind = str(self.rng.choice(LEVELS[self.level]))
+        for _ in range(self.max_tries):
+            query = NAMES[self.rng.integers(len(NAMES))]
+            label = bool(self.rng.random() < 0.5)
+            names = self._choose_objects(kind, query, label)
+            if names is None:  # no allowed pair fits this query and label: draw them again
+                continue
+            objects = self._place(kind, names)
+            if objects is not None:
+                return Scene(objects, query, label, kind)
+        raise RuntimeError(f"could not generate a {kind} scene in {self.max_tries} tries "
+                           f"(level {self.level}, pairs={self.pairs!r}, {len(self.holdout_pairs)} pairs held out)")
+
+    def _choose_objects(self, kind: str, query: str, label: bool) -> tuple[str, ...] | None:
+        if kind == "one":
+            if label:
+                return (query,)
+            others = [n for n in NAMES if n != query]
+            return (others[self.rng.integers(len(others))],)
+        candidates = [p for p in self._pairs[kind] if (query in p) == label]
+        if not candidates:
+            return None
+        return candidates[self.rng.integers(len(candidates))]
+
+    def _position(self, name: str) -> tuple[float, float]:
+        # Uniform in the placement disk, shrunk so that the whole footprint stays on the table.
+        radius = min(PLACEMENT_RADIUS, TABLE_RADIUS - CATALOG[name].footprint_radius)
+        r = radius * np.sqrt(self.rng.random())
+        a = self.rng.uniform(-np.pi, np.pi)
+        return r * np.cos(a), r * np.sin(a)
+
+    def _pose(self, name: str) -> tuple[str, float, float, float]:
+        x, y = self._position(name)
+        return (name, float(x), float(y), float(self.rng.uniform(-np.pi, np.pi)))
+
+    def _place(self, kind: str, names: tuple[str, ...], tries: int = 100):
+        """Poses for `names` matching `kind`, or None when `tries` placements all fail."""
+        if kind == "one":
+            return (self._pose(names[0]),)
+        if kind == "two_visible":
+            a, b = names
+            for _ in range(tries):
+                pa, pb = self._pose(a), self._pose(b)
+                if not _apart(pa, pb):
+                    continue
+                sa, sb = Silhouette(*pa), Silhouette(*pb)
+                if visible_fraction(sa, sb) == 1.0 and visible_fraction(sb, sa) == 1.0:
+                    return (pa, pb) if self.rng.random() < 0.5 else (pb, pa)
+            return None
+        occluder, hidden = sorted(names, key=_rank)  # the larger category hides the smaller one
+        if _rank(occluder) == _rank(hidden):
+            raise ValueError(f"occlusion scenes need objects of different categories, got {names}")
+        camera = camera_pose(0)[0][:2]
+        r_occ, r_hid = CATALOG[occluder].footprint_radius, CATALOG[hidden].footprint_radius
+        for _ in range(tries):
+            po = self._pose(occluder)
+            # Put the hidden object behind the occluder, on the far side from the start camera.
+            ray = np.array(po[1:3]) - camera
+            ray /= np.linalg.norm(ray)
+            side = np.array([-ray[1], ray[0]])
+            depth = self.rng.uniform(r_occ + r_hid + GAP, r_occ + r_hid + 0.2)
+            xy = np.array(po[1:3]) + depth * ray + self.rng.uniform(-0.7, 0.7) * r_occ * side
+            ph = (hidden, float(xy[0]), float(xy[1]), float(self.rng.uniform(-np.pi, np.pi)))
+            if not (_on_table(ph) and _apart(po, ph)):
+                continue
+            if visible_fraction(Silhouette(*ph), Silhouette(*po)) <= self.occluded_max_visible:
+                return (po, ph)
+        return None
+
+
+def _on_table(obj) -> bool:
+    name, x, y, _ = obj
+    return np.hypot(x, y) <= min(PLACEMENT_RADIUS, TABLE_RADIUS - CATALOG[name].footprint_radius)
+
+
+def _apart(a, b) -> bool:
+    return np.hypot(a[1] - b[1], a[2] - b[2]) > CATALOG[a[0]].footprint_radius + CATALOG[b[0]].footprint_radius + GAP
+
+
+def validate_scene(scene: Scene) -> Scene:
+    """Raise ValueError if `scene` names unknown objects, overlaps or leaves the table."""
+    for obj in scene.objects:
+        get_object(obj[0])
+        if not _on_table(obj):
+            raise ValueError(f"object {obj[0]!r} at ({obj[1]:.3f}, {obj[2]:.3f}) is outside the placement disk")
+    for i, a in enumerate(scene.objects):
+        for b in scene.objects[i + 1:]:
+            if not _apart(a, b):
+                raise ValueError(f"objects {a[0]!r} and {b[0]!r} overlap")
+    get_object(scene.query)
+    return scene
