@@ -8,6 +8,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from roep.io import atomic_path
 from roep.scenes import LEVEL_NAMES, LEVELS, SceneSampler
 from roep.scenes.geometry import NUM_VIEWS, VIEW_STEP
 
@@ -30,11 +31,9 @@ def draw_views(scene, renderer, out: Path, title: str | None = None) -> Path:
     fig.suptitle(title or f"query: {scene.query}?  label: {'yes' if scene.label else 'no'}  kind: {scene.kind}\n"
                           f"on the table: {names}", fontsize=12)
     fig.tight_layout()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(out.stem + ".tmp" + out.suffix)
-    fig.savefig(tmp, dpi=90)
+    with atomic_path(out) as tmp:
+        fig.savefig(tmp, dpi=90)
     plt.close(fig)
-    tmp.replace(out)
     return out
 
 

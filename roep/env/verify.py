@@ -1,0 +1,93 @@
+"""Check the scene generator's geometric occlusion claims against the renderer's segmentation.
+
+    python -m roep.env.verify --level L3 --scenes 1000
+
+For occlusion scenes: the hidden object's pixels at view 0 divided by its pixels with the occluder
+removed (the target is at most 0.5 in at least 95% of scenes). For scenes that claim visibility:
+whether every object shows at least one pixel at view 0 (the target is 100%).
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from roep.io import atomic_write_text
+from roep.scenes import LEVELS, Scene, SceneSampler
+
+from .renderer import TabletopRenderer
+
+MAX_VISIBLE_RATIO = 0.5
+
+
+def occlusion_ratio(renderer: TabletopRenderer, scene: Scene) -> float:
+    """Visible pixels of the hidden object (second in an occlusion scene) relative to the occluder removed."""
+    occluder, hidden = scene.names
+    _, visible = renderer.render(scene, 0)
+    alone = dataclasses.replace(scene, objects=scene.objects[1:])
+    _, unoccluded = renderer.render(alone, 0)
+    return visible[hidden] / max(unoccluded[hidden], 1)
+
+
+def all_visible(renderer: TabletopRenderer, scene: Scene) -> bool:
+    _, visible = renderer.render(scene, 0)
+    return all(p > 0 for p in visible.values())
+
+
+def verify(level: str, scenes: int, seed: int, renderer: TabletopRenderer, progress: bool = True) -> dict:
+    """Rates over `scenes` sampled scenes of `level`, split by scene kind."""
+    sampler = SceneSampler(level, seed=seed)
+    ratios, visible = [], []
+    for _ in tqdm(range(scenes), desc=f"verify {level}", disable=not progress, leave=False):
+        scene = sampler.sample()
+        if scene.kind == "two_occluded":
+            ratios.append(occlusion_ratio(renderer, scene))
+        else:
+            visible.append(all_visible(renderer, scene))
+    out = {"level": level, "scenes": scenes, "seed": seed, "resolution": renderer.resolution}
+    if ratios:
+        r = np.asarray(ratios)
+        out.update(occluded_scenes=len(r), occluded_rate=float((r <= MAX_VISIBLE_RATIO).mean()),
+                   occluded_ratio_mean=float(r.mean()), occluded_ratio_p95=float(np.quantile(r, 0.95)))
+    if visible:
+        out.update(visible_scenes=len(visible), visible_rate=float(np.mean(visible)))
+    return out
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--level", action="append", help=f"one of {', '.join(LEVELS)} (repeatable; default L2 and L3)")
+    parser.add_argument("--scenes", type=int, default=500)
+    parser.add_argument("--seed", type=int, default=12345)
+    parser.add_argument("--resolution", type=int, default=256)
+    parser.add_argument("--out", type=Path, help="also write the rates, per level, to this JSON file")
+    args = parser.parse_args(argv)
+    levels = args.level or ["L2", "L3"]
+    if args.scenes < 1:
+        print(f"error: --scenes must be >= 1, got {args.scenes}", file=sys.stderr)
+        return 2
+    for level in levels:
+        if level not in LEVELS:
+            print(f"error: unknown level {level!r}; valid levels: {', '.join(LEVELS)}", file=sys.stderr)
+            return 2
+    try:
+        renderer = TabletopRenderer(args.resolution)
+    except (ValueError, RuntimeError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    results = {}
+    for level in levels:
+        results[level] = verify(level, args.scenes, args.seed, renderer)
+        print(json.dumps(results[level]))
+    if args.out:
+        atomic_write_text(args.out, json.dumps(results, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

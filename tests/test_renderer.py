@@ -1,0 +1,97 @@
+import numpy as np
+import pytest
+
+from conftest import run_cli
+from roep.env import TabletopRenderer
+from roep.env.verify import verify
+from roep.objects import BY_CATEGORY
+from roep.scenes import Scene
+from roep.scenes.geometry import NUM_VIEWS, PLACEMENT_RADIUS, TABLE_RADIUS, project
+
+
+def one(name, x=0.0, y=0.0, yaw=0.0):
+    return Scene(((name, x, y, yaw),), name, True, "one")
+
+
+def test_frame_and_visible_pixels(renderer):
+    scene = Scene((("wine", 0.1, 0.1, 0.0), ("marble", -0.2, -0.2, 0.0)), "marble", True, "two_visible")
+    rgb, visible = renderer.render(scene, 0)
+    assert rgb.shape == (256, 256, 3) and rgb.dtype == np.uint8
+    assert set(visible) == {"wine", "marble"}
+    assert visible["wine"] > 20 * visible["marble"] > 0
+    assert rgb.std() > 10  # not a blank frame
+
+
+def test_camera_matches_geometry(renderer):
+    # The numpy projection used by the scene generator and SAPIEN's camera agree to a few pixels.
+    for view in (0, 3, 7):
+        for x, y in ((0.0, 0.0), (0.3, -0.2), (-0.25, 0.3)):
+            scene = one("rubiks_cube", x, y)
+            renderer.render(scene, view)
+            seg = renderer._segmentation() == renderer._actors["rubiks_cube"].per_scene_id
+            v, u = np.nonzero(seg)
+            centre = np.array([[x, y, 0.0285]])
+            pu, pv = project(centre, view, 256)[0][0]
+            assert abs(u.mean() - pu) < 3 and abs(v.mean() - pv) < 3
+
+
+def test_views_go_anticlockwise(renderer):
+    # View 3 (90 degrees) stands on the +y side: an object there is near and big; from view 9 it is far.
+    near = renderer.render(one("coffee_can", 0.0, 0.4), 3)[1]["coffee_can"]
+    far = renderer.render(one("coffee_can", 0.0, 0.4), 9)[1]["coffee_can"]
+    assert near > 2.5 * far
+    frames = [renderer.render(one("laptop", 0.1, 0.0, 0.5), v)[0] for v in range(NUM_VIEWS)]
+    assert all(np.abs(frames[i].astype(int) - frames[i + 1]).mean() > 1 for i in range(NUM_VIEWS - 1))
+
+
+def test_whole_table_top_in_view():
+    angles = np.linspace(0, 2 * np.pi, 72, endpoint=False)
+    rim = np.stack([TABLE_RADIUS * np.cos(angles), TABLE_RADIUS * np.sin(angles), np.zeros_like(angles)], 1)
+    tall = np.stack([PLACEMENT_RADIUS * np.cos(angles), PLACEMENT_RADIUS * np.sin(angles), np.full_like(angles, 0.3)], 1)
+    for view in range(NUM_VIEWS):
+        uv, depth = project(np.concatenate([rim, tall]), view, 256)
+        assert (depth > 0).all() and (uv >= 0).all() and (uv <= 256).all()
+
+
+@pytest.mark.parametrize("name", BY_CATEGORY["small"])
+def test_small_objects_cover_a_few_pixels(renderer, name):
+    assert renderer.render(one(name, 0.0, 0.0), 0)[1][name] >= 8
+    assert renderer.render(one(name, -PLACEMENT_RADIUS, 0.0), 0)[1][name] >= 3  # far edge
+
+
+def test_parked_objects_leave_no_trace(renderer):
+    fresh = TabletopRenderer(64)
+    target = one("mug", 0.1, -0.1, 1.0)
+    first, _ = fresh.render(target, 5)
+    fresh.render(Scene((("laptop", 0.0, 0.1, 0.0), ("dice", -0.3, -0.1, 0.0)), "dice", True, "two_visible"), 5)
+    again, visible = fresh.render(target, 5)
+    assert np.array_equal(first, again) and set(visible) == {"mug"}
+
+
+def test_generator_verified_by_segmentation(renderer):
+    l3 = verify("L3", 150, seed=777, renderer=renderer, progress=False)
+    assert l3["occluded_rate"] >= 0.95
+    l2 = verify("L2", 150, seed=777, renderer=renderer, progress=False)
+    assert l2["visible_rate"] == 1.0
+    l1 = verify("L1", 60, seed=777, renderer=renderer, progress=False)
+    assert l1["visible_rate"] == 1.0
+
+
+@pytest.mark.parametrize("view", [12, -1, 1.5, True, "0"])
+def test_bad_view(small_renderer, view):
+    with pytest.raises(ValueError, match=r"view must be an integer in 0\.\.11"):
+        small_renderer.render(one("dice"), view)
+
+
+@pytest.mark.parametrize("kwargs,message", [(dict(resolution=8), "resolution must be an integer >= 16, got 8"),
+                                            (dict(shader="rt"), "unknown shader 'rt'; valid shaders: minimal, default")])
+def test_bad_renderer_arguments(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        TabletopRenderer(**kwargs)
+
+
+def test_no_device_says_run_setup():
+    code = "from roep.env import TabletopRenderer\nTabletopRenderer(32)"
+    proc = run_cli("-c", code, env={"VK_ICD_FILENAMES": "/nonexistent/icd.json"})
+    assert proc.returncode != 0
+    assert "RenderDeviceError" in proc.stderr and "scripts/setup.sh" in proc.stderr

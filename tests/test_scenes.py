@@ -1,0 +1,183 @@
+import collections
+import itertools
+import time
+
+import numpy as np
+import pytest
+
+from roep.objects import BY_CATEGORY, CATALOG, CATEGORIES, NAMES
+from roep.scenes import CROSS_PAIRS, KINDS, LEVELS, Scene, SceneSampler, check_pairs, draw_holdout, validate_scene
+from roep.scenes.geometry import PLACEMENT_RADIUS, TABLE_RADIUS, Silhouette, visible_fraction
+
+N = 600
+
+
+@pytest.fixture(scope="module")
+def samples():
+    out = {}
+    for level in LEVELS:
+        sampler = SceneSampler(level, seed=3)
+        out[level] = [sampler.sample() for _ in range(N)]
+    return out
+
+
+def _rank(name):
+    return CATEGORIES.index(CATALOG[name].category)
+
+
+def test_scene_is_frozen_dataclass(samples):
+    scene = samples["L1"][0]
+    assert set(scene.__dataclass_fields__) == {"objects", "query", "label", "kind"}
+    with pytest.raises(Exception):
+        scene.query = "dice"
+    name, x, y, yaw = scene.objects[0]
+    assert isinstance(name, str) and all(isinstance(v, float) for v in (x, y, yaw))
+
+
+@pytest.mark.parametrize("level,kinds", [("L1", {"one"}), ("L2", {"two_visible"}), ("L3", {"two_occluded"}),
+                                         ("L4", set(KINDS))])
+def test_levels_have_their_kinds(samples, level, kinds):
+    counts = collections.Counter(s.kind for s in samples[level])
+    assert set(counts) == kinds
+    for kind in kinds:  # 1/3 each in L4: binomial sd of the share is 0.019 at N=600
+        assert abs(counts[kind] / N - 1 / len(kinds)) < 0.08
+    for s in samples[level]:
+        assert len(s.objects) == (1 if s.kind == "one" else 2)
+
+
+@pytest.mark.parametrize("level", LEVELS)
+def test_query_uniform_and_label_balanced(samples, level):
+    scenes = samples[level]
+    labels = np.mean([s.label for s in scenes])
+    assert abs(labels - 0.5) < 0.08
+    counts = collections.Counter(s.query for s in scenes)
+    assert set(counts) == set(NAMES)
+    expected = N / len(NAMES)
+    chi2 = sum((counts[n] - expected) ** 2 / expected for n in NAMES)
+    assert chi2 < 45.3  # the 0.1% quantile of chi-square with 20 degrees of freedom
+
+
+@pytest.mark.parametrize("level", LEVELS)
+def test_scene_matches_label(samples, level):
+    for s in samples[level]:
+        assert (s.query in s.names) == s.label
+
+
+@pytest.mark.parametrize("level", LEVELS)
+def test_objects_on_table_and_apart(samples, level):
+    for s in samples[level]:
+        validate_scene(s)
+        for name, x, y, _ in s.objects:
+            r = np.hypot(x, y)
+            assert r <= PLACEMENT_RADIUS + 1e-9 and r + CATALOG[name].footprint_radius <= TABLE_RADIUS + 1e-9
+        if len(s.objects) == 2:
+            (a, xa, ya, _), (b, xb, yb, _) = s.objects
+            assert np.hypot(xa - xb, ya - yb) > CATALOG[a].footprint_radius + CATALOG[b].footprint_radius
+            assert a != b
+
+
+def test_occlusion_scenes_are_cross_category_and_hidden(samples):
+    sampler = SceneSampler("L3", seed=0)
+    for s in samples["L3"]:
+        occluder, hidden = s.objects
+        assert _rank(occluder[0]) < _rank(hidden[0])  # the larger object hides the smaller one
+        assert visible_fraction(Silhouette(*hidden), Silhouette(*occluder)) <= sampler.occluded_max_visible
+
+
+def test_visible_scenes_have_no_overlap_from_start_view(samples):
+    for s in samples["L2"]:
+        a, b = (Silhouette(*o) for o in s.objects)
+        assert visible_fraction(a, b) == 1.0 and visible_fraction(b, a) == 1.0
+
+
+def test_visible_fraction_detects_a_hidden_object():
+    # A marble straight behind a cracker box, seen from the start camera on the +x axis.
+    box, marble = Silhouette("cracker_box", 0.1, 0.0, np.pi / 2), Silhouette("marble", -0.05, 0.0, 0.0)
+    assert visible_fraction(marble, box) == 0.0
+    assert visible_fraction(box, marble) == 1.0  # the farther marble hides nothing
+    side = Silhouette("marble", 0.1, 0.3, 0.0)
+    assert visible_fraction(side, box) == 1.0
+
+
+def test_seeding_reproduces_and_seeds_differ():
+    s1, s2, s3 = SceneSampler("L4", seed=11), SceneSampler("L4", seed=11), SceneSampler("L4", seed=12)
+    first = [s1.sample() for _ in range(50)]
+    assert first == [s2.sample() for _ in range(50)]
+    assert first != [s3.sample() for _ in range(50)]
+    s1.reseed(11)
+    assert [s1.sample() for _ in range(50)] == first
+
+
+@pytest.mark.parametrize("size", [21, 42])
+def test_holdout_draw(size):
+    held = draw_holdout(size, seed=0)
+    assert len(held) == size
+    for cp, pairs in CROSS_PAIRS.items():
+        assert len(pairs) == 49
+        assert sum(frozenset(p) in held for p in pairs) == size // 3
+    assert draw_holdout(size, seed=0) == held
+    assert draw_holdout(size, seed=1) != held
+
+
+def test_holdout_pairs_never_appear_in_training_scenes():
+    held = draw_holdout(42, seed=4)
+    for level in ("L2", "L3", "L4"):
+        sampler = SceneSampler(level, seed=5, holdout_pairs=held)
+        for _ in range(400):
+            s = sampler.sample()
+            assert frozenset(s.names) not in held
+
+
+def test_holdout_pair_set_uses_only_held_out_pairs():
+    held = draw_holdout(21, seed=2)
+    for level in ("L2", "L3"):
+        sampler = SceneSampler(level, seed=5, holdout_pairs=held, pairs="holdout")
+        scenes = [sampler.sample() for _ in range(200)]
+        assert all(frozenset(s.names) in held for s in scenes)
+        assert np.mean([s.label for s in scenes]) > 0.3
+
+
+def test_impossible_request_fails_fast():
+    everything = [p for pairs in CROSS_PAIRS.values() for p in pairs]
+    t = time.time()
+    with pytest.raises(ValueError, match="no object pair is allowed"):
+        SceneSampler("L3", seed=0, holdout_pairs=everything)
+    assert time.time() - t < 5
+    # L2 still has same-category pairs, which are never held out
+    scenes = [SceneSampler("L2", seed=0, holdout_pairs=everything).sample() for _ in range(20)]
+    assert all(CATALOG[s.names[0]].category == CATALOG[s.names[1]].category for s in scenes)
+
+
+def test_bounded_retries(monkeypatch):
+    sampler = SceneSampler("L3", seed=0, max_tries=25)
+    monkeypatch.setattr(sampler, "_place", lambda kind, names: None)
+    with pytest.raises(RuntimeError, match="could not generate a two_occluded scene in 25 tries"):
+        sampler.sample()
+
+
+@pytest.mark.parametrize("kwargs,message", [
+    (dict(level="L5"), r"unknown level 'L5'; valid levels: L1, L2, L3, L4"),
+    (dict(level="L3", holdout_pairs=[("marble", "spoon")]), r"unknown object 'spoon'; valid objects"),
+    (dict(level="L3", holdout_pairs=[("marble", "dice")]), r"\('marble', 'dice'\) is not cross-category"),
+    (dict(level="L3", holdout_pairs=[("marble", "dice", "wine")]), "has two object names"),
+    (dict(level="L3", pairs="test"), r"unknown pair set 'test'; valid: train, holdout"),
+    (dict(level="L3", pairs="holdout"), "needs a non-empty holdout_pairs"),
+])
+def test_bad_input(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        SceneSampler(**kwargs)
+
+
+def test_holdout_helpers_refuse_bad_values():
+    with pytest.raises(ValueError, match=r"unknown holdout size 13; valid sizes: 21, 42"):
+        draw_holdout(13, seed=0)
+    assert check_pairs([("wine", "marble")]) == check_pairs([("marble", "wine")])
+
+
+def test_validate_scene_rejects_overlap_and_unknown_objects():
+    with pytest.raises(ValueError, match="overlap"):
+        validate_scene(Scene((("wine", 0.0, 0.0, 0.0), ("mug", 0.01, 0.0, 0.0)), "mug", True, "two_visible"))
+    with pytest.raises(ValueError, match="unknown object"):
+        validate_scene(Scene((("spoon", 0.0, 0.0, 0.0),), "spoon", True, "one"))
+    with pytest.raises(ValueError, match="outside the placement disk"):
+        validate_scene(Scene((("dice", 0.45, 0.0, 0.0),), "dice", True, "one"))
