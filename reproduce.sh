@@ -10,6 +10,7 @@ mkdir -p "$out"
 start=$(date +%s)
 echo "[reproduce] verifying the scene generator against the renderer (1000 scenes per level)"
 $PY -m roep.env.verify --level L1 --level L2 --level L3 --level L4 --scenes 1000 --out "$out/verification.json"
+$PY -m roep.show --catalog --out "$out/objects.png"
 for level in L1 L2 L3 L4; do
   $PY -m roep.show --level "$level" --seed 0 --out "$out/show_$level.png"
 done

@@ -1,6 +1,7 @@
 """Draw the 12 viewpoints of one sampled scene in a grid.
 
     python -m roep.show --level L3 --seed 0 --out scene.png
+    python -m roep.show --catalog --out objects.png
 """
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ from pathlib import Path
 
 from roep.io import atomic_path
 from roep.scenes import LEVEL_NAMES, LEVELS, SceneSampler
-from roep.scenes.geometry import NUM_VIEWS, VIEW_STEP
+from roep.scenes.geometry import NUM_VIEWS, PLACEMENT_RADIUS, VIEW_STEP
 
 
 def draw_views(scene, renderer, out: Path, title: str | None = None) -> Path:
@@ -37,12 +38,43 @@ def draw_views(scene, renderer, out: Path, title: str | None = None) -> Path:
     return out
 
 
+def draw_catalog(renderer, out: Path, yaw: float = 0.6) -> Path:
+    """Every object alone at the near edge of the table, cropped around its silhouette."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from roep.objects import CATALOG, NAMES
+    from roep.scenes import Scene
+
+    fig, axes = plt.subplots(3, 7, figsize=(14, 6.4))
+    for name, ax in zip(NAMES, axes.flat):
+        scene = Scene(((name, PLACEMENT_RADIUS - CATALOG[name].footprint_radius, 0.0, yaw),), name, True, "one")
+        rgb, _ = renderer.render(scene, 0)
+        rows, cols = np.nonzero(renderer.segmentation() == renderer.actor_id(name))
+        half = max(np.ptp(rows), np.ptp(cols)) // 2 + 4
+        cy, cx = (rows.min() + rows.max()) // 2, (cols.min() + cols.max()) // 2
+        crop = rgb[max(cy - half, 0): cy + half, max(cx - half, 0): cx + half]
+        ax.imshow(crop)
+        ax.set_axis_off()
+        ax.set_title(f"{name}\n{CATALOG[name].category}, {CATALOG[name].height * 100:.1f} cm", fontsize=9)
+    fig.suptitle("The 21 objects of Table I, each alone at the near edge of the table (view 0, cropped)")
+    fig.tight_layout()
+    with atomic_path(out) as tmp:
+        fig.savefig(tmp, dpi=90)
+    plt.close(fig)
+    return out
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--level", default="L3", help=f"one of {', '.join(LEVELS)}")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--resolution", type=int, default=256)
     parser.add_argument("--out", type=Path, default=Path("outputs/show.png"))
+    parser.add_argument("--catalog", action="store_true", help="draw the 21 objects instead of a scene")
     args = parser.parse_args(argv)
     try:
         sampler = SceneSampler(args.level, seed=args.seed)
@@ -52,6 +84,9 @@ def main(argv=None) -> int:
     except (ValueError, RuntimeError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    if args.catalog:
+        print(f"catalogue: wrote {draw_catalog(renderer, args.out)}")
+        return 0
     scene = sampler.sample()
     out = draw_views(scene, renderer, args.out)
     print(f"{LEVEL_NAMES[args.level]} seed {args.seed}: wrote {out}")

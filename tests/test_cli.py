@@ -17,6 +17,13 @@ def test_show_writes_a_grid_of_twelve_views(tmp_path):
     assert not list(tmp_path.glob("*.tmp*"))  # written atomically
 
 
+def test_show_catalog(tmp_path):
+    out = tmp_path / "objects.png"
+    proc = run_cli("-m", "roep.show", "--catalog", "--out", str(out))
+    assert proc.returncode == 0, proc.stderr
+    assert Image.open(out).size[0] > 1000
+
+
 @pytest.mark.parametrize("args,message", [
     (["-m", "roep.show", "--level", "L7"], "error: unknown level 'L7'; valid levels: L1, L2, L3, L4"),
     (["-m", "roep.env.verify", "--level", "X"], "error: unknown level 'X'; valid levels: L1, L2, L3, L4"),

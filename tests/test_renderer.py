@@ -28,7 +28,7 @@ def test_camera_matches_geometry(renderer):
         for x, y in ((0.0, 0.0), (0.3, -0.2), (-0.25, 0.3)):
             scene = one("rubiks_cube", x, y)
             renderer.render(scene, view)
-            seg = renderer._segmentation() == renderer._actors["rubiks_cube"].per_scene_id
+            seg = renderer.segmentation() == renderer.actor_id("rubiks_cube")
             v, u = np.nonzero(seg)
             centre = np.array([[x, y, 0.0285]])
             pu, pv = project(centre, view, 256)[0][0]

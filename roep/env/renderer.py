@@ -124,12 +124,17 @@ class TabletopRenderer:
         self._camera.take_picture()
         rgba = self._camera.get_picture("Color")
         rgb = (np.clip(rgba[..., :3], 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
-        seg = self._segmentation()
+        seg = self.segmentation()
         counts = np.bincount(seg.ravel(), minlength=max(self._ids) + 1)
-        visible = {name: int(counts[self._actors[name].per_scene_id]) for name in scene.names}
+        visible = {name: int(counts[self.actor_id(name)]) for name in scene.names}
         return rgb, visible
 
-    def _segmentation(self) -> np.ndarray:
+    def actor_id(self, name: str) -> int:
+        """The segmentation id of object `name`."""
+        return self._actors[name].per_scene_id
+
+    def segmentation(self) -> np.ndarray:
+        """Actor ids per pixel (H x W) of the last rendered frame."""
         if self.shader == "minimal":  # PositionSegmentation: xyz + actor id in the last channel
             return self._camera.get_picture("PositionSegmentation")[..., 3].astype(np.int64)
         return self._camera.get_picture("Segmentation")[..., 1].astype(np.int64)
