@@ -1,0 +1,36 @@
+# python train.py                       the whole curriculum L1 -> L4
+# python train.py +stage=L3             one stage, from this experiment's L2 model (or init_from=PATH)
+# python train.py -m holdout=21,42 seed=0,1,2
+defaults:
+  - base_config
+  - profile: quick
+  - policy: learned
+  - logger: csv
+  - stage@stages.L1: L1
+  - stage@stages.L2: L2
+  - stage@stages.L3: L3
+  - stage@stages.L4: L4
+  - _self_
+
+seed: 0
+holdout: none  # none | 21 | 42: object pairs held out of training, drawn from the seed
+init_from: null  # a checkpoint to start from (a single stage without an earlier stage in this run)
+experiment: ${policy.name}-holdout_${holdout}-seed${seed}
+run_dir: outputs/${profile.name}/${experiment}
+
+perception:
+  weights: ${profile.perception_weights}  # auto | imagenet | random | PATH
+  input_size: ${profile.input_size}
+  dropout: 0.18
+
+optim:
+  lr: ${profile.lr}
+
+hydra:
+  run:
+    dir: ${run_dir}
+  sweep:
+    dir: outputs/${profile.name}
+    subdir: ${experiment}
+  job:
+    chdir: false

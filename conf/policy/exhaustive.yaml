@@ -1,0 +1,2 @@
+# circle_left six times, then stop
+name: exhaustive

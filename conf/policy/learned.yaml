@@ -1,0 +1,2 @@
+# the learned actor: sampled in training, argmax in evaluation
+name: learned

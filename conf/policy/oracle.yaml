@@ -1,0 +1,2 @@
+# ground truth moves; evaluation only (an upper bound), never trained on
+name: oracle

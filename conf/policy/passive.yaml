@@ -1,0 +1,2 @@
+# stop at once
+name: passive

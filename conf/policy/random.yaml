@@ -1,0 +1,2 @@
+# uniform over the allowed moves
+name: random

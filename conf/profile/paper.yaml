@@ -1,0 +1,14 @@
+# The paper's protocol: 256 px frames resized to 224, ImageNet backbone, Adam 1e-4,
+# 900k / 900k / 400k / 400k training episodes and 10k test episodes per test set.
+name: paper
+resolution: 256
+input_size: 224
+perception_weights: auto
+lr: 1.0e-4
+episodes: {L1: 900000, L2: 900000, L3: 400000, L4: 400000}
+parallel_episodes: 32
+episodes_per_update: 32
+log_every: 10000
+checkpoint_every: 50000
+keep_checkpoints: 3
+test_episodes: 10000

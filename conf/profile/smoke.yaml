@@ -1,0 +1,13 @@
+# Seconds per stage: for tests and for trying the pipeline.
+name: smoke
+resolution: 32
+input_size: 32
+perception_weights: random
+lr: 1.0e-3
+episodes: {L1: 48, L2: 48, L3: 48, L4: 48}
+parallel_episodes: 8
+episodes_per_update: 16
+log_every: 16
+checkpoint_every: 16
+keep_checkpoints: 2
+test_episodes: 32

@@ -1,0 +1,5 @@
+# L2: L2-2-vis, two objects, no occlusion
+level: L2
+episodes: ${profile.episodes.L2}
+alpha: 1.0e-2  # weight of the REINFORCE loss
+beta: 1.0  # weight of the baseline loss

@@ -1,0 +1,5 @@
+# L4: L4-overall, the three scene kinds 1/3 each
+level: L4
+episodes: ${profile.episodes.L4}
+alpha: 1.0e-4  # smaller for a stabler last stage (paper IV-C)
+beta: 1.0

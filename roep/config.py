@@ -1,0 +1,135 @@
+"""Typed configuration: the schema behind conf/*.yaml, registered in Hydra's ConfigStore.
+
+Hydra checks every composed config against these dataclasses (types and keys), and `validate`
+refuses bad values with one line naming the value and the valid choices, before any work starts.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Optional
+
+from hydra.core.config_store import ConfigStore
+from omegaconf import MISSING
+
+from roep.modules.perception import WEIGHT_CHOICES
+from roep.modules.policies import POLICIES
+from roep.scenes import HOLDOUT_SIZES, LEVELS
+
+STAGE_ORDER = ("L1", "L2", "L3", "L4")
+HOLDOUT_CHOICES = ("none", *map(str, HOLDOUT_SIZES))
+LOGGERS = ("csv", "tensorboard", "wandb")
+
+
+@dataclass
+class StageConfig:
+    level: str = MISSING
+    episodes: int = MISSING
+    alpha: float = 1e-2
+    beta: float = 1.0
+
+
+@dataclass
+class ProfileConfig:
+    name: str = MISSING
+    resolution: int = MISSING
+    input_size: int = MISSING
+    perception_weights: str = "auto"
+    lr: float = 1e-4
+    episodes: dict[str, int] = field(default_factory=dict)
+    parallel_episodes: int = 32
+    episodes_per_update: int = 32
+    log_every: int = 1000
+    checkpoint_every: int = 10000
+    keep_checkpoints: int = 2
+    test_episodes: int = 10000
+
+
+@dataclass
+class PolicyConfig:
+    name: str = MISSING
+
+
+@dataclass
+class LoggerConfig:
+    backend: str = "csv"
+
+
+@dataclass
+class PerceptionConfig:
+    weights: str = "auto"
+    input_size: int = 224
+    dropout: float = 0.18
+
+
+@dataclass
+class OptimConfig:
+    lr: float = 1e-4
+
+
+@dataclass
+class TrainConfig:
+    profile: ProfileConfig = MISSING
+    policy: PolicyConfig = MISSING
+    logger: LoggerConfig = MISSING
+    stages: dict[str, StageConfig] = field(default_factory=dict)
+    stage: Optional[StageConfig] = None  # set by +stage=Lx: train that stage alone
+    seed: int = 0
+    holdout: str = "none"
+    init_from: Optional[str] = None
+    experiment: str = MISSING
+    run_dir: str = MISSING
+    perception: PerceptionConfig = field(default_factory=PerceptionConfig)
+    optim: OptimConfig = field(default_factory=OptimConfig)
+
+
+def register() -> None:
+    cs = ConfigStore.instance()
+    cs.store(name="base_config", node=TrainConfig)
+    for group, node in (("profile", ProfileConfig), ("policy", PolicyConfig), ("logger", LoggerConfig),
+                        ("stage", StageConfig)):
+        cs.store(group=group, name=f"base_{group}", node=node)
+
+
+class ConfigError(ValueError):
+    """A bad configuration value: the message is one line for the user."""
+
+
+def _choice(name: str, value: Any, choices) -> None:
+    if str(value) not in tuple(map(str, choices)):
+        raise ConfigError(f"{name}={value!r} is not valid; valid choices: {', '.join(map(str, choices))}")
+
+
+def _positive(name: str, value: Any) -> None:
+    if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+        raise ConfigError(f"{name}={value!r} is not valid; it must be an integer >= 1")
+
+
+def validate(cfg) -> None:
+    """Check every value that would fail later, cheaply: no rendering, no model building."""
+    _choice("policy", cfg.policy.name, POLICIES)
+    if cfg.policy.name == "oracle":
+        raise ConfigError("policy=oracle is evaluation-only (it reads the ground truth); "
+                          f"train one of: {', '.join(p for p in POLICIES if p != 'oracle')}")
+    _choice("holdout", cfg.holdout, HOLDOUT_CHOICES)
+    _choice("logger", cfg.logger.backend, LOGGERS)
+    stages = {"stage": cfg.stage} if cfg.stage is not None else {f"stages.{k}": v for k, v in cfg.stages.items()}
+    for key, stage in stages.items():
+        _choice(f"{key}.level", stage.level, LEVELS)
+        _positive(f"{key}.episodes", stage.episodes)
+        if stage.alpha < 0 or stage.beta < 0:
+            raise ConfigError(f"{key}: alpha={stage.alpha} and beta={stage.beta} must be >= 0")
+    p = cfg.profile
+    for name in ("resolution", "input_size", "parallel_episodes", "episodes_per_update", "log_every",
+                 "checkpoint_every", "keep_checkpoints", "test_episodes"):
+        _positive(f"profile.{name}", p[name])
+    if p.resolution < 16:
+        raise ConfigError(f"profile.resolution={p.resolution} is not valid; it must be >= 16")
+    w = cfg.perception.weights
+    if w not in WEIGHT_CHOICES and not Path(w).is_file():
+        raise ConfigError(f"perception.weights={w!r} is not valid; valid choices: "
+                          f"{', '.join(WEIGHT_CHOICES)} or an existing weights file")
+    if cfg.init_from is not None and not Path(cfg.init_from).is_file():
+        raise ConfigError(f"init_from={cfg.init_from!r}: no such checkpoint file")
+    if not cfg.optim.lr > 0:
+        raise ConfigError(f"optim.lr={cfg.optim.lr} is not valid; it must be > 0")

@@ -1,0 +1,4 @@
+"""Losses: REINFORCE with a learned baseline plus the existence-prediction cross-entropy."""
+from .roep_loss import ROEPLoss
+
+__all__ = ["ROEPLoss"]

@@ -1,0 +1,102 @@
+"""The paper's recurrent agent as TensorDict modules (paper section IV-A, REFERENCE.md section 6).
+
+    pixels -> backbone (frozen) -> features -> head -> visual (v_t)
+    query  -> embedding -> word (w)
+    visual, word, memory (m_{t-1}) -> memory cell -> memory (m_t)
+    memory -> predictor -> answer_logits -> answer
+    memory.detach() -> actor -> move_logits -> move (masked by action_mask)
+    memory.detach() -> baseline -> value
+
+The memory is carried from step to step in the tensordict under "memory" and starts at zero.
+"""
+from __future__ import annotations
+
+import torch
+from tensordict.nn import (
+    InteractionType,
+    ProbabilisticTensorDictModule,
+    ProbabilisticTensorDictSequential,
+    TensorDictModule,
+    TensorDictSequential,
+)
+from torch import nn
+from torchrl.modules import MaskedCategorical
+
+from roep.env import ANSWERS, MOVES
+from roep.objects import NAMES
+
+from .perception import VISUAL_DIM, Backbone, PerceptionHead
+
+WORD_DIM = 10
+MEMORY_DIM = 256
+
+
+class MemoryCell(nn.Module):
+    """m_t = ReLU(W_m m_{t-1} + W_c [v_t, w] + b)."""
+
+    def __init__(self, visual_dim: int = VISUAL_DIM, word_dim: int = WORD_DIM, memory_dim: int = MEMORY_DIM):
+        super().__init__()
+        self.recurrent = nn.Linear(memory_dim, memory_dim, bias=False)  # W_m
+        self.inputs = nn.Linear(visual_dim + word_dim, memory_dim)  # W_c and b
+
+    def forward(self, visual, word, memory):
+        return torch.relu(self.recurrent(memory) + self.inputs(torch.cat([visual, word], dim=-1)))
+
+
+class Detached(nn.Module):
+    """Runs `net` on a detached input: the actor's and the baseline's losses stop at the memory."""
+
+    def __init__(self, net: nn.Module):
+        super().__init__()
+        self.net = net
+
+    def forward(self, x):
+        return self.net(x.detach())
+
+
+class Argmax(nn.Module):
+    def forward(self, logits):
+        return logits.argmax(dim=-1)
+
+
+def action_head() -> nn.Module:
+    return Detached(nn.Sequential(nn.Linear(MEMORY_DIM, 128), nn.ReLU(), nn.Linear(128, len(MOVES))))
+
+
+class Agent(nn.Module):
+    """All trainable and frozen parts; `policy(mover)` composes them for acting."""
+
+    def __init__(self, weights: str = "auto", input_size: int = 224, dropout: float = 0.18):
+        super().__init__()
+        self.backbone = TensorDictModule(Backbone(weights, input_size), in_keys=["pixels"], out_keys=["features"])
+        self.head = TensorDictModule(PerceptionHead(dropout), in_keys=["features"], out_keys=["visual"])
+        self.embedding = TensorDictModule(nn.Embedding(len(NAMES), WORD_DIM), in_keys=["query"], out_keys=["word"])
+        self.memory = TensorDictModule(MemoryCell(), in_keys=["visual", "word", "memory"], out_keys=["memory"])
+        self.predictor = TensorDictSequential(
+            TensorDictModule(nn.Linear(MEMORY_DIM, len(ANSWERS)), in_keys=["memory"], out_keys=["answer_logits"]),
+            TensorDictModule(Argmax(), in_keys=["answer_logits"], out_keys=["answer"]),
+        )
+        self.actor = ProbabilisticTensorDictSequential(
+            TensorDictModule(action_head(), in_keys=["memory"], out_keys=["move_logits"]),
+            ProbabilisticTensorDictModule(
+                in_keys={"logits": "move_logits", "mask": "action_mask"}, out_keys=["move"],
+                distribution_class=MaskedCategorical, return_log_prob=True, log_prob_key="move_log_prob",
+                default_interaction_type=InteractionType.RANDOM,
+            ),
+        )
+        self.baseline = TensorDictModule(Detached(nn.Linear(MEMORY_DIM, 1)), in_keys=["memory"], out_keys=["value"])
+
+    @property
+    def weights_used(self) -> str:
+        return self.backbone.module.weights_used
+
+    def perceive(self) -> TensorDictSequential:
+        """Everything up to the memory update (the part every policy shares)."""
+        return TensorDictSequential(self.backbone, self.head, self.embedding, self.memory)
+
+    def policy(self, mover: TensorDictModule | None = None) -> TensorDictSequential:
+        """Acting policy: perception, memory, prediction and a move rule (the learned actor by default)."""
+        return TensorDictSequential(self.perceive(), self.predictor, self.baseline, mover or self.actor)
+
+    def initial_memory(self, batch: int) -> torch.Tensor:
+        return torch.zeros(batch, MEMORY_DIM)

@@ -1,0 +1,120 @@
+"""Visual perception: a frozen torchvision ResNet18 up to layer2, then the paper's trainable head.
+
+Backbone weights (`perception.weights`):
+  imagenet  torchvision's ResNet18_Weights.IMAGENET1K_V1, from the torch hub cache or downloaded;
+            fails with a clear message when neither works.
+  auto      imagenet when it can be had, otherwise a fixed-seed random backbone, with a warning.
+  random    the fixed-seed random backbone.
+  PATH      a state-dict file (the full ResNet18's keys, or only those up to layer2).
+Whatever was used is reported by `Backbone.weights_used`, for the run's metadata.
+"""
+from __future__ import annotations
+
+import logging
+import os
+from pathlib import Path
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+log = logging.getLogger(__name__)
+IMAGENET_MEAN = (0.485, 0.456, 0.406)
+IMAGENET_STD = (0.229, 0.224, 0.225)
+WEIGHT_CHOICES = ("auto", "imagenet", "random")
+RANDOM_SEED = 0  # the random backbone is the same in every run
+FEATURE_CHANNELS = 128  # layer2 output
+VISUAL_DIM = 256
+
+
+class WeightsUnavailable(RuntimeError):
+    pass
+
+
+def _imagenet_state_dict() -> dict:
+    from torchvision.models import ResNet18_Weights
+
+    weights = ResNet18_Weights.IMAGENET1K_V1
+    try:
+        return weights.get_state_dict(progress=False, check_hash=True)
+    except Exception as exc:  # no cache and no network: URLError, socket timeouts, hash errors
+        cache = Path(torch.hub.get_dir()) / "checkpoints" / Path(weights.url).name
+        raise WeightsUnavailable(
+            f"ImageNet weights for ResNet18 are neither cached at {cache} nor downloadable from "
+            f"{weights.url} ({type(exc).__name__}: {exc}); copy the file there, or use "
+            "perception.weights=random or a PATH"
+        ) from None
+
+
+def check_weights(weights: str) -> str:
+    if weights in WEIGHT_CHOICES or Path(str(weights)).is_file():
+        return weights
+    raise ValueError(f"perception.weights={weights!r} is neither one of {', '.join(WEIGHT_CHOICES)} "
+                     "nor an existing file")
+
+
+class Backbone(nn.Module):
+    """ResNet18 stem + layer1 + layer2, frozen and always in eval mode: pixels -> 128 x s/8 x s/8."""
+
+    def __init__(self, weights: str = "auto", input_size: int = 224):
+        super().__init__()
+        from torchvision.models import resnet18
+
+        check_weights(weights)
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(RANDOM_SEED)
+            net = resnet18(weights=None)
+        self.weights_used = self._load(net, weights)
+        self.input_size = int(input_size)
+        self.body = nn.Sequential(net.conv1, net.bn1, net.relu, net.maxpool, net.layer1, net.layer2)
+        self.register_buffer("mean", torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1), persistent=False)
+        self.register_buffer("std", torch.tensor(IMAGENET_STD).view(1, 3, 1, 1), persistent=False)
+        self.requires_grad_(False)
+        self.eval()
+
+    @staticmethod
+    def _load(net: nn.Module, weights: str) -> str:
+        if weights == "random":
+            return "random"
+        if weights in ("imagenet", "auto"):
+            try:
+                net.load_state_dict(_imagenet_state_dict())
+                return "imagenet"
+            except WeightsUnavailable as exc:
+                if weights == "imagenet":
+                    raise
+                log.warning("%s. perception.weights=auto: using a fixed-seed RANDOM backbone instead", exc)
+                return "random"
+        state = torch.load(weights, map_location="cpu", weights_only=True)
+        state = state.get("backbone", state)
+        missing, unexpected = net.load_state_dict(state, strict=False)
+        needed = [k for k in missing if k.split(".")[0] in ("conv1", "bn1", "layer1", "layer2")]
+        if needed or unexpected:
+            raise ValueError(f"backbone weights {weights}: missing {needed[:3]}, unexpected {unexpected[:3]}")
+        return f"file:{os.path.abspath(weights)}"
+
+    def train(self, mode: bool = True):
+        return super().train(False)  # frozen: batch-norm statistics never change
+
+    @torch.no_grad()
+    def forward(self, pixels: torch.Tensor) -> torch.Tensor:
+        x = pixels.to(torch.float32) / 255.0
+        if x.shape[-1] != self.input_size or x.shape[-2] != self.input_size:
+            x = F.interpolate(x, size=(self.input_size, self.input_size), mode="bilinear", antialias=True,
+                              align_corners=False)
+        return self.body((x - self.mean) / self.std)
+
+
+class PerceptionHead(nn.Module):
+    """Dropout, conv 3x3 128->256, ELU, dropout, conv 3x3 256->256, ELU, global average pool."""
+
+    def __init__(self, dropout: float = 0.18):
+        super().__init__()
+        self.net = nn.Sequential(
+            nn.Dropout(dropout), nn.Conv2d(FEATURE_CHANNELS, VISUAL_DIM, 3, padding=1), nn.ELU(),
+            nn.Dropout(dropout), nn.Conv2d(VISUAL_DIM, VISUAL_DIM, 3, padding=1), nn.ELU(),
+            nn.AdaptiveAvgPool2d(1), nn.Flatten(),
+        )
+
+    def forward(self, features: torch.Tensor) -> torch.Tensor:
+        return self.net(features)

@@ -1,0 +1,121 @@
+"""Move rules: the paper's three baselines and our ground-truth oracle.
+
+Each writes `move` into the tensordict, like the learned actor; the baselines share the agent's
+network for prediction, so only the prediction path is trained with them.
+"""
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+import torch
+from torch import nn
+from tensordict.nn import TensorDictModule
+
+from roep.env.roep_env import CIRCLE_LEFT, CIRCLE_RIGHT, MAX_MOVES, STOP
+from roep.objects import CATALOG, CATEGORIES, NAMES
+from roep.scenes.geometry import NUM_VIEWS, Silhouette, camera_pose, visible_fraction
+
+POLICIES = ("learned", "passive", "random", "exhaustive", "oracle")
+SEEN = 0.05  # the oracle counts an object as seen once this share of its silhouette is unoccluded
+
+
+class Passive(nn.Module):
+    """Stop at once."""
+
+    def forward(self, moves):
+        return torch.full_like(moves, STOP)
+
+
+class RandomMoves(nn.Module):
+    """Uniform over the allowed moves (stop included): 1.82 moves on average with at most 6."""
+
+    def forward(self, action_mask):
+        return torch.multinomial(action_mask.float(), 1).squeeze(-1)
+
+
+class Exhaustive(nn.Module):
+    """circle_left until the sixth move, then stop."""
+
+    def forward(self, moves):
+        return torch.where(moves < MAX_MOVES, CIRCLE_LEFT, STOP)
+
+
+def _seen(target, others, view: int) -> bool:
+    sil = Silhouette(*target, view=view)
+    return all(visible_fraction(sil, Silhouette(*o, view=view)) >= SEEN for o in others)
+
+
+def _rank(name: str) -> int:
+    return CATEGORIES.index(CATALOG[name].category)  # 0 = large
+
+
+@lru_cache(maxsize=4096)
+def visibility(query: str, objects: tuple) -> tuple[tuple[bool, ...], ...]:
+    """For each object of the scene, and then for a probe of the query's size hidden just behind the
+    largest object that is larger than the query (if any), whether each of the 12 views shows it."""
+    rows = [tuple(_seen(o, [p for p in objects if p is not o], v) for v in range(NUM_VIEWS)) for o in objects]
+    larger = [o for o in objects if _rank(o[0]) < _rank(query)]
+    if larger:
+        occluder = min(larger, key=lambda o: _rank(o[0]))
+        ray = np.array(occluder[1:3]) - camera_pose(0)[0][:2]
+        ray /= np.linalg.norm(ray)
+        depth = CATALOG[occluder[0]].footprint_radius + CATALOG[query].footprint_radius + 0.01
+        probe = (query, *(np.array(occluder[1:3]) + depth * ray).tolist(), 0.0)
+        rows.append(tuple(_seen(probe, list(objects), v) for v in range(NUM_VIEWS)))
+    return tuple(rows)
+
+
+def oracle_target(query: str, objects: tuple, view: int) -> tuple[bool, ...] | None:
+    """The views that show what must still be seen before answering, or None to answer now.
+
+    The reasoning table with perfect perception: the queried object, while it is on the table and
+    hidden; otherwise, while only one object is seen and it is larger than the query, the place
+    behind it (the second object when there is one, else an empty hiding place).
+    """
+    rows = visibility(query, objects)
+    names = [o[0] for o in objects]
+    if query in names:
+        target = rows[names.index(query)]
+        return None if target[view] else target
+    seen = [o for o, row in zip(objects, rows) if row[view]]
+    if len(seen) != 1 or _rank(seen[0][0]) >= _rank(query):
+        return None  # two objects seen (there are at most two), or nothing the query could hide behind
+    hidden = [row for o, row in zip(objects, rows) if not row[view]]
+    target = hidden[0] if hidden else rows[len(objects)]
+    return None if target[view] else target
+
+
+class Oracle(nn.Module):
+    """Ground truth from `info`: moves only while the queried object could be hidden from the current
+    view, towards the side that shows the hiding place in fewer moves; evaluation only."""
+
+    def forward(self, query, moves, view, objects, poses):
+        out = torch.full_like(moves, STOP)
+        for i in range(len(moves)):
+            if moves[i] >= MAX_MOVES:
+                continue
+            scene = tuple((NAMES[int(k)], *map(float, p)) for k, p in zip(objects[i], poses[i]) if k >= 0)
+            v = int(view[i])
+            target = oracle_target(NAMES[int(query[i])], scene, v)
+            if target is None or not any(target):
+                continue
+            steps = {d: next(k for k in range(1, NUM_VIEWS) if target[(v + d * k) % NUM_VIEWS]) for d in (+1, -1)}
+            out[i] = CIRCLE_RIGHT if steps[+1] <= steps[-1] else CIRCLE_LEFT
+        return out
+
+
+def mover(policy: str, agent) -> TensorDictModule:
+    """The move rule for `policy` (one of POLICIES)."""
+    if policy not in POLICIES:
+        raise ValueError(f"unknown policy {policy!r}; valid policies: {', '.join(POLICIES)}")
+    if policy == "learned":
+        return agent.actor
+    if policy == "passive":
+        return TensorDictModule(Passive(), in_keys=["moves"], out_keys=["move"])
+    if policy == "random":
+        return TensorDictModule(RandomMoves(), in_keys=["action_mask"], out_keys=["move"])
+    if policy == "exhaustive":
+        return TensorDictModule(Exhaustive(), in_keys=["moves"], out_keys=["move"])
+    return TensorDictModule(Oracle(), out_keys=["move"], in_keys=[
+        "query", "moves", ("info", "view"), ("info", "objects"), ("info", "poses")])

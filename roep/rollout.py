@@ -1,0 +1,62 @@
+"""Batches of complete episodes for on-policy training and for evaluation.
+
+REINFORCE needs whole episodes, which a torchrl Collector splits across batches; and an episode that
+has stopped needs no more perception. So every batch element runs one episode from reset to stop,
+the policy runs only on the elements still playing, and the env renders only those that moved.
+"""
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDict
+
+from roep.env import MAX_MOVES, ROEPEnv
+from roep.env.roep_env import STOP
+
+# What the loss needs from every step, besides the episode's outcome.
+STEP_KEYS = ("features", "query", "action_mask", "move")
+
+
+def collect_episodes(env: ROEPEnv, policy, initial_memory: torch.Tensor) -> TensorDict:
+    """Run one episode in every batch element of `env`.
+
+    Returns a [B] TensorDict of episodes: `label`, `kind`, `answer`, `reward` (the final reward),
+    `moves`, and `steps`, a [B, MAX_MOVES + 1] TensorDict whose `mask` marks real steps.
+    """
+    b = env.batch_size[0]
+    td = env.reset()
+    td.set("memory", initial_memory)
+    active = torch.ones(b, dtype=torch.bool)
+    steps = []
+    outcome = TensorDict(reward=torch.zeros(b), answer=torch.zeros(b, dtype=torch.int64),
+                         moves=torch.zeros(b, dtype=torch.int64), batch_size=[b])
+    label, kind = td["info", "label"].clone(), td["info", "kind"].clone()
+    for _ in range(MAX_MOVES + 1):
+        idx = active.nonzero().squeeze(-1)
+        with torch.no_grad():
+            acted = policy(td[idx])
+        step = TensorDict(mask=active.clone(), batch_size=[b])
+        for key in STEP_KEYS:
+            value = acted.get(key) if key in acted.keys() else td[idx].get(key)
+            full = torch.zeros((b, *value.shape[1:]), dtype=value.dtype)
+            full[idx] = value
+            step.set(key, full)
+        steps.append(step)
+        move = torch.full((b,), STOP, dtype=torch.int64)
+        answer = torch.zeros(b, dtype=torch.int64)
+        move[idx], answer[idx] = acted["move"], acted["answer"]
+        out = env.step(TensorDict(move=move, answer=answer, batch_size=[b]))["next"]
+        ended = active & out["done"].squeeze(-1)
+        outcome["reward"][ended] = out["reward"].squeeze(-1)[ended]
+        outcome["answer"][ended] = answer[ended]
+        outcome["moves"][ended] = out["moves"][ended]
+        memory = td["memory"].clone()
+        memory[idx] = acted["memory"]
+        td = out.exclude("reward", "done", "terminated", "truncated")
+        td.set("memory", memory)
+        active &= ~ended
+        if not active.any():
+            break
+    # Pad to MAX_MOVES + 1 steps so that batches of episodes concatenate.
+    steps += [torch.zeros_like(steps[0]) for _ in range(MAX_MOVES + 1 - len(steps))]
+    outcome.update(steps=torch.stack(steps, dim=1), label=label, kind=kind)
+    return outcome

@@ -1,0 +1,171 @@
+import logging
+import urllib.error
+
+import pytest
+import torch
+from tensordict.nn import InteractionType, set_interaction_type
+
+from roep.env import MAX_MOVES, ROEPEnv
+from roep.env.roep_env import CIRCLE_LEFT, STOP
+from roep.losses import ROEPLoss
+from roep.modules import Agent, Backbone, MemoryCell, mover
+from roep.modules import perception
+from roep.modules.policies import RandomMoves
+from roep.rollout import collect_episodes
+
+RES = 32
+
+
+@pytest.fixture(scope="module")
+def agent():
+    torch.manual_seed(0)
+    return Agent("random", input_size=RES)
+
+
+@pytest.fixture()
+def env(small_renderer):
+    return ROEPEnv("L3", batch_size=6, resolution=RES, seed=0, renderer=small_renderer)
+
+
+def groups(agent):
+    return {"head": agent.head, "embedding": agent.embedding, "memory": agent.memory, "predictor": agent.predictor,
+            "actor": agent.actor, "baseline": agent.baseline}
+
+
+def test_shapes_and_frozen_backbone(agent, env):
+    td = env.reset().set("memory", agent.initial_memory(6))
+    out = agent.policy()(td)
+    assert out["features"].shape == (6, 128, RES // 8, RES // 8)
+    assert out["visual"].shape == (6, 256) and out["word"].shape == (6, 10) and out["memory"].shape == (6, 256)
+    assert out["answer_logits"].shape == (6, 2) and out["value"].shape == (6, 1) and out["move"].shape == (6,)
+    agent.train()
+    assert not agent.backbone.module.training and agent.head.module.training
+    assert not any(p.requires_grad for p in agent.backbone.parameters())
+
+
+def test_backbone_resizes_to_input_size():
+    pixels = torch.randint(0, 255, (2, 3, 40, 40), dtype=torch.uint8)
+    assert Backbone("random", input_size=64)(pixels).shape == (2, 128, 8, 8)
+
+
+def test_memory_cell_formula():
+    cell = MemoryCell()
+    v, w, m = torch.randn(3, 256), torch.randn(3, 10), torch.randn(3, 256)
+    expected = torch.relu(m @ cell.recurrent.weight.T + torch.cat([v, w], -1) @ cell.inputs.weight.T + cell.inputs.bias)
+    assert torch.allclose(cell(v, w, m), expected, atol=1e-6)
+    assert cell.recurrent.weight.shape == (256, 256) and cell.inputs.weight.shape == (256, 266)
+
+
+def test_action_mask_and_greedy_moves(agent, env):
+    td = env.reset().set("memory", agent.initial_memory(6))
+    td["action_mask"] = torch.tensor([[False, False, True]] * 6)
+    for _ in range(5):
+        assert (agent.policy()(td.clone())["move"] == STOP).all()
+    td["action_mask"][:] = True
+    with set_interaction_type(InteractionType.DETERMINISTIC):
+        out = agent.policy()(td.clone())
+        assert torch.equal(out["move"], out["move_logits"].argmax(-1))
+
+
+def test_gradient_routing(agent, env):
+    """Each loss alone reaches exactly the parameters the paper says it trains."""
+    agent.eval()
+    episodes = collect_episodes(env, agent.policy(), agent.initial_memory(6))
+    agent.train()
+    reaches = {"loss_prediction": {"head", "embedding", "memory", "predictor"},
+               "loss_actor": {"actor"}, "loss_baseline": {"baseline"}}
+    for key, expected in reaches.items():
+        agent.zero_grad(set_to_none=True)
+        ROEPLoss(agent, alpha=1.0, beta=1.0)(episodes)[key].backward()
+        touched = {name for name, module in groups(agent).items()
+                   if any(p.grad is not None and p.grad.abs().sum() > 0 for p in module.parameters())}
+        assert touched == expected, key
+        assert all(p.grad is None for p in agent.backbone.parameters())
+
+
+def test_loss_values(agent, env):
+    agent.eval()
+    episodes = collect_episodes(env, agent.policy(), agent.initial_memory(6))
+    losses = ROEPLoss(agent, alpha=0.5, beta=2.0)(episodes)
+    assert set(losses.keys()) == {"loss_prediction", "loss_actor", "loss_baseline"}
+    assert 0.3 < losses["loss_prediction"].item() < 1.5  # near log(2) for an untrained predictor
+    assert losses["loss_baseline"].item() > 0
+    half = ROEPLoss(agent, alpha=0.25, beta=1.0)(episodes)
+    assert torch.allclose(half["loss_actor"] * 2, losses["loss_actor"]) and torch.allclose(half["loss_baseline"] * 2, losses["loss_baseline"])
+    fixed = ROEPLoss(agent, train_actor=False)(episodes)
+    assert fixed["loss_actor"].item() == 0 and fixed["loss_baseline"].item() == 0
+    assert torch.allclose(fixed["loss_prediction"], losses["loss_prediction"])
+
+
+def test_rollout_records_whole_episodes(agent, env):
+    episodes = collect_episodes(env, agent.policy(mover("random", agent)), agent.initial_memory(6))
+    steps = episodes["steps"]
+    assert steps.shape == (6, MAX_MOVES + 1)
+    assert torch.equal(steps["mask"].sum(1), episodes["moves"] + 1)  # one step per move plus the stop
+    assert ((episodes["reward"].abs() > 0.5)).all()
+
+
+def test_baselines_move_rules(agent, small_renderer):
+    env = ROEPEnv("L4", batch_size=8, resolution=RES, seed=1, renderer=small_renderer)
+    passive = collect_episodes(env, agent.policy(mover("passive", agent)), agent.initial_memory(8))
+    assert (passive["moves"] == 0).all()
+    exhaustive = collect_episodes(env, agent.policy(mover("exhaustive", agent)), agent.initial_memory(8))
+    assert (exhaustive["moves"] == MAX_MOVES).all()
+    assert (exhaustive["steps", "move"][:, :MAX_MOVES] == CIRCLE_LEFT).all()
+    assert (env._view == (-MAX_MOVES) % 12).all()
+
+
+def test_random_moves_average():
+    torch.manual_seed(0)
+    rule, moves = RandomMoves(), torch.zeros(4000, dtype=torch.long)
+    active = torch.ones(4000, dtype=torch.bool)
+    for _ in range(MAX_MOVES + 1):
+        mask = torch.ones(4000, 3, dtype=torch.bool)
+        mask[moves >= MAX_MOVES, :2] = False
+        move = rule(mask)
+        stepping = active & (move != STOP)
+        moves += stepping
+        active &= move != STOP
+    assert 1.72 < moves.float().mean().item() < 1.92  # 2 (1 - (2/3)^6) = 1.82
+
+
+def test_oracle_moves_only_when_needed(agent, small_renderer):
+    for level, expect_moves in (("L2", False), ("L3", True)):
+        env = ROEPEnv(level, batch_size=12, resolution=128, seed=3)  # small objects need the pixels
+        eps = collect_episodes(env, agent.policy(mover("oracle", agent)), agent.initial_memory(12))
+        hidden_present = torch.tensor([s.query in s.names and s.query == s.names[-1] for s in env.scenes])
+        if not expect_moves:
+            assert (eps["moves"] == 0).all()
+        else:
+            assert hidden_present.any()
+            assert (eps["moves"][hidden_present] >= 1).all()
+            # when the hidden query was on the table, the oracle stops where it can see it
+            assert (env._query_pixels[hidden_present] > 0).float().mean() >= 0.9
+
+
+def test_unknown_policy_and_weights():
+    with pytest.raises(ValueError, match="unknown policy 'greedy'; valid policies: learned, passive"):
+        mover("greedy", None)
+    with pytest.raises(ValueError, match="neither one of auto, imagenet, random nor an existing file"):
+        Backbone("imagenet21k")
+
+
+def test_weights_choices(tmp_path, monkeypatch, caplog):
+    def offline(*args, **kwargs):
+        raise urllib.error.URLError("offline")
+
+    monkeypatch.setattr(torch.hub, "load_state_dict_from_url", offline)
+    with pytest.raises(perception.WeightsUnavailable, match="perception.weights=random or a PATH"):
+        Backbone("imagenet")
+    with caplog.at_level(logging.WARNING):
+        auto = Backbone("auto")
+    assert auto.weights_used == "random" and "RANDOM backbone" in caplog.text
+    random_a, random_b = Backbone("random"), Backbone("random")
+    assert all(torch.equal(a, b) for a, b in zip(random_a.state_dict().values(), random_b.state_dict().values()))
+    from torchvision.models import resnet18
+
+    net = resnet18(weights=None)
+    path = tmp_path / "bb.pt"
+    torch.save({"backbone": {k: v for k, v in net.state_dict().items() if not k.startswith(("layer3", "layer4", "fc"))}}, path)
+    loaded = Backbone(str(path))
+    assert loaded.weights_used.startswith("file:") and torch.equal(loaded.body[0].weight, net.conv1.weight)
