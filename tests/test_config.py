@@ -1,0 +1,73 @@
+from pathlib import Path
+
+import pytest
+import yaml
+from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
+
+from conftest import ROOT
+from roep.config import (ConfigError, LoggerConfig, PolicyConfig, ProfileConfig, StageConfig, TrainConfig, register,
+                         validate)
+
+register()
+CONF = ROOT / "conf"
+
+
+def make(*overrides):
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        return compose("config", overrides=list(overrides))
+
+
+@pytest.mark.parametrize("group,schema", [("profile", ProfileConfig), ("stage", StageConfig),
+                                          ("policy", PolicyConfig), ("logger", LoggerConfig)])
+def test_yaml_matches_dataclass(group, schema):
+    files = sorted((CONF / group).glob("*.yaml"))
+    assert files
+    for path in files:
+        keys = set(yaml.safe_load(path.read_text()))
+        assert keys == set(schema.__dataclass_fields__), path.name
+
+
+@pytest.mark.parametrize("profile", ["smoke", "quick", "paper"])
+@pytest.mark.parametrize("policy", ["learned", "passive", "random", "exhaustive"])
+def test_every_combination_composes_and_validates(profile, policy):
+    cfg = make(f"profile={profile}", f"policy={policy}", "perception.weights=random")
+    obj = OmegaConf.to_object(cfg)
+    assert isinstance(obj, TrainConfig) and isinstance(obj.stages["L3"], StageConfig)
+    assert [s.level for s in obj.stages.values()] == ["L1", "L2", "L3", "L4"]
+    validate(cfg)
+
+
+def test_paper_profile_is_the_paper_protocol():
+    cfg = make("profile=paper")
+    assert [cfg.stages[s].episodes for s in ("L1", "L2", "L3", "L4")] == [900_000, 900_000, 400_000, 400_000]
+    assert [cfg.stages[s].alpha for s in ("L1", "L2", "L3", "L4")] == [1e-2, 1e-2, 1e-2, 1e-4]
+    assert cfg.optim.lr == 1e-4 and cfg.profile.test_episodes == 10_000
+    assert cfg.profile.resolution == 256 and cfg.perception.input_size == 224 and cfg.perception.weights == "auto"
+    assert cfg.perception.dropout == 0.18
+
+
+def test_stage_overrides():
+    cfg = make("+stage=L3", "stage.episodes=5", "profile=smoke")
+    assert cfg.stage.level == "L3" and cfg.stage.episodes == 5 and cfg.stages.L3.episodes == 48
+    cfg = make("stages.L2.episodes=7", "profile=smoke")
+    assert cfg.stages.L2.episodes == 7 and cfg.stages.L1.episodes == 48 and cfg.stage is None
+
+
+def test_run_dir_names_the_experiment():
+    cfg = make("profile=smoke", "policy=random", "holdout=21", "seed=2")
+    assert cfg.run_dir == "outputs/smoke/random-holdout_21-seed2"
+
+
+@pytest.mark.parametrize("overrides,message", [
+    (["policy=oracle"], "policy=oracle is evaluation-only"),
+    (["holdout=13"], "holdout='13' is not valid; valid choices: none, 21, 42"),
+    (["stages.L2.episodes=-5"], "stages.L2.episodes=-5 is not valid; it must be an integer >= 1"),
+    (["+stage=L2", "stage.level=L7"], "stage.level='L7' is not valid; valid choices: L1, L2, L3, L4"),
+    (["perception.weights=/no/such.pt"], "perception.weights='/no/such.pt' is not valid"),
+    (["init_from=/no/such.pt"], "init_from='/no/such.pt': no such checkpoint file"),
+    (["profile.resolution=8"], "profile.resolution=8 is not valid"),
+])
+def test_validate_refuses_bad_values(overrides, message):
+    with pytest.raises(ConfigError, match=message.replace("(", r"\(").replace(")", r"\)")):
+        validate(make("profile=smoke", *overrides))

@@ -1,0 +1,75 @@
+import json
+
+import pandas as pd
+import pytest
+
+from conftest import run_cli
+
+SMOKE = ["train.py", "profile=smoke"]
+
+
+@pytest.fixture(scope="module")
+def curriculum(tmp_path_factory):
+    run_dir = tmp_path_factory.mktemp("runs") / "exp"
+    proc = run_cli(*SMOKE, f"run_dir={run_dir}", timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return run_dir, proc
+
+
+def test_smoke_curriculum_writes_every_stage(curriculum):
+    run_dir, _ = curriculum
+    for i, stage in enumerate(["L1", "L2", "L3", "L4"]):
+        out = run_dir / stage
+        result = json.loads((out / "results.json").read_text())
+        assert result["stage"] == stage and result["episodes"] == 48 and result["policy"] == "learned"
+        assert result["backbone_weights"] == "random" and result["holdout"] == "none" and result["seed"] == 0
+        assert 0.0 <= result["train_accuracy"] <= 1.0 and result["wall_clock_seconds"] > 0
+        expected_init = None if i == 0 else str(run_dir / ["L1", "L2", "L3"][i - 1] / "final.pt")
+        assert result["init_from"] == expected_init
+        assert (out / "final.pt").is_file()
+        kept = sorted(p.name for p in (out / "checkpoints").glob("*.pt"))
+        assert kept == ["episodes_32.pt", "episodes_48.pt"]  # every 16 episodes, the last 2 kept
+        for metric in ("accuracy", "moves", "return", "loss_prediction", "loss_actor", "loss_baseline",
+                       "episodes_per_second"):
+            rows = pd.read_csv(out / "logs" / "scalars" / f"{metric}.csv", header=None)
+            assert list(rows[0]) == [16, 32, 48]
+    assert (run_dir / "config.yaml").is_file()
+
+
+def test_checkpoint_contents(curriculum):
+    import torch
+
+    state = torch.load(curriculum[0] / "L2" / "final.pt", weights_only=False)
+    assert {"model", "optimizer", "rng", "episodes", "updates", "meta", "config"} <= set(state)
+    assert state["episodes"] == 48 and state["updates"] == 3
+    assert {"torch", "numpy", "python", "scenes"} == set(state["rng"])
+    assert state["optimizer"]["state"]  # Adam moments were saved
+
+
+def test_single_stage_after_the_curriculum(curriculum):
+    run_dir, _ = curriculum
+    proc = run_cli(*SMOKE, "+stage=L3", "stage.episodes=16", f"run_dir={run_dir}", timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    result = json.loads((run_dir / "L3" / "results.json").read_text())
+    assert result["episodes"] == 16 and result["init_from"] == str(run_dir / "L2" / "final.pt")
+
+
+def test_single_stage_without_previous_model_fails_clearly(tmp_path):
+    proc = run_cli(*SMOKE, "+stage=L3", f"run_dir={tmp_path / 'empty'}", timeout=120)
+    assert proc.returncode == 2
+    assert "+stage=L3 starts from the L2 model" in proc.stderr and "init_from=PATH" in proc.stderr
+    assert "Traceback" not in proc.stderr
+
+
+def test_baseline_trains_only_prediction(tmp_path):
+    proc = run_cli(*SMOKE, "policy=exhaustive", "+stage=L1", "stage.episodes=16", f"run_dir={tmp_path / 'b'}")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    result = json.loads((tmp_path / "b" / "L1" / "results.json").read_text())
+    assert result["policy"] == "exhaustive" and result["train_moves"] == 6.0
+    loss = pd.read_csv(tmp_path / "b" / "L1" / "logs" / "scalars" / "loss_actor.csv", header=None)
+    assert (loss[1] == 0).all()
+
+
+def test_oracle_cannot_be_trained(tmp_path):
+    proc = run_cli(*SMOKE, "policy=oracle", f"run_dir={tmp_path / 'o'}")
+    assert proc.returncode == 2 and "policy=oracle is evaluation-only" in proc.stderr
