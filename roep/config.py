@@ -12,7 +12,7 @@ from typing import Any, Optional
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING
 
-from roep.modules.perception import WEIGHT_CHOICES
+from roep.modules.perception import FUSIONS, WEIGHT_CHOICES
 from roep.modules.policies import POLICIES
 from roep.scenes import HOLDOUT_SIZES, LEVELS
 
@@ -43,6 +43,8 @@ class ProfileConfig:
     checkpoint_every: int = 10000
     keep_checkpoints: int = 2
     test_episodes: int = 10000
+    replay_capacity: int = 1024  # episodes kept for extra prediction-only updates
+    replay_updates: int = 0  # such updates after every fresh one; 0 = the paper's protocol
 
 
 @dataclass
@@ -60,6 +62,7 @@ class PerceptionConfig:
     weights: str = "auto"
     input_size: int = 224
     dropout: float = 0.18
+    fusion: str = "concat"
 
 
 @dataclass
@@ -123,8 +126,12 @@ def validate(cfg) -> None:
     for name in ("resolution", "input_size", "parallel_episodes", "episodes_per_update", "log_every",
                  "checkpoint_every", "keep_checkpoints", "test_episodes"):
         _positive(f"profile.{name}", p[name])
+    _positive("profile.replay_capacity", p.replay_capacity)
+    if not isinstance(p.replay_updates, int) or p.replay_updates < 0:
+        raise ConfigError(f"profile.replay_updates={p.replay_updates!r} is not valid; it must be an integer >= 0")
     if p.resolution < 16:
         raise ConfigError(f"profile.resolution={p.resolution} is not valid; it must be >= 16")
+    _choice("perception.fusion", cfg.perception.fusion, FUSIONS)
     w = cfg.perception.weights
     if w not in WEIGHT_CHOICES and not Path(w).is_file():
         raise ConfigError(f"perception.weights={w!r} is not valid; valid choices: "

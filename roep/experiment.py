@@ -55,6 +55,43 @@ def save_checkpoint(path: Path, **content) -> None:
         torch.save({"version": CHECKPOINT_VERSION, **content}, tmp)
 
 
+class PredictionReplay:
+    """Extra prediction-only updates on recent episodes (a torchrl replay buffer of their features).
+
+    The existence prediction is supervised, so replaying stored frames with their labels is exact;
+    the REINFORCE loss is on-policy and is only applied to fresh episodes. Features are kept in
+    bfloat16 to halve the memory. `profile.replay_updates=0` (the paper profile) switches it off.
+    """
+
+    def __init__(self, loss_fn: ROEPLoss, capacity: int, batch_size: int, updates: int):
+        from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+
+        self.loss_fn, self.updates = loss_fn, updates
+        self.buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(capacity), batch_size=batch_size)
+
+    def update(self, fresh, optimizer) -> None:
+        stored = fresh.select("label", ("steps", "mask"), ("steps", "query"), ("steps", "features"))
+        stored.set(("steps", "features"), stored["steps", "features"].to(torch.bfloat16))
+        self.buffer.extend(stored)
+        for _ in range(self.updates):
+            batch = self.buffer.sample()
+            batch.set(("steps", "features"), batch["steps", "features"].to(torch.float32))
+            loss = self.loss_fn(batch)["loss_prediction"]
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+
+
+def load_agent(checkpoint: str | Path) -> tuple[Agent, dict]:
+    """The agent saved in `checkpoint` (built with the perception settings of its run) and the file."""
+    state = torch.load(checkpoint, map_location="cpu", weights_only=False)
+    p = state["config"]["perception"]
+    agent = Agent(weights="random", input_size=p["input_size"], dropout=p["dropout"], fusion=p["fusion"])
+    agent.load_state_dict(state["model"])  # the backbone's weights come with the checkpoint
+    agent.backbone.module.weights_used = state["meta"]["backbone_weights"]
+    return agent, state
+
+
 class Experiment:
     def __init__(self, cfg: DictConfig):
         validate(cfg)
@@ -88,7 +125,7 @@ class Experiment:
 
     def build_agent(self) -> Agent:
         p = self.cfg.perception
-        return Agent(weights=p.weights, input_size=p.input_size, dropout=p.dropout)
+        return Agent(weights=p.weights, input_size=p.input_size, dropout=p.dropout, fusion=p.fusion)
 
     def run(self) -> list[dict]:
         self.run_dir.mkdir(parents=True, exist_ok=True)
@@ -115,13 +152,14 @@ class Experiment:
             log.info("%s: starting from %s", name, init)
         policy = agent.policy(mover(cfg.policy.name, agent))
         loss_fn = ROEPLoss(agent, alpha=stage.alpha, beta=stage.beta, train_actor=cfg.policy.name == "learned")
+        replay = self._replay(agent)
         optimizer = torch.optim.Adam([p for p in agent.parameters() if p.requires_grad], lr=cfg.optim.lr)
         logger = self._logger(out)
         episodes, updates, start = 0, 0, time.time()
-        window, pending = [], []
+        window, pending, losses = [], [], {}
         meta = {"stage": name, "level": stage.level, "seed": int(cfg.seed), "policy": cfg.policy.name,
                 "holdout": str(cfg.holdout), "backbone_weights": agent.weights_used, "profile": profile.name,
-                "resolution": int(profile.resolution), "input_size": int(cfg.perception.input_size),
+                "resolution": int(profile.resolution), "input_size": int(cfg.perception.input_size), "fusion": cfg.perception.fusion,
                 "lr": float(cfg.optim.lr), "alpha": float(stage.alpha), "beta": float(stage.beta),
                 "init_from": str(init) if init else None}
         bar = tqdm(total=stage.episodes, desc=f"{cfg.experiment} {name}", unit="ep", dynamic_ncols=True)
@@ -134,12 +172,15 @@ class Experiment:
             window.append(batch.exclude("steps"))
             if sum(len(b) for b in pending) >= profile.episodes_per_update or episodes >= stage.episodes:
                 agent.train()
-                losses = loss_fn(torch.cat(pending))
+                fresh = torch.cat(pending)
+                losses = loss_fn(fresh)
                 optimizer.zero_grad()
                 sum(losses.values()).backward()
                 optimizer.step()
                 updates += 1
                 pending = []
+                if replay is not None:
+                    replay.update(fresh, optimizer)
             bar.update(len(batch))
             if episodes >= next_log or episodes >= stage.episodes:
                 metrics = episode_metrics(torch.cat(window))
@@ -163,6 +204,13 @@ class Experiment:
         log.info("%s: %d episodes in %.0f s, last accuracy %.3f, moves %.2f", name, episodes, seconds,
                  last["accuracy"], last["moves"])
         return result
+
+    def _replay(self, agent: Agent) -> "PredictionReplay | None":
+        p = self.cfg.profile
+        if p.replay_updates == 0:
+            return None
+        return PredictionReplay(ROEPLoss(agent, train_actor=False), p.replay_capacity, p.episodes_per_update,
+                                p.replay_updates)
 
     def _logger(self, out: Path):
         from torchrl.record.loggers import get_logger

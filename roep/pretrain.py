@@ -5,8 +5,9 @@
 ImageNet weights cannot be had on every machine, and a frozen random ResNet18 learns the task very
 slowly (REFERENCE.md section 10). The renderer gives free labels instead: its segmentation says
 which object covers every pixel. ResNet18 up to layer2 plus a 1x1 classifier is trained to name
-the object (or "none") in every cell of the layer2 feature grid, on single-object scenes (no object
-pairs, so no holdout pair is ever seen) from random viewpoints. The classifier is then dropped; the
+the object (or "none") in every cell of the layer2 feature grid, with its features kept quiet in
+cells without an object, on single-object scenes (no object pairs, so no holdout pair is ever
+seen) from random viewpoints. The classifier is then dropped; the
 backbone is saved with its provenance beside it (FILE.json) and used by `perception.weights=FILE`.
 """
 from __future__ import annotations
@@ -73,10 +74,11 @@ class SegmentationNet(nn.Module):
         self.register_buffer("std", torch.tensor(IMAGENET_STD).view(1, 3, 1, 1), persistent=False)
 
     def forward(self, pixels):
+        """Per-cell class logits and the layer2 features they come from."""
         x = (pixels.float() / 255.0 - self.mean) / self.std
         r = self.resnet
-        x = r.layer2(r.layer1(r.maxpool(r.relu(r.bn1(r.conv1(x))))))
-        return self.classifier(x)
+        features = r.layer2(r.layer1(r.maxpool(r.relu(r.bn1(r.conv1(x))))))
+        return self.classifier(features), features
 
     def backbone_state(self) -> dict:
         return {k: v for k, v in self.resnet.state_dict().items() if k.split(".")[0] in BACKBONE_PARTS}
@@ -84,10 +86,10 @@ class SegmentationNet(nn.Module):
 
 def evaluate(net, frames, labels, batch: int = 64) -> dict:
     net.eval()
-    hits, total, obj_hits, obj_total, frame_hits = 0, 0, 0, 0, 0
+    hits, total, obj_hits, obj_total, frame_hits, bg_activity, obj_activity = 0, 0, 0, 0, 0, 0.0, 0.0
     with torch.no_grad():
         for i in range(0, len(frames), batch):
-            logits = net(frames[i:i + batch])
+            logits, features = net(frames[i:i + batch])
             pred, y = logits.argmax(1), labels[i:i + batch]
             hits += (pred == y).sum().item()
             total += y.numel()
@@ -97,8 +99,12 @@ def evaluate(net, frames, labels, batch: int = 64) -> dict:
             # frame level: the object with the highest cell score names the frame's object
             scores = logits[:, 1:].flatten(2).amax(-1)
             frame_hits += (scores.argmax(1) + 1 == y.flatten(1).amax(1)).sum().item()
+            activity = features.mean(1)
+            bg_activity += activity[~on].sum().item()
+            obj_activity += activity[on].sum().item()
     return {"cell_accuracy": hits / total, "object_cell_accuracy": obj_hits / max(obj_total, 1),
-            "frame_object_accuracy": frame_hits / len(frames)}
+            "frame_object_accuracy": frame_hits / len(frames),
+            "background_activity": bg_activity / max(total - obj_total, 1), "object_activity": obj_activity / max(obj_total, 1)}
 
 
 def main(argv=None) -> int:
@@ -110,6 +116,8 @@ def main(argv=None) -> int:
     parser.add_argument("--lr", type=float, default=1e-3)
     parser.add_argument("--batch", type=int, default=32)
     parser.add_argument("--object-weight", type=float, default=10.0, help="loss weight of object cells vs none")
+    parser.add_argument("--background-weight", type=float, default=1.0,
+                        help="weight of the penalty on feature activity in cells without an object")
     parser.add_argument("--out", type=Path, default=Path("weights/backbone_seg128.pt"))
     args = parser.parse_args(argv)
     for name in ("frames", "val_frames", "epochs", "batch"):
@@ -135,7 +143,12 @@ def main(argv=None) -> int:
         bar = tqdm(range(0, args.frames, args.batch), desc=f"epoch {epoch + 1}/{args.epochs}")
         for i in bar:
             idx = perm[i:i + args.batch]
-            loss = F.cross_entropy(net(train_x[idx]), train_y[idx], weight=weight)
+            logits, features = net(train_x[idx])
+            loss = F.cross_entropy(logits, train_y[idx], weight=weight)
+            # Quiet features where there is no object: the paper's head average-pools the whole grid,
+            # where a few object cells must stand out from the table and the floor.
+            background = (train_y[idx] == 0).unsqueeze(1)
+            loss = loss + args.background_weight * (features * background).mean()
             opt.zero_grad()
             loss.backward()
             opt.step()
@@ -153,6 +166,7 @@ def main(argv=None) -> int:
         "git_commit": commit, "seed": PRETRAIN_SEED, "scenes": "L1 (single objects), random views",
         "frames": args.frames, "val_frames": args.val_frames, "epochs": args.epochs, "resolution": args.resolution,
         "lr": args.lr, "batch": args.batch, "object_weight": args.object_weight,
+        "background_weight": args.background_weight,
         "seconds": round(time.time() - start, 1), "torch": torch.__version__, "machine": platform.machine(),
         "validation": history,
     }

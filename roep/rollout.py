@@ -36,7 +36,7 @@ def collect_episodes(env: ROEPEnv, policy, initial_memory: torch.Tensor) -> Tens
             acted = policy(td[idx])
         step = TensorDict(mask=active.clone(), batch_size=[b])
         for key in STEP_KEYS:
-            value = acted.get(key) if key in acted.keys() else td[idx].get(key)
+            value = acted.get(key)
             full = torch.zeros((b, *value.shape[1:]), dtype=value.dtype)
             full[idx] = value
             step.set(key, full)

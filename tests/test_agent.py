@@ -169,3 +169,20 @@ def test_weights_choices(tmp_path, monkeypatch, caplog):
     torch.save({"backbone": {k: v for k, v in net.state_dict().items() if not k.startswith(("layer3", "layer4", "fc"))}}, path)
     loaded = Backbone(str(path))
     assert loaded.weights_used.startswith("file:") and torch.equal(loaded.body[0].weight, net.conv1.weight)
+
+
+def test_film_fusion_conditions_the_visual_vector_on_the_query(env):
+    torch.manual_seed(0)
+    agent = Agent("random", input_size=RES, fusion="film")
+    with torch.no_grad():
+        agent.head.module.film.weight.normal_()
+    agent.eval()
+    td = env.reset().set("memory", agent.initial_memory(6))
+    first = agent.policy()(td.clone())["visual"]
+    td["query"] = (td["query"] + 1) % 21
+    second = agent.policy()(td.clone())["visual"]
+    assert not torch.allclose(first, second)
+    plain = Agent("random", input_size=RES)
+    assert plain.head.in_keys == ["features"] and agent.head.in_keys == ["features", "word"]
+    with pytest.raises(ValueError, match="unknown fusion 'sum'; valid: concat, film"):
+        Agent("random", input_size=RES, fusion="sum")

@@ -67,6 +67,7 @@ def test_run_dir_names_the_experiment():
     (["perception.weights=/no/such.pt"], "perception.weights='/no/such.pt' is not valid"),
     (["init_from=/no/such.pt"], "init_from='/no/such.pt': no such checkpoint file"),
     (["profile.resolution=8"], "profile.resolution=8 is not valid"),
+    (["perception.fusion=sum"], "perception.fusion='sum' is not valid; valid choices: concat, film"),
 ])
 def test_validate_refuses_bad_values(overrides, message):
     with pytest.raises(ConfigError, match=message.replace("(", r"\(").replace(")", r"\)")):

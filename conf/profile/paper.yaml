@@ -12,3 +12,5 @@ log_every: 10000
 checkpoint_every: 50000
 keep_checkpoints: 3
 test_episodes: 10000
+replay_capacity: 1024
+replay_updates: 0  # the paper trains on fresh episodes only

@@ -12,3 +12,5 @@ log_every: 1024
 checkpoint_every: 4096
 keep_checkpoints: 2
 test_episodes: 2000
+replay_capacity: 1024
+replay_updates: 4  # prediction-only updates on replayed episodes per fresh update

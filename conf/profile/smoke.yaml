@@ -11,3 +11,5 @@ log_every: 16
 checkpoint_every: 16
 keep_checkpoints: 2
 test_episodes: 32
+replay_capacity: 64
+replay_updates: 1  # prediction-only updates on replayed episodes per fresh update

@@ -32,9 +32,9 @@ class ROEPLoss(LossModule):
         agent, steps = self.agent, episodes["steps"]
         mask = steps["mask"]  # [B, T]
         b, t = mask.shape
-        visual = torch.zeros(b, t, VISUAL_DIM)
-        visual[mask] = agent.head.module(steps["features"][mask])
         word = agent.embedding.module(steps["query"][:, 0])
+        visual = torch.zeros(b, t, VISUAL_DIM)
+        visual[mask] = agent.visual(steps["features"][mask], word.unsqueeze(1).expand(b, t, -1)[mask])
         memory = agent.initial_memory(b)
         memories = []
         for i in range(t):
@@ -46,7 +46,7 @@ class ROEPLoss(LossModule):
         answer_logits = agent.predictor[0].module(final)
         loss_prediction = F.cross_entropy(answer_logits, episodes["label"].long())
         out = TensorDict(loss_prediction=loss_prediction, batch_size=[])
-        zero = torch.zeros((), dtype=loss_prediction.dtype)
+        zero = torch.zeros((), dtype=loss_prediction.dtype)  # fixed move rules and replayed episodes
         if not self.train_actor:
             return out.update(loss_actor=zero, loss_baseline=zero)
         logits = agent.actor[0].module(memories)  # detaches its input

@@ -66,10 +66,11 @@ def action_head() -> nn.Module:
 class Agent(nn.Module):
     """All trainable and frozen parts; `policy(mover)` composes them for acting."""
 
-    def __init__(self, weights: str = "auto", input_size: int = 224, dropout: float = 0.18):
+    def __init__(self, weights: str = "auto", input_size: int = 224, dropout: float = 0.18, fusion: str = "concat"):
         super().__init__()
         self.backbone = TensorDictModule(Backbone(weights, input_size), in_keys=["pixels"], out_keys=["features"])
-        self.head = TensorDictModule(PerceptionHead(dropout), in_keys=["features"], out_keys=["visual"])
+        head_inputs = ["features", "word"] if fusion == "film" else ["features"]
+        self.head = TensorDictModule(PerceptionHead(dropout, fusion), in_keys=head_inputs, out_keys=["visual"])
         self.embedding = TensorDictModule(nn.Embedding(len(NAMES), WORD_DIM), in_keys=["query"], out_keys=["word"])
         self.memory = TensorDictModule(MemoryCell(), in_keys=["visual", "word", "memory"], out_keys=["memory"])
         self.predictor = TensorDictSequential(
@@ -92,11 +93,15 @@ class Agent(nn.Module):
 
     def perceive(self) -> TensorDictSequential:
         """Everything up to the memory update (the part every policy shares)."""
-        return TensorDictSequential(self.backbone, self.head, self.embedding, self.memory)
+        return TensorDictSequential(self.backbone, self.embedding, self.head, self.memory)
 
     def policy(self, mover: TensorDictModule | None = None) -> TensorDictSequential:
         """Acting policy: perception, memory, prediction and a move rule (the learned actor by default)."""
         return TensorDictSequential(self.perceive(), self.predictor, self.baseline, mover or self.actor)
+
+    def visual(self, features: torch.Tensor, word: torch.Tensor) -> torch.Tensor:
+        """The perception head on stored backbone features (the word matters only with FiLM)."""
+        return self.head.module(features, word)
 
     def initial_memory(self, batch: int) -> torch.Tensor:
         return torch.zeros(batch, MEMORY_DIM)

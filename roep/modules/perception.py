@@ -105,16 +105,32 @@ class Backbone(nn.Module):
         return self.body((x - self.mean) / self.std)
 
 
+FUSIONS = ("concat", "film")
+
+
 class PerceptionHead(nn.Module):
-    """Dropout, conv 3x3 128->256, ELU, dropout, conv 3x3 256->256, ELU, global average pool."""
+    """Dropout, conv 3x3 128->256, ELU, dropout, conv 3x3 256->256, ELU, global average pool.
 
-    def __init__(self, dropout: float = 0.18):
+    fusion="concat" is the paper's: the query joins only in the memory cell. fusion="film" (ours, a
+    model option) also scales and shifts the second conv's channels by the query word before the ELU
+    and the pooling (FiLM), so that the pooled vector can say whether the queried object is in view.
+    """
+
+    def __init__(self, dropout: float = 0.18, fusion: str = "concat", word_dim: int = 10):
         super().__init__()
-        self.net = nn.Sequential(
-            nn.Dropout(dropout), nn.Conv2d(FEATURE_CHANNELS, VISUAL_DIM, 3, padding=1), nn.ELU(),
-            nn.Dropout(dropout), nn.Conv2d(VISUAL_DIM, VISUAL_DIM, 3, padding=1), nn.ELU(),
-            nn.AdaptiveAvgPool2d(1), nn.Flatten(),
-        )
+        if fusion not in FUSIONS:
+            raise ValueError(f"unknown fusion {fusion!r}; valid: {', '.join(FUSIONS)}")
+        self.fusion = fusion
+        self.conv1 = nn.Sequential(nn.Dropout(dropout), nn.Conv2d(FEATURE_CHANNELS, VISUAL_DIM, 3, padding=1), nn.ELU())
+        self.conv2 = nn.Sequential(nn.Dropout(dropout), nn.Conv2d(VISUAL_DIM, VISUAL_DIM, 3, padding=1))
+        if fusion == "film":
+            self.film = nn.Linear(word_dim, 2 * VISUAL_DIM)
+            nn.init.zeros_(self.film.weight)  # starts as the identity modulation
+            nn.init.zeros_(self.film.bias)
 
-    def forward(self, features: torch.Tensor) -> torch.Tensor:
-        return self.net(features)
+    def forward(self, features: torch.Tensor, word: torch.Tensor | None = None) -> torch.Tensor:
+        x = self.conv2(self.conv1(features))
+        if self.fusion == "film":
+            gamma, beta = self.film(word).unsqueeze(-1).unsqueeze(-1).chunk(2, dim=1)
+            x = (1 + gamma) * x + beta
+        return F.elu(x).mean(dim=(-2, -1))
