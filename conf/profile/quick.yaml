@@ -4,7 +4,7 @@ name: quick
 resolution: 128
 input_size: 128
 perception_weights: weights/backbone_seg128.pt
-lr: 1.0e-4
+lr: 3.0e-4
 episodes: {L1: 20000, L2: 20000, L3: 20000, L4: 20000}
 parallel_episodes: 32
 episodes_per_update: 32

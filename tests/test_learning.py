@@ -1,0 +1,25 @@
+"""Does the paper's agent learn at all? A short L1 training run, evaluated on fresh episodes."""
+from roep.env import ROEPEnv
+from roep.evaluation import evaluate_policy
+from roep.experiment import load_agent
+
+from conftest import run_cli
+
+EPISODES = 1536  # about 2.5 minutes of training here (2 cores)
+TEST_SEED = 987_654  # far from the training seeds (1000 * seed + stage)
+TEST_EPISODES = 500
+# Chance is 0.5; a 500-episode estimate has a standard deviation of 0.022 there, so 0.6 is 4.5
+# standard deviations above chance. Measured: see README, "How fast it learns".
+MIN_ACCURACY = 0.6
+
+
+def test_l1_accuracy_rises_above_chance(tmp_path):
+    proc = run_cli("train.py", "profile=quick", "+stage=L1", f"stage.episodes={EPISODES}", f"run_dir={tmp_path}",
+                   timeout=400)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    agent, state = load_agent(tmp_path / "L1" / "final.pt")
+    assert state["meta"]["backbone_weights"].endswith("weights/backbone_seg128.pt")
+    env = ROEPEnv("L1", batch_size=50, resolution=128, seed=TEST_SEED)
+    metrics = evaluate_policy(agent, agent.policy(), env, TEST_EPISODES)
+    assert metrics["episodes"] == TEST_EPISODES
+    assert metrics["accuracy"] >= MIN_ACCURACY, metrics
