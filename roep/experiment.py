@@ -161,6 +161,8 @@ class Experiment:
                 "holdout": str(cfg.holdout), "backbone_weights": agent.weights_used, "profile": profile.name,
                 "resolution": int(profile.resolution), "input_size": int(cfg.perception.input_size), "fusion": cfg.perception.fusion,
                 "lr": float(cfg.optim.lr), "alpha": float(stage.alpha), "beta": float(stage.beta),
+                "parallel_episodes": int(profile.parallel_episodes), "episodes_per_update": int(profile.episodes_per_update),
+                "replay_updates": int(profile.replay_updates),
                 "init_from": str(init) if init else None}
         bar = tqdm(total=stage.episodes, desc=f"{cfg.experiment} {name}", unit="ep", dynamic_ncols=True)
         next_log, next_ckpt = profile.log_every, profile.checkpoint_every

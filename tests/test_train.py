@@ -23,6 +23,7 @@ def test_smoke_curriculum_writes_every_stage(curriculum):
         result = json.loads((out / "results.json").read_text())
         assert result["stage"] == stage and result["episodes"] == 48 and result["policy"] == "learned"
         assert result["backbone_weights"] == "random" and result["holdout"] == "none" and result["seed"] == 0
+        assert result["replay_updates"] == 1 and result["lr"] == 1e-3 and result["resolution"] == 32
         assert 0.0 <= result["train_accuracy"] <= 1.0 and result["wall_clock_seconds"] > 0
         expected_init = None if i == 0 else str(run_dir / ["L1", "L2", "L3"][i - 1] / "final.pt")
         assert result["init_from"] == expected_init
@@ -73,3 +74,9 @@ def test_baseline_trains_only_prediction(tmp_path):
 def test_oracle_cannot_be_trained(tmp_path):
     proc = run_cli(*SMOKE, "policy=oracle", f"run_dir={tmp_path / 'o'}")
     assert proc.returncode == 2 and "policy=oracle is evaluation-only" in proc.stderr
+
+
+def test_tensorboard_logger(tmp_path):
+    proc = run_cli(*SMOKE, "logger=tensorboard", "+stage=L1", "stage.episodes=16", f"run_dir={tmp_path / 't'}")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert list((tmp_path / "t" / "L1" / "logs").rglob("events.out.tfevents.*"))
