@@ -11,17 +11,30 @@ from pathlib import Path
 
 from roep.io import atomic_path
 from roep.scenes import LEVEL_NAMES, LEVELS, SceneSampler
-from roep.scenes.geometry import NUM_VIEWS, PLACEMENT_RADIUS, VIEW_STEP
+from roep.scenes.geometry import PLACEMENT_RADIUS, VIEW_STEP
 
 
-def draw_views(scene, renderer, out: Path, title: str | None = None) -> Path:
+def _pyplot():
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, out: Path) -> Path:
+    fig.tight_layout()
+    with atomic_path(out) as tmp:
+        fig.savefig(tmp, dpi=90)
+    _pyplot().close(fig)
+    return out
+
+
+def draw_views(scene, renderer, out: Path, title: str | None = None) -> Path:
     import numpy as np
 
-    fig, axes = plt.subplots(3, 4, figsize=(12, 9.6))
+    fig, axes = _pyplot().subplots(3, 4, figsize=(12, 9.6))
     for view, ax in enumerate(axes.flat):
         rgb, visible = renderer.render(scene, view)
         ax.imshow(rgb)
@@ -31,25 +44,17 @@ def draw_views(scene, renderer, out: Path, title: str | None = None) -> Path:
     names = " + ".join(scene.names)
     fig.suptitle(title or f"query: {scene.query}?  label: {'yes' if scene.label else 'no'}  kind: {scene.kind}\n"
                           f"on the table: {names}", fontsize=12)
-    fig.tight_layout()
-    with atomic_path(out) as tmp:
-        fig.savefig(tmp, dpi=90)
-    plt.close(fig)
-    return out
+    return _save(fig, out)
 
 
 def draw_catalog(renderer, out: Path, yaw: float = 0.6) -> Path:
     """Every object alone at the near edge of the table, cropped around its silhouette."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     import numpy as np
 
     from roep.objects import CATALOG, NAMES
     from roep.scenes import Scene
 
-    fig, axes = plt.subplots(3, 7, figsize=(14, 6.4))
+    fig, axes = _pyplot().subplots(3, 7, figsize=(14, 6.4))
     for name, ax in zip(NAMES, axes.flat):
         scene = Scene(((name, PLACEMENT_RADIUS - CATALOG[name].footprint_radius, 0.0, yaw),), name, True, "one")
         rgb, _ = renderer.render(scene, 0)
@@ -61,11 +66,7 @@ def draw_catalog(renderer, out: Path, yaw: float = 0.6) -> Path:
         ax.set_axis_off()
         ax.set_title(f"{name}\n{CATALOG[name].category}, {CATALOG[name].height * 100:.1f} cm", fontsize=9)
     fig.suptitle("The 21 objects of Table I, each alone at the near edge of the table (view 0, cropped)")
-    fig.tight_layout()
-    with atomic_path(out) as tmp:
-        fig.savefig(tmp, dpi=90)
-    plt.close(fig)
-    return out
+    return _save(fig, out)
 
 
 def main(argv=None) -> int:

@@ -1,11 +1,10 @@
 import collections
-import itertools
 import time
 
 import numpy as np
 import pytest
 
-from roep.objects import BY_CATEGORY, CATALOG, CATEGORIES, NAMES
+from roep.objects import CATALOG, CATEGORIES, NAMES
 from roep.scenes import CROSS_PAIRS, KINDS, LEVELS, Scene, SceneSampler, check_pairs, draw_holdout, validate_scene
 from roep.scenes.geometry import PLACEMENT_RADIUS, TABLE_RADIUS, Silhouette, visible_fraction
 
