@@ -157,13 +157,7 @@ class Experiment:
         logger = self._logger(out)
         episodes, updates, start = 0, 0, time.time()
         window, pending, losses = [], [], {}
-        meta = {"stage": name, "level": stage.level, "seed": int(cfg.seed), "policy": cfg.policy.name,
-                "holdout": str(cfg.holdout), "backbone_weights": agent.weights_used, "profile": profile.name,
-                "resolution": int(profile.resolution), "input_size": int(cfg.perception.input_size), "fusion": cfg.perception.fusion,
-                "lr": float(cfg.optim.lr), "alpha": float(stage.alpha), "beta": float(stage.beta),
-                "parallel_episodes": int(profile.parallel_episodes), "episodes_per_update": int(profile.episodes_per_update),
-                "replay_updates": int(profile.replay_updates),
-                "init_from": str(init) if init else None}
+        meta = self._meta(name, stage, agent, init)
         bar = tqdm(total=stage.episodes, desc=f"{cfg.experiment} {name}", unit="ep", dynamic_ncols=True)
         next_log, next_ckpt = profile.log_every, profile.checkpoint_every
         while episodes < stage.episodes:
@@ -206,6 +200,19 @@ class Experiment:
         log.info("%s: %d episodes in %.0f s, last accuracy %.3f, moves %.2f", name, episodes, seconds,
                  last["accuracy"], last["moves"])
         return result
+
+    def _meta(self, name: str, stage: DictConfig, agent: Agent, init: Path | None) -> dict:
+        """What a stage's results must state: who trained, how, and every change of the paper's protocol."""
+        cfg, profile = self.cfg, self.cfg.profile
+        return {
+            "stage": name, "level": stage.level, "seed": int(cfg.seed), "policy": cfg.policy.name,
+            "holdout": str(cfg.holdout), "backbone_weights": agent.weights_used, "profile": profile.name,
+            "resolution": int(profile.resolution), "input_size": int(cfg.perception.input_size),
+            "fusion": cfg.perception.fusion, "lr": float(cfg.optim.lr), "alpha": float(stage.alpha),
+            "beta": float(stage.beta), "parallel_episodes": int(profile.parallel_episodes),
+            "episodes_per_update": int(profile.episodes_per_update), "replay_updates": int(profile.replay_updates),
+            "init_from": str(init) if init else None,
+        }
 
     def _replay(self, agent: Agent) -> "PredictionReplay | None":
         p = self.cfg.profile
