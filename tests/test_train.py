@@ -80,3 +80,14 @@ def test_tensorboard_logger(tmp_path):
     proc = run_cli(*SMOKE, "logger=tensorboard", "+stage=L1", "stage.episodes=16", f"run_dir={tmp_path / 't'}")
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert list((tmp_path / "t" / "L1" / "logs").rglob("events.out.tfevents.*"))
+
+
+def test_evaluation_cli(curriculum):
+    run_dir, _ = curriculum
+    proc = run_cli("-m", "roep.evaluation", str(run_dir / "L2" / "final.pt"), "--level", "L2", "--episodes", "20",
+                   "--batch", "10")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    result = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert result["episodes"] == 20 and 0.0 <= result["accuracy"] <= 1.0 and result["backbone_weights"] == "random"
+    bad = run_cli("-m", "roep.evaluation", str(run_dir / "nope.pt"))
+    assert bad.returncode == 2 and "does not exist" in bad.stderr and "Traceback" not in bad.stderr
