@@ -1,7 +1,11 @@
 """Greedy episodes of a policy: accuracy, mean moves and mean return."""
 from __future__ import annotations
 
+import argparse
+import json
 import math
+import sys
+from pathlib import Path
 
 import torch
 from tensordict import TensorDict
@@ -9,6 +13,7 @@ from tensordict.nn import InteractionType, set_interaction_type
 
 from roep.env import ROEPEnv
 from roep.rollout import collect_episodes
+from roep.scenes import LEVELS, check_level
 
 
 def episode_metrics(episodes: TensorDict) -> dict[str, float]:
@@ -31,12 +36,6 @@ def evaluate_policy(agent, policy, env: ROEPEnv, episodes: int) -> dict[str, flo
 
 def main(argv=None) -> int:
     """Greedy evaluation of a checkpoint on fresh episodes of one level (evaluate.py will do the test sets)."""
-    import argparse
-    import json
-    import sys
-
-    from roep.scenes import LEVELS
-
     parser = argparse.ArgumentParser(description="python -m roep.evaluation CHECKPOINT --level L1 --episodes 500")
     parser.add_argument("checkpoint")
     parser.add_argument("--level", default="L4", help=f"one of {', '.join(LEVELS)}")
@@ -44,10 +43,10 @@ def main(argv=None) -> int:
     parser.add_argument("--seed", type=int, default=987_654, help="scene seed, far from the training seeds")
     parser.add_argument("--batch", type=int, default=50)
     args = parser.parse_args(argv)
-    from pathlib import Path
-
-    if args.level not in LEVELS:
-        print(f"error: unknown level {args.level!r}; valid levels: {', '.join(LEVELS)}", file=sys.stderr)
+    try:
+        check_level(args.level)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
         return 2
     if not Path(args.checkpoint).is_file():
         print(f"error: checkpoint {args.checkpoint!r} does not exist", file=sys.stderr)

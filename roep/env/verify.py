@@ -18,7 +18,7 @@ import numpy as np
 from tqdm import tqdm
 
 from roep.io import atomic_write_text
-from roep.scenes import LEVELS, Scene, SceneSampler
+from roep.scenes import LEVELS, Scene, SceneSampler, check_level
 
 from .renderer import TabletopRenderer
 
@@ -71,10 +71,12 @@ def main(argv=None) -> int:
     if args.scenes < 1:
         print(f"error: --scenes must be >= 1, got {args.scenes}", file=sys.stderr)
         return 2
-    for level in levels:
-        if level not in LEVELS:
-            print(f"error: unknown level {level!r}; valid levels: {', '.join(LEVELS)}", file=sys.stderr)
-            return 2
+    try:
+        for level in levels:
+            check_level(level)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     try:
         renderer = TabletopRenderer(args.resolution)
     except (ValueError, RuntimeError) as exc:

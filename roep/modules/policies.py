@@ -13,7 +13,7 @@ from torch import nn
 from tensordict.nn import TensorDictModule
 
 from roep.env.roep_env import CIRCLE_LEFT, CIRCLE_RIGHT, MAX_MOVES, STOP
-from roep.objects import CATALOG, CATEGORIES, NAMES
+from roep.objects import CATALOG, NAMES, size_rank
 from roep.scenes.geometry import NUM_VIEWS, Silhouette, camera_pose, visible_fraction
 
 POLICIES = ("learned", "passive", "random", "exhaustive", "oracle")
@@ -46,18 +46,14 @@ def _seen(target, others, view: int) -> bool:
     return all(visible_fraction(sil, Silhouette(*o, view=view)) >= SEEN for o in others)
 
 
-def _rank(name: str) -> int:
-    return CATEGORIES.index(CATALOG[name].category)  # 0 = large
-
-
 @lru_cache(maxsize=4096)
 def visibility(query: str, objects: tuple) -> tuple[tuple[bool, ...], ...]:
     """For each object of the scene, and then for a probe of the query's size hidden just behind the
     largest object that is larger than the query (if any), whether each of the 12 views shows it."""
     rows = [tuple(_seen(o, [p for p in objects if p is not o], v) for v in range(NUM_VIEWS)) for o in objects]
-    larger = [o for o in objects if _rank(o[0]) < _rank(query)]
+    larger = [o for o in objects if size_rank(o[0]) < size_rank(query)]
     if larger:
-        occluder = min(larger, key=lambda o: _rank(o[0]))
+        occluder = min(larger, key=lambda o: size_rank(o[0]))
         ray = np.array(occluder[1:3]) - camera_pose(0)[0][:2]
         ray /= np.linalg.norm(ray)
         depth = CATALOG[occluder[0]].footprint_radius + CATALOG[query].footprint_radius + 0.01
@@ -79,7 +75,7 @@ def oracle_target(query: str, objects: tuple, view: int) -> tuple[bool, ...] | N
         target = rows[names.index(query)]
         return None if target[view] else target
     seen = [o for o, row in zip(objects, rows) if row[view]]
-    if len(seen) != 1 or _rank(seen[0][0]) >= _rank(query):
+    if len(seen) != 1 or size_rank(seen[0][0]) >= size_rank(query):
         return None  # two objects seen (there are at most two), or nothing the query could hide behind
     hidden = [row for o, row in zip(objects, rows) if not row[view]]
     target = hidden[0] if hidden else rows[len(objects)]

@@ -283,6 +283,11 @@ def get_object(name: str) -> ObjectSpec:
         raise ValueError(f"unknown object {name!r}; valid objects: {', '.join(NAMES)}") from None
 
 
+def size_rank(name: str) -> int:
+    """0 for large, 1 for medium, 2 for small: a smaller rank can hide a larger one."""
+    return CATEGORIES.index(get_object(name).category)
+
+
 def word_index(name: str) -> int:
     get_object(name)
     return NAMES.index(name)

@@ -10,7 +10,7 @@ from typing import Iterable
 
 import numpy as np
 
-from roep.objects import CATALOG, CATEGORIES, NAMES, get_object
+from roep.objects import CATALOG, NAMES, get_object, size_rank
 
 from .geometry import PLACEMENT_RADIUS, TABLE_RADIUS, Silhouette, camera_pose, visible_fraction
 from .holdout import Pair, check_pairs
@@ -40,10 +40,6 @@ def check_level(level) -> str:
     if level not in LEVELS:
         raise ValueError(f"unknown level {level!r}; valid levels: {', '.join(LEVELS)}")
     return level
-
-
-def _rank(name: str) -> int:
-    return CATEGORIES.index(CATALOG[name].category)  # 0 = large
 
 
 @dataclass
@@ -149,8 +145,8 @@ class SceneSampler:
                 if visible_fraction(sa, sb) == 1.0 and visible_fraction(sb, sa) == 1.0:
                     return (pa, pb) if self.rng.random() < 0.5 else (pb, pa)
             return None
-        occluder, hidden = sorted(names, key=_rank)  # the larger category hides the smaller one
-        if _rank(occluder) == _rank(hidden):
+        occluder, hidden = sorted(names, key=size_rank)  # the larger category hides the smaller one
+        if size_rank(occluder) == size_rank(hidden):
             raise ValueError(f"occlusion scenes need objects of different categories, got {names}")
         camera = camera_pose(0)[0][:2]
         r_occ, r_hid = CATALOG[occluder].footprint_radius, CATALOG[hidden].footprint_radius
