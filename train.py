@@ -12,7 +12,8 @@ import sys
 import hydra
 from omegaconf import DictConfig
 
-from roep.config import ConfigError, register
+from roep.cli import TRAIN_CHOICES, check_argv
+from roep.config import ConfigError, TrainConfig, register
 
 register()
 
@@ -30,4 +31,5 @@ def main(cfg: DictConfig) -> None:
 
 
 if __name__ == "__main__":
+    check_argv(TrainConfig, TRAIN_CHOICES)
     main()

@@ -19,6 +19,7 @@ from roep.scenes import HOLDOUT_SIZES, LEVELS
 STAGE_ORDER = ("L1", "L2", "L3", "L4")
 HOLDOUT_CHOICES = ("none", *map(str, HOLDOUT_SIZES))
 LOGGERS = ("csv", "tensorboard", "wandb")
+MAX_SEED = 10**6  # training scene seeds (1000 * seed + stage) then stay below the test seeds (>= 10**9)
 
 
 @dataclass
@@ -80,15 +81,28 @@ class TrainConfig:
     seed: int = 0
     holdout: str = "none"
     init_from: Optional[str] = None
+    resume: bool = False  # continue from the last good checkpoint; finished stages are kept
+    deterministic: bool = False  # torch.use_deterministic_algorithms (bit-identical reruns on one machine)
+    evaluate: bool = True  # evaluate the last stage's model on its test sets after training
     experiment: str = MISSING
     run_dir: str = MISSING
     perception: PerceptionConfig = field(default_factory=PerceptionConfig)
     optim: OptimConfig = field(default_factory=OptimConfig)
 
 
+@dataclass
+class EvaluateConfig:
+    checkpoint: str = MISSING
+    test_sets: Optional[list[str]] = None
+    episodes: Optional[int] = None
+    mover: Optional[str] = None
+    batch: int = 50
+
+
 def register() -> None:
     cs = ConfigStore.instance()
     cs.store(name="base_config", node=TrainConfig)
+    cs.store(name="base_evaluate", node=EvaluateConfig)
     for group, node in (("profile", ProfileConfig), ("policy", PolicyConfig), ("logger", LoggerConfig),
                         ("stage", StageConfig)):
         cs.store(group=group, name=f"base_{group}", node=node)
@@ -115,6 +129,8 @@ def validate(cfg) -> None:
         raise ConfigError("policy=oracle is evaluation-only (it reads the ground truth); "
                           f"train one of: {', '.join(p for p in POLICIES if p != 'oracle')}")
     _choice("holdout", cfg.holdout, HOLDOUT_CHOICES)
+    if not 0 <= cfg.seed < MAX_SEED:
+        raise ConfigError(f"seed={cfg.seed} is not valid; it must be in [0, {MAX_SEED})")
     _choice("logger", cfg.logger.backend, LOGGERS)
     stages = {"stage": cfg.stage} if cfg.stage is not None else {f"stages.{k}": v for k, v in cfg.stages.items()}
     for key, stage in stages.items():
@@ -140,3 +156,17 @@ def validate(cfg) -> None:
         raise ConfigError(f"init_from={cfg.init_from!r}: no such checkpoint file")
     if not cfg.optim.lr > 0:
         raise ConfigError(f"optim.lr={cfg.optim.lr} is not valid; it must be > 0")
+
+
+def validate_evaluation(cfg) -> "Path":
+    """Check evaluate.py's values; returns the checkpoint file it will evaluate."""
+    from roep.evaluation import TEST_SETS, resolve_checkpoint
+
+    if cfg.mover is not None:
+        _choice("mover", cfg.mover, POLICIES)
+    for name in cfg.test_sets or ():
+        _choice("test_sets", name, TEST_SETS)
+    if cfg.episodes is not None:
+        _positive("episodes", cfg.episodes)
+    _positive("batch", cfg.batch)
+    return resolve_checkpoint(cfg.checkpoint)

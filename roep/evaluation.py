@@ -1,4 +1,12 @@
-"""Greedy episodes of a policy: accuracy, mean moves and mean return."""
+"""Greedy evaluation on fixed test sets: accuracy (with a 95% interval), moves, return, and how the
+moves compare with the reasoning table (REFERENCE.md section 5).
+
+Every test set is drawn from its own fixed seed, far from the training seeds, so every model (and
+every baseline) meets the very same episodes: comparisons between models are paired.
+
+    python evaluate.py checkpoint=outputs/quick/learned-holdout_none-seed0      (evaluate.py, Hydra)
+    python -m roep.evaluation CHECKPOINT --level L4 --episodes 500               (one level, quick look)
+"""
 from __future__ import annotations
 
 import argparse
@@ -10,10 +18,54 @@ from pathlib import Path
 import torch
 from tensordict import TensorDict
 from tensordict.nn import InteractionType, set_interaction_type
+from tqdm import tqdm
 
 from roep.env import ROEPEnv
+from roep.env.roep_env import CIRCLE_RIGHT, STOP
+from roep.objects import NAMES, size_rank
 from roep.rollout import collect_episodes
 from roep.scenes import LEVELS, check_level
+
+# name -> (level, pairs); "training"/"holdout" sets exist only for a model trained with a holdout.
+TEST_SETS = {
+    "L1": ("L1", None), "L2": ("L2", None), "L3": ("L3", None), "L4": ("L4", None),
+    "L2-training": ("L2", "train"), "L3-training": ("L3", "train"),
+    "L2-holdout": ("L2", "holdout"), "L3-holdout": ("L3", "holdout"),
+}
+PLAIN_SETS = ("L1", "L2", "L3", "L4")
+HOLDOUT_SETS = ("L2-training", "L3-training", "L2-holdout", "L3-holdout")
+# Training scenes use seeds 1000 * seed + stage (seed < 10**6, roep.config); test sets live above 10**9.
+TEST_SEED_BASE = 10**9
+
+
+def test_seed(name: str) -> int:
+    return TEST_SEED_BASE + list(TEST_SETS).index(name)
+
+
+def default_test_sets(holdout: str) -> tuple[str, ...]:
+    return PLAIN_SETS if str(holdout) == "none" else PLAIN_SETS + HOLDOUT_SETS
+
+
+def check_test_sets(names, holdout: str) -> tuple[str, ...]:
+    """Validate test set names for a model trained with `holdout`; one line naming the bad value."""
+    from roep.config import ConfigError
+
+    valid = default_test_sets(holdout)
+    for name in names:
+        if name not in valid:
+            extra = "" if name not in HOLDOUT_SETS else " (the training/holdout sets need a model trained with a holdout)"
+            raise ConfigError(f"unknown test set {name!r}{extra}; valid test sets: {', '.join(valid)}")
+    return tuple(names)
+
+
+def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """95% confidence interval of a proportion (Wilson score interval; sane near 0 and 1)."""
+    if n == 0:
+        return (math.nan, math.nan)
+    p = successes / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return (max(0.0, centre - half), min(1.0, centre + half))
 
 
 def episode_metrics(episodes: TensorDict) -> dict[str, float]:
@@ -22,20 +74,150 @@ def episode_metrics(episodes: TensorDict) -> dict[str, float]:
             "return": episodes["reward"].mean().item(), "episodes": len(correct)}
 
 
-def evaluate_policy(agent, policy, env: ROEPEnv, episodes: int) -> dict[str, float]:
-    """Run `episodes` greedy episodes (argmax moves) with the agent in eval mode."""
+def _scene(objects: torch.Tensor, poses: torch.Tensor) -> tuple:
+    return tuple((NAMES[int(k)], *map(float, p)) for k, p in zip(objects, poses) if k >= 0)
+
+
+def table_says_move(query: str, scene: tuple) -> bool:
+    """The reasoning table: move iff exactly one object is seen from the start and it is larger than
+    the query (with two objects seen there is nothing left to hide behind)."""
+    from roep.modules.policies import visibility
+
+    seen = [o for o, row in zip(scene, visibility(query, scene)) if row[0]]
+    return len(seen) == 1 and size_rank(seen[0][0]) < size_rank(query)
+
+
+def best_first_moves(query: str, scene: tuple) -> set[int] | None:
+    """The first moves that show what is hidden from the start in the fewest moves, or None when
+    nothing needs to be seen (the oracle's target, roep.modules.policies)."""
+    from roep.env.roep_env import CIRCLE_LEFT
+    from roep.modules.policies import oracle_target
+    from roep.scenes.geometry import NUM_VIEWS
+
+    target = oracle_target(query, scene, 0)
+    if target is None or not any(target):
+        return None
+    steps = {d: next(k for k in range(1, NUM_VIEWS) if target[(d * k) % NUM_VIEWS]) for d in (+1, -1)}
+    best = min(steps.values())
+    return {CIRCLE_RIGHT if d == +1 else CIRCLE_LEFT for d, k in steps.items() if k == best}
+
+
+def reasoning_metrics(episodes: TensorDict) -> dict[str, float | int | None]:
+    """Beyond the paper: agreement of the first move with the reasoning table, moves where none is
+    needed, and whether a first move goes to the side that shows the hidden place soonest."""
+    agree, idle_moves, best, first_moves = 0, [], 0, 0
+    for i in range(len(episodes)):
+        query, scene = NAMES[int(episodes["query"][i])], _scene(episodes["objects"][i], episodes["poses"][i])
+        first = int(episodes["steps", "move"][i, 0])
+        needed = table_says_move(query, scene)
+        agree += needed == (first != STOP)
+        if not needed:
+            idle_moves.append(int(episodes["moves"][i]))
+        if first != STOP:
+            sides = best_first_moves(query, scene)
+            if sides is not None:
+                first_moves += 1
+                best += first in sides
+    n = len(episodes)
+    return {
+        "table_agreement": agree / n if n else None,
+        "moves_no_move_needed": sum(idle_moves) / len(idle_moves) if idle_moves else None,
+        "episodes_no_move_needed": len(idle_moves),
+        "best_side_share": best / first_moves if first_moves else None,
+        "episodes_moving_to_hidden": first_moves,
+    }
+
+
+def run_episodes(agent, policy, env: ROEPEnv, episodes: int, desc: str | None = None) -> TensorDict:
+    """`episodes` greedy episodes (argmax moves and answers) with the agent in eval mode."""
     was_training = agent.training
     agent.eval()
-    batches = []
-    with set_interaction_type(InteractionType.DETERMINISTIC):
-        for _ in range(math.ceil(episodes / env.batch_size[0])):
-            batches.append(collect_episodes(env, policy, agent.initial_memory(env.batch_size[0])).exclude("steps"))
+    batches, b = [], env.batch_size[0]
+    with set_interaction_type(InteractionType.DETERMINISTIC), torch.inference_mode(), \
+            tqdm(total=episodes, desc=desc, unit="ep", disable=desc is None, dynamic_ncols=True, leave=False) as bar:
+        for _ in range(math.ceil(episodes / b)):
+            batch = collect_episodes(env, policy, agent.initial_memory(b))
+            batches.append(batch.exclude(("steps", "features")))
+            bar.update(len(batch))
     agent.train(was_training)
-    return episode_metrics(torch.cat(batches)[:episodes])
+    return torch.cat(batches)[:episodes]
+
+
+def evaluate_policy(agent, policy, env: ROEPEnv, episodes: int) -> dict[str, float]:
+    return episode_metrics(run_episodes(agent, policy, env, episodes))
+
+
+def summarize(episodes: TensorDict) -> dict:
+    metrics = episode_metrics(episodes)
+    correct = int((episodes["answer"] == episodes["label"].long()).sum())
+    metrics["accuracy_ci95"] = list(wilson_interval(correct, len(episodes)))
+    metrics.update(reasoning_metrics(episodes))
+    return metrics
+
+
+def evaluate_test_set(agent, policy, name: str, episodes: int, resolution: int, holdout_pairs=frozenset(),
+                      batch: int = 50, renderer=None, progress: bool = True) -> dict:
+    level, pairs = TEST_SETS[name]
+    env = ROEPEnv(level, batch_size=min(batch, episodes), resolution=resolution, seed=test_seed(name),
+                  holdout_pairs=holdout_pairs if pairs else (), pairs=pairs or "train", renderer=renderer)
+    result = summarize(run_episodes(agent, policy, env, episodes, desc=name if progress else None))
+    return {"level": level, "pairs": pairs or "all", "seed": test_seed(name), **result}
+
+
+def resolve_checkpoint(path: str | Path) -> Path:
+    """A checkpoint file, a stage directory (its final.pt) or a run directory (its last stage's final.pt)."""
+    from roep.config import STAGE_ORDER, ConfigError
+
+    path = Path(path)
+    if path.is_file():
+        return path
+    if (path / "final.pt").is_file():
+        return path / "final.pt"
+    finals = [path / stage / "final.pt" for stage in STAGE_ORDER if (path / stage / "final.pt").is_file()]
+    if finals:
+        return finals[-1]
+    raise ConfigError(f"checkpoint={str(path)!r}: no such checkpoint file, nor a stage or run directory "
+                            "with a final.pt")
+
+
+def eval_path(checkpoint: Path, policy: str, trained_policy: str) -> Path:
+    """eval.json beside the checkpoint for its own policy, eval_<policy>.json for another move rule."""
+    return checkpoint.parent / ("eval.json" if policy == trained_policy else f"eval_{policy}.json")
+
+
+def evaluate_checkpoint(checkpoint: str | Path, test_sets=None, episodes: int | None = None,
+                        policy: str | None = None, batch: int = 50, progress: bool = True) -> tuple[dict, Path]:
+    """Evaluate a checkpoint on its test sets; writes and returns eval.json (atomically)."""
+    from roep.experiment import holdout_pairs, load_agent
+    from roep.io import atomic_write_text
+    from roep.modules import mover
+
+    checkpoint = resolve_checkpoint(checkpoint)
+    agent, state = load_agent(checkpoint)
+    cfg = state["config"]
+    trained = cfg["policy"]["name"]
+    policy = policy or trained
+    names = check_test_sets(test_sets or default_test_sets(cfg["holdout"]), cfg["holdout"])
+    episodes = episodes or cfg["profile"]["test_episodes"]
+    held = holdout_pairs(cfg["holdout"], cfg["seed"])
+    resolution = cfg["profile"]["resolution"]
+    acting = agent.policy(mover(policy, agent))
+    from roep.env import TabletopRenderer
+
+    renderer = TabletopRenderer(resolution)
+    results = {name: evaluate_test_set(agent, acting, name, episodes, resolution, held, batch, renderer, progress)
+               for name in names}
+    report = {"checkpoint": str(checkpoint), "policy": policy, "trained_policy": trained,
+              "stage": state["meta"]["stage"], "holdout": str(cfg["holdout"]), "seed": int(cfg["seed"]),
+              "profile": cfg["profile"]["name"], "backbone_weights": state["meta"]["backbone_weights"],
+              "stage_episodes": int(state["episodes"]), "test_episodes": episodes, "test_sets": results}
+    out = eval_path(checkpoint, policy, trained)
+    atomic_write_text(out, json.dumps(report, indent=2) + "\n")
+    return report, out
 
 
 def main(argv=None) -> int:
-    """Greedy evaluation of a checkpoint on fresh episodes of one level (evaluate.py will do the test sets)."""
+    """Greedy evaluation of a checkpoint on fresh episodes of one level (evaluate.py does the test sets)."""
     parser = argparse.ArgumentParser(description="python -m roep.evaluation CHECKPOINT --level L1 --episodes 500")
     parser.add_argument("checkpoint")
     parser.add_argument("--level", default="L4", help=f"one of {', '.join(LEVELS)}")

@@ -33,7 +33,7 @@ from roep.rollout import collect_episodes
 from roep.scenes import draw_holdout
 
 log = logging.getLogger(__name__)
-CHECKPOINT_VERSION = 1
+CHECKPOINT_VERSION = 2
 
 
 def holdout_pairs(holdout: str, seed: int) -> frozenset:
@@ -48,6 +48,13 @@ def stage_seed(seed: int, stage: str) -> int:
 def rng_state(env: ROEPEnv) -> dict:
     return {"torch": torch.get_rng_state(), "numpy": np.random.get_state(), "python": random.getstate(),
             "scenes": env.sampler.rng.bit_generator.state}
+
+
+def set_rng_state(env: ROEPEnv, state: dict) -> None:
+    torch.set_rng_state(state["torch"])
+    np.random.set_state(state["numpy"])
+    random.setstate(state["python"])
+    env.sampler.rng.bit_generator.state = state["scenes"]
 
 
 def save_checkpoint(path: Path, **content) -> None:
@@ -82,9 +89,51 @@ class PredictionReplay:
             optimizer.step()
 
 
+class CheckpointError(RuntimeError):
+    """A checkpoint that cannot be read or belongs to another configuration; one line for the user."""
+
+
+def read_checkpoint(path: str | Path) -> dict:
+    """torch.load with a clear error for a truncated or corrupted file."""
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as exc:  # torch raises RuntimeError, EOFError, UnpicklingError... for a damaged file
+        raise CheckpointError(f"checkpoint {path} is truncated or corrupted ({type(exc).__name__}: "
+                              f"{str(exc).splitlines()[0] if str(exc) else 'no detail'})") from None
+    missing = [k for k in ("version", "model", "config", "meta", "episodes") if k not in state]
+    if missing:
+        raise CheckpointError(f"checkpoint {path} is not a ROEP checkpoint (missing {', '.join(missing)})")
+    return state
+
+
+# Settings a checkpoint must share with the run that loads it: the model's shapes and the holdout draw
+# (a model that saw held-out pairs must not be tested on them); resuming also needs the rest of the run.
+MODEL_KEYS = ("perception.input_size", "perception.fusion", "holdout_draw")
+RESUME_KEYS = MODEL_KEYS + ("seed", "holdout", "policy.name", "profile.name", "profile.resolution")
+
+
+def _setting(config: dict, key: str):
+    if key == "holdout_draw":
+        return sorted(map(sorted, holdout_pairs(config["holdout"], config["seed"])))
+    value = config
+    for part in key.split("."):
+        value = value[part]
+    return value
+
+
+def check_compatible(saved: dict, current: dict, keys, what: str) -> None:
+    for key in keys:
+        a, b = _setting(saved, key), _setting(current, key)
+        if a != b:
+            if key == "holdout_draw":
+                a, b = (f"holdout={c['holdout']} seed={c['seed']}" for c in (saved, current))
+                key = "the holdout draw"
+            raise CheckpointError(f"{what} differs from this run in {key}: it has {a}, this run {b}")
+
+
 def load_agent(checkpoint: str | Path) -> tuple[Agent, dict]:
     """The agent saved in `checkpoint` (built with the perception settings of its run) and the file."""
-    state = torch.load(checkpoint, map_location="cpu", weights_only=False)
+    state = read_checkpoint(checkpoint)
     p = state["config"]["perception"]
     agent = Agent(weights="random", input_size=p["input_size"], dropout=p["dropout"], fusion=p["fusion"])
     agent.load_state_dict(state["model"])  # the backbone's weights come with the checkpoint
@@ -92,10 +141,23 @@ def load_agent(checkpoint: str | Path) -> tuple[Agent, dict]:
     return agent, state
 
 
+def checkpoints_newest_first(out: Path) -> list[Path]:
+    found = sorted((out / "checkpoints").glob("episodes_*.pt"), key=lambda p: int(p.stem.split("_")[1]))
+    return found[::-1]
+
+
+def truncate_scalars(log_dir: Path, last_step: int) -> None:
+    """Drop CSV log rows written after the checkpoint we resume from, so none is duplicated."""
+    for csv in log_dir.rglob("scalars/*.csv"):
+        rows = [r for r in csv.read_text().splitlines() if r and int(r.split(",")[0]) <= last_step]
+        atomic_write_text(csv, "".join(f"{r}\n" for r in rows))
+
+
 class Experiment:
     def __init__(self, cfg: DictConfig):
         validate(cfg)
         self.cfg = cfg
+        self.config = OmegaConf.to_container(cfg, resolve=True)
         self.run_dir = Path(cfg.run_dir)
         if cfg.stage is not None:  # +stage=Lx: that stage alone
             name = str(cfg.stage.level)
@@ -105,7 +167,32 @@ class Experiment:
             self.stages = [(name, cfg.stages[name]) for name in STAGE_ORDER if name in cfg.stages]
             self.init_from = Path(cfg.init_from) if cfg.init_from else None
         self.holdout = holdout_pairs(cfg.holdout, cfg.seed)
+        self._check_run_dir()
+        if self.init_from is not None:
+            try:
+                check_compatible(read_checkpoint(self.init_from)["config"], self.config, MODEL_KEYS,
+                                 f"init_from={self.init_from}")
+            except CheckpointError as exc:
+                raise ConfigError(str(exc)) from None
         self._renderer = None
+
+    def _check_run_dir(self) -> None:
+        """Never overwrite finished work: an existing run continues only with resume=true, and only
+        with the settings it was started with."""
+        stages = [self.run_dir / name for name, _ in self.stages]
+        started = [s for s in stages if (s / "final.pt").exists() or checkpoints_newest_first(s)]
+        if not started:
+            return
+        if not self.cfg.resume:
+            raise ConfigError(f"run_dir={str(self.run_dir)!r} already holds a run ({started[0].name} started); "
+                              "resume=true continues it, or give another run_dir")
+        saved = self.run_dir / "config.yaml"
+        if saved.is_file():
+            try:
+                check_compatible(OmegaConf.to_container(OmegaConf.load(saved)), self.config, RESUME_KEYS,
+                                 f"the run in {self.run_dir}")
+            except CheckpointError as exc:
+                raise ConfigError(f"resume=true: {exc}") from None
 
     def _previous_final(self, name: str) -> Path | None:
         index = STAGE_ORDER.index(name)
@@ -128,13 +215,58 @@ class Experiment:
         return Agent(weights=p.weights, input_size=p.input_size, dropout=p.dropout, fusion=p.fusion)
 
     def run(self) -> list[dict]:
+        if self.cfg.deterministic:
+            torch.use_deterministic_algorithms(True)
         self.run_dir.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(self.run_dir / "config.yaml", OmegaConf.to_yaml(self.cfg, resolve=True))
+        if not (self.run_dir / "config.yaml").is_file() or not self.cfg.resume:
+            atomic_write_text(self.run_dir / "config.yaml", OmegaConf.to_yaml(self.cfg, resolve=True))
         results, init = [], self.init_from
         for name, stage in self.stages:
-            results.append(self.train_stage(name, stage, init))
+            results.append(self.finished(name) or self.train_stage(name, stage, init))
             init = self.run_dir / name / "final.pt"
+        if self.cfg.evaluate:
+            self.evaluate(init)
         return results
+
+    def finished(self, name: str) -> dict | None:
+        """The results of a stage that already ran to its end (resume=true), else None."""
+        out = self.run_dir / name
+        if not (self.cfg.resume and (out / "results.json").is_file() and (out / "final.pt").is_file()):
+            return None
+        try:
+            read_checkpoint(out / "final.pt")
+        except CheckpointError as exc:
+            log.warning("%s; training %s again from its last good checkpoint", exc, name)
+            return None
+        log.info("%s: finished earlier, kept (%s)", name, out / "results.json")
+        return json.loads((out / "results.json").read_text())
+
+    def evaluate(self, final: Path) -> None:
+        from roep.evaluation import eval_path, evaluate_checkpoint
+
+        done = eval_path(final, self.cfg.policy.name, self.cfg.policy.name)
+        if self.cfg.resume and done.is_file() and done.stat().st_mtime >= final.stat().st_mtime:
+            log.info("evaluation of %s: kept (%s)", final, done)
+            return
+        report, out = evaluate_checkpoint(final)
+        summary = ", ".join(f"{k} {100 * v['accuracy']:.1f}% / {v['moves']:.2f} moves"
+                            for k, v in report["test_sets"].items())
+        log.info("evaluated %s: %s -> %s", final, summary, out)
+
+    def resume_point(self, out: Path) -> dict | None:
+        """The newest readable checkpoint of a stage (resume=true), skipping damaged ones."""
+        if not self.cfg.resume:
+            return None
+        for path in checkpoints_newest_first(out):
+            try:
+                state = read_checkpoint(path)
+                check_compatible(state["config"], self.config, RESUME_KEYS, f"checkpoint {path}")
+            except CheckpointError as exc:
+                log.warning("%s; falling back to an earlier checkpoint", exc)
+                continue
+            log.info("%s: resuming from %s (episode %d)", out.name, path, state["episodes"])
+            return state
+        return None
 
     def train_stage(self, name: str, stage: DictConfig, init: Path | None) -> dict:
         cfg, profile = self.cfg, self.cfg.profile
@@ -146,26 +278,37 @@ class Experiment:
         env = ROEPEnv(stage.level, batch_size=profile.parallel_episodes, resolution=profile.resolution, seed=seed,
                       holdout_pairs=self.holdout, renderer=self.renderer)
         agent = self.build_agent()
-        if init is not None:
-            state = torch.load(init, map_location="cpu", weights_only=False)
-            agent.load_state_dict(state["model"])
-            log.info("%s: starting from %s", name, init)
         policy = agent.policy(mover(cfg.policy.name, agent))
         loss_fn = ROEPLoss(agent, alpha=stage.alpha, beta=stage.beta, train_actor=cfg.policy.name == "learned")
         replay = self._replay(agent)
         optimizer = torch.optim.Adam([p for p in agent.parameters() if p.requires_grad], lr=cfg.optim.lr)
+        progress = {"episodes": 0, "updates": 0, "seconds": 0.0, "next_log": profile.log_every,
+                    "next_ckpt": profile.checkpoint_every, "window": [], "last": None}
+        resumed = self.resume_point(out)
+        if resumed is not None:
+            agent.load_state_dict(resumed["model"])
+            optimizer.load_state_dict(resumed["optimizer"])
+            if replay is not None:
+                replay.buffer.load_state_dict(resumed["replay"])
+            set_rng_state(env, resumed["rng"])
+            progress.update(resumed["progress"])
+            truncate_scalars(out / "logs", progress["episodes"])
+        elif init is not None:
+            agent.load_state_dict(read_checkpoint(init)["model"])
+            log.info("%s: starting from %s", name, init)
         logger = self._logger(out)
-        episodes, updates, start = 0, 0, time.time()
-        window, pending, losses = [], [], {}
         meta = self._meta(name, stage, agent, init)
-        bar = tqdm(total=stage.episodes, desc=f"{cfg.experiment} {name}", unit="ep", dynamic_ncols=True)
-        next_log, next_ckpt = profile.log_every, profile.checkpoint_every
-        while episodes < stage.episodes:
+        start = time.time() - progress["seconds"]
+        pending, losses = [], {}
+        bar = tqdm(total=stage.episodes, initial=progress["episodes"], desc=f"{cfg.experiment} {name}", unit="ep",
+                   dynamic_ncols=True)
+        while progress["episodes"] < stage.episodes:
             agent.eval()  # acting: no dropout; the loss recomputes the forward pass in train mode
             batch = collect_episodes(env, policy, agent.initial_memory(env.batch_size[0]))
-            episodes += len(batch)
+            progress["episodes"] += len(batch)
+            episodes = progress["episodes"]
             pending.append(batch)
-            window.append(batch.exclude("steps"))
+            progress["window"].append(batch.exclude("steps"))
             if sum(len(b) for b in pending) >= profile.episodes_per_update or episodes >= stage.episodes:
                 agent.train()
                 fresh = torch.cat(pending)
@@ -173,32 +316,35 @@ class Experiment:
                 optimizer.zero_grad()
                 sum(losses.values()).backward()
                 optimizer.step()
-                updates += 1
+                progress["updates"] += 1
                 pending = []
                 if replay is not None:
                     replay.update(fresh, optimizer)
             bar.update(len(batch))
-            if episodes >= next_log or episodes >= stage.episodes:
-                metrics = episode_metrics(torch.cat(window))
+            if episodes >= progress["next_log"] or episodes >= stage.episodes:
+                metrics = episode_metrics(torch.cat(progress["window"]))
                 metrics.update({k: v.item() for k, v in losses.items()},
                                episodes_per_second=episodes / (time.time() - start))
                 for key, value in metrics.items():
                     if key != "episodes":
                         logger.log_scalar(key, value, step=episodes)
                 bar.set_postfix(acc=f"{metrics['accuracy']:.3f}", moves=f"{metrics['moves']:.2f}")
-                last, window, next_log = metrics, [], next_log + profile.log_every
-            if episodes >= next_ckpt:
-                self._checkpoint(out / "checkpoints" / f"episodes_{episodes}.pt", agent, optimizer, env,
-                                 episodes, updates, meta)
-                next_ckpt += profile.checkpoint_every
+                progress.update(last=metrics, window=[], next_log=progress["next_log"] + profile.log_every)
+            if episodes >= progress["next_ckpt"] and not pending:  # only between updates: nothing half-used
+                progress["seconds"] = time.time() - start
+                progress["next_ckpt"] += profile.checkpoint_every
+                self._checkpoint(out / "checkpoints" / f"episodes_{episodes}.pt", agent, optimizer, env, replay,
+                                 progress, meta)
         bar.close()
-        seconds = time.time() - start
-        self._save(out / "final.pt", agent, optimizer, env, episodes, updates, meta)
-        result = {**meta, "episodes": episodes, "updates": updates, "wall_clock_seconds": round(seconds, 1),
+        progress["seconds"] = time.time() - start
+        last = progress["last"]
+        self._save(out / "final.pt", agent, optimizer, env, replay, progress, meta)
+        result = {**meta, "episodes": progress["episodes"], "updates": progress["updates"],
+                  "wall_clock_seconds": round(progress["seconds"], 1), "resumed": resumed is not None,
                   "train_accuracy": last["accuracy"], "train_moves": last["moves"], "train_return": last["return"]}
         atomic_write_text(out / "results.json", json.dumps(result, indent=2) + "\n")
-        log.info("%s: %d episodes in %.0f s, last accuracy %.3f, moves %.2f", name, episodes, seconds,
-                 last["accuracy"], last["moves"])
+        log.info("%s: %d episodes in %.0f s, last accuracy %.3f, moves %.2f", name, progress["episodes"],
+                 progress["seconds"], last["accuracy"], last["moves"])
         return result
 
     def _meta(self, name: str, stage: DictConfig, agent: Agent, init: Path | None) -> dict:
@@ -228,13 +374,12 @@ class Experiment:
         kwargs = {"wandb_kwargs": {"project": "roep", "dir": str(out)}} if backend == "wandb" else {}
         return get_logger(backend, logger_name=str(out), experiment_name="logs", **kwargs)
 
-    def _save(self, path, agent, optimizer, env, episodes, updates, meta) -> None:
+    def _save(self, path, agent, optimizer, env, replay, progress, meta) -> None:
         save_checkpoint(path, model=agent.state_dict(), optimizer=optimizer.state_dict(), rng=rng_state(env),
-                        episodes=episodes, updates=updates, meta=meta,
-                        config=OmegaConf.to_container(self.cfg, resolve=True))
+                        replay=replay.buffer.state_dict() if replay is not None else None, progress=progress,
+                        episodes=progress["episodes"], updates=progress["updates"], meta=meta, config=self.config)
 
-    def _checkpoint(self, path, agent, optimizer, env, episodes, updates, meta) -> None:
-        self._save(path, agent, optimizer, env, episodes, updates, meta)
-        kept = sorted(path.parent.glob("episodes_*.pt"), key=lambda p: int(p.stem.split("_")[1]))
-        for old in kept[: -self.cfg.profile.keep_checkpoints]:
+    def _checkpoint(self, path, agent, optimizer, env, replay, progress, meta) -> None:
+        self._save(path, agent, optimizer, env, replay, progress, meta)
+        for old in checkpoints_newest_first(path.parent.parent)[self.cfg.profile.keep_checkpoints:]:
             old.unlink()

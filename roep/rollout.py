@@ -20,7 +20,8 @@ def collect_episodes(env: ROEPEnv, policy, initial_memory: torch.Tensor) -> Tens
     """Run one episode in every batch element of `env`.
 
     Returns a [B] TensorDict of episodes: `label`, `kind`, `answer`, `reward` (the final reward),
-    `moves`, and `steps`, a [B, MAX_MOVES + 1] TensorDict whose `mask` marks real steps.
+    `moves`, the scene (`query`, `objects`, `poses`) and `steps`, a [B, MAX_MOVES + 1] TensorDict
+    whose `mask` marks real steps and `view` the view each step saw.
     """
     b = env.batch_size[0]
     td = env.reset()
@@ -29,12 +30,13 @@ def collect_episodes(env: ROEPEnv, policy, initial_memory: torch.Tensor) -> Tens
     steps = []
     outcome = TensorDict(reward=torch.zeros(b), answer=torch.zeros(b, dtype=torch.int64),
                          moves=torch.zeros(b, dtype=torch.int64), batch_size=[b])
-    label, kind = td["info", "label"].clone(), td["info", "kind"].clone()
+    scene = TensorDict(label=td["info", "label"], kind=td["info", "kind"], query=td["query"],
+                       objects=td["info", "objects"], poses=td["info", "poses"], batch_size=[b]).clone()
     for _ in range(MAX_MOVES + 1):
         idx = active.nonzero().squeeze(-1)
         with torch.no_grad():
             acted = policy(td[idx])
-        step = TensorDict(mask=active.clone(), batch_size=[b])
+        step = TensorDict(mask=active.clone(), view=td["info", "view"].clone(), batch_size=[b])
         for key in STEP_KEYS:
             value = acted.get(key)
             full = torch.zeros((b, *value.shape[1:]), dtype=value.dtype)
@@ -58,5 +60,6 @@ def collect_episodes(env: ROEPEnv, policy, initial_memory: torch.Tensor) -> Tens
             break
     # Pad to MAX_MOVES + 1 steps so that batches of episodes concatenate.
     steps += [torch.zeros_like(steps[0]) for _ in range(MAX_MOVES + 1 - len(steps))]
-    outcome.update(steps=torch.stack(steps, dim=1), label=label, kind=kind)
+    outcome.update(scene)
+    outcome.set("steps", torch.stack(steps, dim=1))
     return outcome

@@ -1,6 +1,7 @@
 """Draw the 12 viewpoints of one sampled scene in a grid.
 
     python -m roep.show --level L3 --seed 0 --out scene.png
+    python -m roep.show --object marble --out marble.png   (the object alone at the table's centre)
     python -m roep.show --catalog --out objects.png
 """
 from __future__ import annotations
@@ -10,7 +11,7 @@ import sys
 from pathlib import Path
 
 from roep.io import atomic_path
-from roep.scenes import LEVEL_NAMES, LEVELS, SceneSampler
+from roep.scenes import LEVEL_NAMES, LEVELS, Scene, SceneSampler
 from roep.scenes.geometry import PLACEMENT_RADIUS, VIEW_STEP
 
 
@@ -52,7 +53,6 @@ def draw_catalog(renderer, out: Path, yaw: float = 0.6) -> Path:
     import numpy as np
 
     from roep.objects import CATALOG, NAMES
-    from roep.scenes import Scene
 
     fig, axes = _pyplot().subplots(3, 7, figsize=(14, 6.4))
     for name, ax in zip(NAMES, axes.flat):
@@ -75,10 +75,15 @@ def main(argv=None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--resolution", type=int, default=256)
     parser.add_argument("--out", type=Path, default=Path("outputs/show.png"))
+    parser.add_argument("--object", help="draw this object alone instead of a sampled scene")
     parser.add_argument("--catalog", action="store_true", help="draw the 21 objects instead of a scene")
     args = parser.parse_args(argv)
     try:
         sampler = SceneSampler(args.level, seed=args.seed)
+        if args.object is not None:
+            from roep.objects import get_object
+
+            alone = Scene(((get_object(args.object).name, 0.0, 0.0, 0.6),), args.object, True, "one")
         from roep.env.renderer import TabletopRenderer
 
         renderer = TabletopRenderer(args.resolution)
@@ -88,9 +93,9 @@ def main(argv=None) -> int:
     if args.catalog:
         print(f"catalogue: wrote {draw_catalog(renderer, args.out)}")
         return 0
-    scene = sampler.sample()
+    scene = alone if args.object is not None else sampler.sample()
     out = draw_views(scene, renderer, args.out)
-    print(f"{LEVEL_NAMES[args.level]} seed {args.seed}: wrote {out}")
+    print(f"{args.object or LEVEL_NAMES[args.level]} seed {args.seed}: wrote {out}")
     return 0
 
 

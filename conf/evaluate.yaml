@@ -1,0 +1,18 @@
+# python evaluate.py checkpoint=PATH                 PATH: a .pt, a stage directory or a run directory
+# python evaluate.py checkpoint=PATH mover=oracle    the oracle's moves with this model's predictor
+defaults:
+  - base_evaluate
+  - _self_
+
+checkpoint: ???
+test_sets: null  # null: L1..L4, plus L2/L3-training and L2/L3-holdout for a model trained with a holdout
+episodes: null  # null: the checkpoint's profile.test_episodes
+mover: null  # null: the policy it was trained with; or learned | passive | random | exhaustive | oracle
+batch: 50
+
+hydra:
+  run:
+    dir: outputs/evaluate/${now:%Y-%m-%d_%H-%M-%S}
+  output_subdir: null
+  job:
+    chdir: false
