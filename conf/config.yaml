@@ -16,7 +16,8 @@ seed: 0
 holdout: none  # none | 21 | 42: object pairs held out of training, drawn from the seed
 init_from: null  # a checkpoint to start from (a single stage without an earlier stage in this run)
 experiment: ${policy.name}-holdout_${holdout}-seed${seed}
-run_dir: outputs/${profile.name}/${experiment}
+outputs: outputs  # where runs go (reproduce.sh: $ROEP_OUTPUTS)
+run_dir: ${outputs}/${profile.name}/${experiment}
 
 perception:
   weights: ${profile.perception_weights}  # auto | imagenet | random | PATH
@@ -26,12 +27,13 @@ perception:
 
 optim:
   lr: ${profile.lr}
+  actor_lr: ${profile.actor_lr}  # the move policy's and its baseline's (null: lr)
 
 hydra:
   run:
     dir: ${run_dir}
   sweep:
-    dir: outputs/${profile.name}
+    dir: ${outputs}/${profile.name}
     subdir: ${experiment}
   job:
     chdir: false

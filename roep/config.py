@@ -28,6 +28,7 @@ class StageConfig:
     episodes: int = MISSING
     alpha: float = 1e-2
     beta: float = 1.0
+    entropy: float = 0.0
 
 
 @dataclass
@@ -37,6 +38,8 @@ class ProfileConfig:
     input_size: int = MISSING
     perception_weights: str = "auto"
     lr: float = 1e-4
+    actor_lr: Optional[float] = None
+    fresh_actor_stages: list[str] = field(default_factory=list)  # stages whose move policy starts afresh
     episodes: dict[str, int] = field(default_factory=dict)
     parallel_episodes: int = 32
     episodes_per_update: int = 32
@@ -46,6 +49,7 @@ class ProfileConfig:
     test_episodes: int = 10000
     replay_capacity: int = 1024  # episodes kept for extra prediction-only updates
     replay_updates: int = 0  # such updates after every fresh one; 0 = the paper's protocol
+    entropy: float = 0.0  # entropy bonus of the move policy, relative to REINFORCE; 0 = the paper's
 
 
 @dataclass
@@ -69,6 +73,7 @@ class PerceptionConfig:
 @dataclass
 class OptimConfig:
     lr: float = 1e-4
+    actor_lr: Optional[float] = None  # the move policy's and baseline's learning rate (null: lr, the paper)
 
 
 @dataclass
@@ -84,7 +89,9 @@ class TrainConfig:
     resume: bool = False  # continue from the last good checkpoint; finished stages are kept
     deterministic: bool = False  # torch.use_deterministic_algorithms (bit-identical reruns on one machine)
     evaluate: bool = True  # evaluate the last stage's model on its test sets after training
+    test_sets: Optional[list[str]] = None  # those test sets (null: all that apply, roep.evaluation)
     experiment: str = MISSING
+    outputs: str = "outputs"
     run_dir: str = MISSING
     perception: PerceptionConfig = field(default_factory=PerceptionConfig)
     optim: OptimConfig = field(default_factory=OptimConfig)
@@ -136,8 +143,9 @@ def validate(cfg) -> None:
     for key, stage in stages.items():
         _choice(f"{key}.level", stage.level, LEVELS)
         _positive(f"{key}.episodes", stage.episodes)
-        if stage.alpha < 0 or stage.beta < 0:
-            raise ConfigError(f"{key}: alpha={stage.alpha} and beta={stage.beta} must be >= 0")
+        if stage.alpha < 0 or stage.beta < 0 or stage.entropy < 0:
+            raise ConfigError(f"{key}: alpha={stage.alpha}, beta={stage.beta} and entropy={stage.entropy} "
+                              "must be >= 0")
     p = cfg.profile
     for name in ("resolution", "input_size", "parallel_episodes", "episodes_per_update", "log_every",
                  "checkpoint_every", "keep_checkpoints", "test_episodes"):
@@ -147,6 +155,8 @@ def validate(cfg) -> None:
         raise ConfigError(f"profile.replay_updates={p.replay_updates!r} is not valid; it must be an integer >= 0")
     if p.resolution < 16:
         raise ConfigError(f"profile.resolution={p.resolution} is not valid; it must be >= 16")
+    for name in cfg.profile.fresh_actor_stages:
+        _choice("profile.fresh_actor_stages", name, STAGE_ORDER)
     _choice("perception.fusion", cfg.perception.fusion, FUSIONS)
     w = cfg.perception.weights
     if w not in WEIGHT_CHOICES and not Path(w).is_file():
@@ -154,8 +164,13 @@ def validate(cfg) -> None:
                           f"{', '.join(WEIGHT_CHOICES)} or an existing weights file")
     if cfg.init_from is not None and not Path(cfg.init_from).is_file():
         raise ConfigError(f"init_from={cfg.init_from!r}: no such checkpoint file")
+    from roep.evaluation import check_test_sets
+
+    check_test_sets(cfg.test_sets or (), cfg.holdout)
     if not cfg.optim.lr > 0:
         raise ConfigError(f"optim.lr={cfg.optim.lr} is not valid; it must be > 0")
+    if cfg.optim.actor_lr is not None and not cfg.optim.actor_lr > 0:
+        raise ConfigError(f"optim.actor_lr={cfg.optim.actor_lr} is not valid; it must be > 0 (or null: optim.lr)")
 
 
 def validate_evaluation(cfg) -> "Path":

@@ -13,6 +13,7 @@ import argparse
 import json
 import math
 import sys
+import time
 from pathlib import Path
 
 import torch
@@ -128,7 +129,7 @@ def reasoning_metrics(episodes: TensorDict) -> dict[str, float | int | None]:
     }
 
 
-def run_episodes(agent, policy, env: ROEPEnv, episodes: int, desc: str | None = None) -> TensorDict:
+def run_episodes(agent, policy, env: ROEPEnv, episodes: int, desc: str | None = None, keep=()) -> TensorDict:
     """`episodes` greedy episodes (argmax moves and answers) with the agent in eval mode."""
     was_training = agent.training
     agent.eval()
@@ -136,7 +137,7 @@ def run_episodes(agent, policy, env: ROEPEnv, episodes: int, desc: str | None = 
     with set_interaction_type(InteractionType.DETERMINISTIC), torch.inference_mode(), \
             tqdm(total=episodes, desc=desc, unit="ep", disable=desc is None, dynamic_ncols=True, leave=False) as bar:
         for _ in range(math.ceil(episodes / b)):
-            batch = collect_episodes(env, policy, agent.initial_memory(b))
+            batch = collect_episodes(env, policy, agent.initial_memory(b), keep)
             batches.append(batch.exclude(("steps", "features")))
             bar.update(len(batch))
     agent.train(was_training)
@@ -205,12 +206,14 @@ def evaluate_checkpoint(checkpoint: str | Path, test_sets=None, episodes: int | 
     from roep.env import TabletopRenderer
 
     renderer = TabletopRenderer(resolution)
+    start = time.time()
     results = {name: evaluate_test_set(agent, acting, name, episodes, resolution, held, batch, renderer, progress)
                for name in names}
     report = {"checkpoint": str(checkpoint), "policy": policy, "trained_policy": trained,
               "stage": state["meta"]["stage"], "holdout": str(cfg["holdout"]), "seed": int(cfg["seed"]),
               "profile": cfg["profile"]["name"], "backbone_weights": state["meta"]["backbone_weights"],
-              "stage_episodes": int(state["episodes"]), "test_episodes": episodes, "test_sets": results}
+              "stage_episodes": int(state["episodes"]), "test_episodes": episodes,
+              "seconds": round(time.time() - start, 1), "test_sets": results}
     out = eval_path(checkpoint, policy, trained)
     atomic_write_text(out, json.dumps(report, indent=2) + "\n")
     return report, out

@@ -214,6 +214,15 @@ class Experiment:
         p = self.cfg.perception
         return Agent(weights=p.weights, input_size=p.input_size, dropout=p.dropout, fusion=p.fusion)
 
+    def build_optimizer(self, agent: Agent) -> torch.optim.Optimizer:
+        """Adam; the move policy and its baseline may get their own learning rate (optim.actor_lr).
+        Under Adam, alpha barely scales their steps (they see no other loss), so this is the knob."""
+        acting = {id(p) for m in (agent.actor, agent.baseline) for p in m.parameters()}
+        trainable = [p for p in agent.parameters() if p.requires_grad]
+        groups = [{"params": [p for p in trainable if id(p) not in acting]},
+                  {"params": [p for p in trainable if id(p) in acting], "lr": self.cfg.optim.actor_lr or self.cfg.optim.lr}]
+        return torch.optim.Adam(groups, lr=self.cfg.optim.lr)
+
     def run(self) -> list[dict]:
         if self.cfg.deterministic:
             torch.use_deterministic_algorithms(True)
@@ -248,7 +257,8 @@ class Experiment:
         if self.cfg.resume and done.is_file() and done.stat().st_mtime >= final.stat().st_mtime:
             log.info("evaluation of %s: kept (%s)", final, done)
             return
-        report, out = evaluate_checkpoint(final)
+        test_sets = list(self.cfg.test_sets) if self.cfg.test_sets else None
+        report, out = evaluate_checkpoint(final, test_sets)
         summary = ", ".join(f"{k} {100 * v['accuracy']:.1f}% / {v['moves']:.2f} moves"
                             for k, v in report["test_sets"].items())
         log.info("evaluated %s: %s -> %s", final, summary, out)
@@ -279,9 +289,10 @@ class Experiment:
                       holdout_pairs=self.holdout, renderer=self.renderer)
         agent = self.build_agent()
         policy = agent.policy(mover(cfg.policy.name, agent))
-        loss_fn = ROEPLoss(agent, alpha=stage.alpha, beta=stage.beta, train_actor=cfg.policy.name == "learned")
+        loss_fn = ROEPLoss(agent, alpha=stage.alpha, beta=stage.beta, train_actor=cfg.policy.name == "learned",
+                           entropy=stage.entropy)
         replay = self._replay(agent)
-        optimizer = torch.optim.Adam([p for p in agent.parameters() if p.requires_grad], lr=cfg.optim.lr)
+        optimizer = self.build_optimizer(agent)
         progress = {"episodes": 0, "updates": 0, "seconds": 0.0, "next_log": profile.log_every,
                     "next_ckpt": profile.checkpoint_every, "window": [], "last": None}
         resumed = self.resume_point(out)
@@ -296,6 +307,9 @@ class Experiment:
         elif init is not None:
             agent.load_state_dict(read_checkpoint(init)["model"])
             log.info("%s: starting from %s", name, init)
+            if name in profile.fresh_actor_stages:
+                agent.reset_move_policy()
+                log.info("%s: the move policy and its baseline start afresh (profile.fresh_actor_stages)", name)
         logger = self._logger(out)
         meta = self._meta(name, stage, agent, init)
         start = time.time() - progress["seconds"]
@@ -354,10 +368,12 @@ class Experiment:
             "stage": name, "level": stage.level, "seed": int(cfg.seed), "policy": cfg.policy.name,
             "holdout": str(cfg.holdout), "backbone_weights": agent.weights_used, "profile": profile.name,
             "resolution": int(profile.resolution), "input_size": int(cfg.perception.input_size),
-            "fusion": cfg.perception.fusion, "lr": float(cfg.optim.lr), "alpha": float(stage.alpha),
-            "beta": float(stage.beta), "parallel_episodes": int(profile.parallel_episodes),
+            "fusion": cfg.perception.fusion, "lr": float(cfg.optim.lr),
+            "actor_lr": float(cfg.optim.actor_lr or cfg.optim.lr), "alpha": float(stage.alpha),
+            "beta": float(stage.beta), "entropy": float(stage.entropy), "parallel_episodes": int(profile.parallel_episodes),
             "episodes_per_update": int(profile.episodes_per_update), "replay_updates": int(profile.replay_updates),
             "init_from": str(init) if init else None,
+            "fresh_actor": name in profile.fresh_actor_stages,
         }
 
     def _replay(self, agent: Agent) -> "PredictionReplay | None":

@@ -16,12 +16,12 @@ from roep.env.roep_env import STOP
 STEP_KEYS = ("features", "query", "action_mask", "move")
 
 
-def collect_episodes(env: ROEPEnv, policy, initial_memory: torch.Tensor) -> TensorDict:
+def collect_episodes(env: ROEPEnv, policy, initial_memory: torch.Tensor, keep=()) -> TensorDict:
     """Run one episode in every batch element of `env`.
 
     Returns a [B] TensorDict of episodes: `label`, `kind`, `answer`, `reward` (the final reward),
     `moves`, the scene (`query`, `objects`, `poses`) and `steps`, a [B, MAX_MOVES + 1] TensorDict
-    whose `mask` marks real steps and `view` the view each step saw.
+    whose `mask` marks real steps and `view` the view each step saw (plus the `keep` keys, e.g. pixels).
     """
     b = env.batch_size[0]
     td = env.reset()
@@ -37,7 +37,7 @@ def collect_episodes(env: ROEPEnv, policy, initial_memory: torch.Tensor) -> Tens
         with torch.no_grad():
             acted = policy(td[idx])
         step = TensorDict(mask=active.clone(), view=td["info", "view"].clone(), batch_size=[b])
-        for key in STEP_KEYS:
+        for key in (*STEP_KEYS, *keep):
             value = acted.get(key)
             full = torch.zeros((b, *value.shape[1:]), dtype=value.dtype)
             full[idx] = value

@@ -27,3 +27,20 @@ def run_cli(*args, env=None, timeout=120):
     full_env = {**os.environ, **(env or {})}
     return subprocess.run([sys.executable, *args], cwd=ROOT, env=full_env, capture_output=True, text=True,
                           timeout=timeout)
+
+
+@pytest.fixture(scope="session")
+def reproduced(tmp_path_factory):
+    """./reproduce.sh --profile smoke end to end, into temporary folders; (outputs, results, process)."""
+    base = tmp_path_factory.mktemp("reproduce")
+    outputs, results = base / "outputs", base / "results"
+    proc = subprocess.run(["./reproduce.sh", "--profile", "smoke"], cwd=ROOT, capture_output=True, text=True,
+                          timeout=900, env={**os.environ, "ROEP_OUTPUTS": str(outputs), "ROEP_RESULTS": str(results)})
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
+    return outputs, results, proc
+
+
+@pytest.fixture(scope="session")
+def smoke_run(reproduced):
+    """The main smoke curriculum's run directory (python train.py profile=smoke)."""
+    return reproduced[0] / "smoke" / "learned-holdout_none-seed0"

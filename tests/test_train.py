@@ -1,4 +1,5 @@
 import json
+import shutil
 
 import pandas as pd
 import pytest
@@ -9,11 +10,9 @@ SMOKE = ["train.py", "profile=smoke"]
 
 
 @pytest.fixture(scope="module")
-def curriculum(tmp_path_factory):
-    run_dir = tmp_path_factory.mktemp("runs") / "exp"
-    proc = run_cli(*SMOKE, f"run_dir={run_dir}", timeout=600)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    return run_dir, proc
+def curriculum(smoke_run, reproduced):
+    """The smoke curriculum that ./reproduce.sh --profile smoke trained (python train.py profile=smoke)."""
+    return smoke_run, reproduced[2]
 
 
 def test_smoke_curriculum_writes_every_stage(curriculum):
@@ -47,8 +46,9 @@ def test_checkpoint_contents(curriculum):
     assert state["optimizer"]["state"]  # Adam moments were saved
 
 
-def test_single_stage_after_the_curriculum(curriculum):
-    run_dir, _ = curriculum
+def test_single_stage_after_the_curriculum(curriculum, tmp_path):
+    run_dir = tmp_path / "exp"
+    shutil.copytree(curriculum[0] / "L2", run_dir / "L2")
     proc = run_cli(*SMOKE, "+stage=L3", "stage.episodes=16", f"run_dir={run_dir}", timeout=300)
     assert proc.returncode == 0, proc.stderr[-3000:]
     result = json.loads((run_dir / "L3" / "results.json").read_text())

@@ -14,3 +14,6 @@ keep_checkpoints: 2
 test_episodes: 2000
 replay_capacity: 1024
 replay_updates: 4  # prediction-only updates on replayed episodes per fresh update
+entropy: 0.0  # entropy bonus of the move policy, relative to REINFORCE (the paper: none)
+actor_lr: null  # the move policy's learning rate (null: lr, as in the paper)
+fresh_actor_stages: []  # stages whose move policy is re-initialised first (the paper: none)

@@ -3,3 +3,4 @@ level: L4
 episodes: ${profile.episodes.L4}
 alpha: 1.0e-4  # smaller for a stabler last stage (paper IV-C)
 beta: 1.0
+entropy: ${profile.entropy}  # entropy bonus of the move policy (0 in the paper profile)

@@ -21,12 +21,16 @@ class ROEPLoss(LossModule):
     """`forward(episodes)` -> TensorDict(loss_prediction, loss_actor, loss_baseline), already weighted.
 
     train_actor=False (the fixed-rule baselines) leaves the actor and baseline losses at zero.
+    entropy > 0 (not in the paper) adds an entropy bonus to the REINFORCE term, relative to it: it
+    keeps the move policy exploring when a stage (L3) first rewards moves the earlier ones punished.
     """
 
-    def __init__(self, agent: Agent, alpha: float = 1e-2, beta: float = 1.0, train_actor: bool = True):
+    def __init__(self, agent: Agent, alpha: float = 1e-2, beta: float = 1.0, train_actor: bool = True,
+                 entropy: float = 0.0):
         super().__init__()
         self.agent = agent
         self.alpha, self.beta, self.train_actor = float(alpha), float(beta), bool(train_actor)
+        self.entropy = float(entropy)
 
     def forward(self, episodes: TensorDictBase) -> TensorDict:
         agent, steps = self.agent, episodes["steps"]
@@ -48,14 +52,19 @@ class ROEPLoss(LossModule):
         out = TensorDict(loss_prediction=loss_prediction, batch_size=[])
         zero = torch.zeros((), dtype=loss_prediction.dtype)  # fixed move rules and replayed episodes
         if not self.train_actor:
-            return out.update(loss_actor=zero, loss_baseline=zero)
+            return out.update(loss_actor=zero, loss_baseline=zero, loss_entropy=zero)
         logits = agent.actor[0].module(memories)  # detaches its input
         logits = logits.masked_fill(~steps["action_mask"], float("-inf"))
-        log_prob = torch.log_softmax(logits, -1).gather(-1, steps["move"].unsqueeze(-1)).squeeze(-1)
+        log_probs = torch.log_softmax(logits, -1)
+        log_prob = log_probs.gather(-1, steps["move"].unsqueeze(-1)).squeeze(-1)
         log_prob = torch.where(mask, log_prob, 0.0)
+        # masked moves have log-probability -inf: zero it before the product, or gradients turn NaN
+        entropy = -(log_probs.exp() * torch.where(steps["action_mask"], log_probs, 0.0)).sum(-1)
+        entropy = (entropy * mask).sum() / mask.sum()
         value = agent.baseline.module(memories).squeeze(-1)  # detaches its input
         ret = episodes["reward"].unsqueeze(-1).expand(b, t)  # R_t = R: the only reward is the last one
         advantage = (ret - value).detach()
         loss_actor = -(log_prob * advantage * mask).sum(1).mean()
         loss_baseline = (((ret - value) ** 2) * mask).sum() / mask.sum()
-        return out.update(loss_actor=self.alpha * loss_actor, loss_baseline=self.beta * loss_baseline)
+        return out.update(loss_actor=self.alpha * loss_actor, loss_baseline=self.beta * loss_baseline,
+                          loss_entropy=-self.alpha * self.entropy * entropy)

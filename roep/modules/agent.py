@@ -103,5 +103,12 @@ class Agent(nn.Module):
         """The perception head on stored backbone features (the word matters only with FiLM)."""
         return self.head.module(features, word)
 
+    def reset_move_policy(self) -> None:
+        """Re-initialise the action head and the baseline: a policy that earlier stages taught never
+        to move (moves only cost there) explores again."""
+        for module in (*self.actor.modules(), *self.baseline.modules()):
+            if isinstance(module, nn.Linear):
+                module.reset_parameters()
+
     def initial_memory(self, batch: int) -> torch.Tensor:
         return torch.zeros(batch, MEMORY_DIM)

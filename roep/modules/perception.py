@@ -11,7 +11,6 @@ Whatever was used is reported by `Backbone.weights_used`, for the run's metadata
 from __future__ import annotations
 
 import logging
-import os
 from pathlib import Path
 
 import torch
@@ -44,6 +43,18 @@ def _imagenet_state_dict() -> dict:
             f"{weights.url} ({type(exc).__name__}: {exc}); copy the file there, or use "
             "perception.weights=random or a PATH"
         ) from None
+
+
+def describe_file(path) -> str:
+    """A weights file as results should name it: relative to the project when inside it, plus the
+    start of its sha256 (the content, whatever the path)."""
+    import hashlib
+    from pathlib import Path
+
+    path = Path(path).resolve()
+    root = Path(__file__).resolve().parents[2]
+    name = str(path.relative_to(root)) if path.is_relative_to(root) else str(path)
+    return f"{name} (sha256 {hashlib.sha256(path.read_bytes()).hexdigest()[:12]})"
 
 
 def check_weights(weights: str) -> str:
@@ -91,7 +102,7 @@ class Backbone(nn.Module):
         needed = [k for k in missing if k.split(".")[0] in ("conv1", "bn1", "layer1", "layer2")]
         if needed or unexpected:
             raise ValueError(f"backbone weights {weights}: missing {needed[:3]}, unexpected {unexpected[:3]}")
-        return f"file:{os.path.abspath(weights)}"
+        return f"file:{describe_file(weights)}"
 
     def train(self, mode: bool = True):
         return super().train(False)  # frozen: batch-norm statistics never change

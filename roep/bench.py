@@ -1,0 +1,145 @@
+"""Speed of each part of training, measured in one run on this machine.
+
+    python -m roep.bench            a table
+    python -m roep.bench --json     one JSON object (render_fps, env_fps, backbone_ms, head_ms, train_eps, ...)
+
+render_fps   raw frames per second of TabletopRenderer.render at the profile's resolution
+env_fps      observations per second of ROEPEnv stepping random moves, batched as the profile trains
+backbone_ms  frozen backbone, inference, per image (batched as in training)
+head_ms      trainable perception head, forward + backward, per image
+train_eps    training episodes per second of the profile's L4 stage, end to end (a fresh agent)
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _timed(fn, repeat: int) -> float:
+    fn()  # warm-up (shader compilation, allocator)
+    start = time.perf_counter()
+    for _ in range(repeat):
+        fn()
+    return (time.perf_counter() - start) / repeat
+
+
+def bench_render(renderer, frames: int = 100) -> float:
+    from roep.scenes import SceneSampler
+
+    sampler = SceneSampler("L4", seed=1)
+    scenes = [sampler.sample() for _ in range(frames)]
+    renderer.render(scenes[0], 0)
+    start = time.perf_counter()
+    for i, scene in enumerate(scenes):
+        renderer.render(scene, i % 12)
+    return frames / (time.perf_counter() - start)
+
+
+def bench_env(renderer, batch: int, steps: int = 40) -> float:
+    """Random moves (stop included), done elements reset: every step delivers `batch` observations."""
+    from tensordict import TensorDict
+
+    from roep.env import ROEPEnv
+
+    env = ROEPEnv("L4", batch_size=batch, resolution=renderer.resolution, seed=2, renderer=renderer)
+    generator = torch.Generator().manual_seed(0)
+    td = env.reset()
+    start = time.perf_counter()
+    for _ in range(steps):
+        move = torch.multinomial(td["action_mask"].float(), 1, generator=generator).squeeze(-1)
+        action = TensorDict(move=move, answer=torch.zeros(batch, dtype=torch.int64), batch_size=[batch])
+        _, td = env.step_and_maybe_reset(td.update(action))
+    return steps * batch / (time.perf_counter() - start)
+
+
+def bench_networks(input_size: int, weights: str, batch: int = 32) -> tuple[float, float]:
+    from roep.modules.perception import Backbone, PerceptionHead
+
+    backbone, head = Backbone(weights, input_size), PerceptionHead(0.18, "concat")
+    pixels = torch.randint(0, 256, (batch, 3, input_size, input_size), dtype=torch.uint8)
+    with torch.inference_mode():
+        backbone_s = _timed(lambda: backbone(pixels), 5)
+        features = backbone(pixels)
+    features = features.clone()
+
+    def head_step():
+        head.zero_grad()
+        head(features).sum().backward()
+
+    head_s = _timed(head_step, 5)
+    return 1000 * backbone_s / batch, 1000 * head_s / batch
+
+
+def bench_training(profile: str, episodes: int, renderer) -> float:
+    from hydra import compose, initialize_config_dir
+
+    from roep.config import register
+    from roep.experiment import Experiment
+
+    register()
+    with tempfile.TemporaryDirectory() as tmp, initialize_config_dir(str(ROOT / "conf"), version_base="1.3"):
+        cfg = compose("config", [f"profile={profile}", "~stage@stages.L1", "~stage@stages.L2", "~stage@stages.L3",
+                                 f"stages.L4.episodes={episodes}", f"run_dir={tmp}",
+                                 "evaluate=false", f"profile.log_every={episodes}", f"profile.checkpoint_every={episodes}"])
+        experiment = Experiment(cfg)
+        experiment._renderer = renderer  # already warm: shader compilation is not training
+        result = experiment.run()[0]
+    return result["episodes"] / result["wall_clock_seconds"]
+
+
+def run(profile: str = "quick", train_episodes: int = 256) -> dict:
+    from hydra import compose, initialize_config_dir
+
+    from roep.config import register
+
+    register()
+    with initialize_config_dir(str(ROOT / "conf"), version_base="1.3"):
+        cfg = compose("config", [f"profile={profile}"])
+    from roep.env import TabletopRenderer
+
+    p = cfg.profile
+    renderer = TabletopRenderer(p.resolution)
+    render_fps = bench_render(renderer)
+    env_fps = bench_env(renderer, p.parallel_episodes)
+    weights = cfg.perception.weights if Path(cfg.perception.weights).is_file() else "random"
+    backbone_ms, head_ms = bench_networks(cfg.perception.input_size, weights)
+    train_eps = bench_training(profile, train_episodes, renderer)
+    return {"profile": profile, "resolution": int(p.resolution), "input_size": int(cfg.perception.input_size),
+            "batch": int(p.parallel_episodes), "threads": torch.get_num_threads(),
+            "render_fps": round(render_fps, 1), "env_fps": round(env_fps, 1),
+            "env_over_render": round(env_fps / render_fps, 3), "backbone_ms": round(backbone_ms, 2),
+            "head_ms": round(head_ms, 2), "train_eps": round(train_eps, 2), "train_episodes": train_episodes}
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description="python -m roep.bench [--json] [--profile quick]")
+    parser.add_argument("--profile", default="quick")
+    parser.add_argument("--json", action="store_true")
+    parser.add_argument("--train-episodes", type=int, default=256)
+    args = parser.parse_args(argv)
+    profiles = sorted(p.stem for p in (ROOT / "conf" / "profile").glob("*.yaml"))
+    if args.profile not in profiles:
+        print(f"error: --profile {args.profile!r} is not valid; valid choices: {', '.join(profiles)}", file=sys.stderr)
+        return 2
+    if args.train_episodes < 1:
+        print(f"error: --train-episodes {args.train_episodes} is not valid; it must be >= 1", file=sys.stderr)
+        return 2
+    result = run(args.profile, args.train_episodes)
+    if args.json:
+        print(json.dumps(result))
+    else:
+        for key, value in result.items():
+            print(f"{key:16s} {value}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,242 @@
+"""The paper's three tables, the summary and the figures, built from finished runs' eval.json files.
+
+Tables come as Markdown (with a header saying how they were made), CSV and LaTeX; every row puts
+the paper's number beside ours. A run that did not finish has no eval.json and so no row: the
+caller (roep.reproduce) names what is missing.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pandas as pd
+
+from roep.io import atomic_path, atomic_write_text
+from roep.scenes import LEVEL_NAMES
+
+# Paper figures (REFERENCE.md section 8; Tables II-IV of the paper): accuracy in %, moves.
+PAPER_STAGES = {
+    "Model_L1": {"L1": (99.4, 0.0), "L2": (68.3, 0.0), "L3": (74.4, 0.0), "L4": (80.8, 0.0)},
+    "Model_L2": {"L1": (90.9, 0.02), "L2": (97.4, 0.01), "L3": (77.7, 0.07), "L4": (88.5, 0.03)},
+    "Model_L3": {"L1": (88.7, 1.20), "L2": (91.2, 0.64), "L3": (98.3, 1.23), "L4": (92.6, 1.00)},
+    "Final": {"L1": (99.0, 0.74), "L2": (97.1, 0.39), "L3": (96.9, 1.02), "L4": (97.2, 0.71)},
+}
+_BASELINE_MOVES = {"passive": 0.0, "random": 1.82, "exhaustive": 6.0}
+PAPER_BASELINES = {
+    "passive": {"L1": 98.0, "L2": 96.1, "L3": 77.6, "L4": 90.3},
+    "random": {"L1": 97.6, "L2": 92.6, "L3": 83.3, "L4": 91.1},
+    "exhaustive": {"L1": 99.2, "L2": 96.4, "L3": 97.4, "L4": 97.4},
+}
+PAPER_BASELINES = {
+    **{row: {k: (acc, _BASELINE_MOVES[row]) for k, acc in accs.items()} for row, accs in PAPER_BASELINES.items()},
+    "ours": PAPER_STAGES["Final"],
+    "oracle": {},  # ours, not in the paper
+}
+PAPER_GENERALIZATION = {
+    "21": {"L1": (98.6, 0.651), "L2-training": (96.8, 0.262), "L3-training": (94.7, 0.873),
+           "L2-holdout": (95.8, 0.399), "L3-holdout": (91.5, 0.895)},
+    "42": {"L1": (98.8, 0.629), "L2-training": (97.2, 0.197), "L3-training": (96.2, 0.892),
+           "L2-holdout": (92.7, 0.317), "L3-holdout": (86.7, 0.841)},
+}
+STAGE_SETS = ("L1", "L2", "L3", "L4")
+GENERALIZATION_SETS = ("L1", "L2-training", "L3-training", "L2-holdout", "L3-holdout")
+
+
+def test_set_title(name: str) -> str:
+    level, _, pairs = name.partition("-")
+    return LEVEL_NAMES[level] + (f" ({pairs})" if pairs else "")
+
+
+def read_eval(path: Path) -> dict | None:
+    return json.loads(path.read_text()) if path.is_file() else None
+
+
+def _paper(paper: dict, row: str, test_set: str) -> tuple[float, float] | tuple[None, None]:
+    return paper.get(row, {}).get(test_set, (None, None))
+
+
+def single_model_table(evals: dict[str, dict | None], paper: dict, sets, row_title: str) -> pd.DataFrame:
+    """One row per (model, test set): accuracy with its 95% interval and moves, beside the paper's."""
+    rows = []
+    for row, report in evals.items():
+        if report is None:
+            continue
+        for name in sets:
+            r = report["test_sets"].get(name)
+            if r is None:
+                continue
+            paper_acc, paper_moves = _paper(paper, row, name)
+            lo, hi = r["accuracy_ci95"]
+            rows.append({row_title: row, "test set": test_set_title(name), "accuracy %": 100 * r["accuracy"],
+                         "95% CI": f"{100 * lo:.1f}-{100 * hi:.1f}", "moves": r["moves"],
+                         "paper accuracy %": paper_acc, "paper moves": paper_moves, "episodes": r["episodes"]})
+    return pd.DataFrame(rows)
+
+
+def generalization_table(evals: dict[str, list[dict]]) -> pd.DataFrame:
+    """Per holdout size and test set: mean and spread (sd) over the seeds' models."""
+    rows = []
+    for size, reports in evals.items():
+        for name in GENERALIZATION_SETS:
+            found = [r["test_sets"][name] for r in reports if name in r["test_sets"]]
+            if not found:
+                continue
+            acc = pd.Series([100 * f["accuracy"] for f in found])
+            moves = pd.Series([f["moves"] for f in found])
+            paper_acc, paper_moves = _paper(PAPER_GENERALIZATION, size, name)
+            rows.append({"holdout": size, "test set": test_set_title(name), "seeds": len(found),
+                         "accuracy %": acc.mean(), "accuracy sd": acc.std(ddof=1) if len(found) > 1 else None,
+                         "moves": moves.mean(), "moves sd": moves.std(ddof=1) if len(found) > 1 else None,
+                         "paper accuracy %": paper_acc, "paper moves": paper_moves,
+                         "episodes": found[0]["episodes"]})
+    return pd.DataFrame(rows)
+
+
+def write_table(table: pd.DataFrame, out_dir: Path, name: str, title: str, header: list[str]) -> None:
+    """name.md (title, how it was made, the table), name.csv and name.tex, each written atomically."""
+    formatted = table.copy()
+    for column in formatted.columns:
+        if formatted[column].dtype.kind == "f":
+            digits = 3 if "moves" in column else 1
+            formatted[column] = formatted[column].map(lambda v, d=digits: "" if pd.isna(v) else f"{v:.{d}f}")
+    markdown = f"# {title}\n\n" + "".join(f"- {line}\n" for line in header) + "\n"
+    markdown += formatted.to_markdown(index=False) + "\n"
+    atomic_write_text(out_dir / f"{name}.md", markdown)
+    atomic_write_text(out_dir / f"{name}.csv", table.to_csv(index=False))
+    latex = formatted.to_latex(index=False, caption=title, label=f"table:{name}").replace("%", r"\%")
+    atomic_write_text(out_dir / f"{name}.tex", latex)
+
+
+def summary_entry(report: dict, sets) -> dict:
+    return {name: {"accuracy": report["test_sets"][name]["accuracy"], "moves": report["test_sets"][name]["moves"]}
+            for name in sets if name in report["test_sets"]}
+
+
+def generalization_summary(reports: list[dict]) -> dict:
+    out = {}
+    for name in GENERALIZATION_SETS:
+        found = [r["test_sets"][name] for r in reports if name in r["test_sets"]]
+        if found:
+            out[name] = {"accuracy": sum(f["accuracy"] for f in found) / len(found),
+                         "moves": sum(f["moves"] for f in found) / len(found), "seeds": len(found)}
+    return out
+
+
+# ---- figures ------------------------------------------------------------------------------------
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def read_scalar(stage_dir: Path, key: str) -> pd.DataFrame:
+    path = stage_dir / "logs" / "scalars" / f"{key}.csv"
+    if not path.is_file():
+        return pd.DataFrame(columns=["episodes", key])
+    return pd.read_csv(path, header=None, names=["episodes", key])
+
+
+def training_curves(run_dir: Path, out: Path, stages=STAGE_SETS) -> Path:
+    """Accuracy and mean moves against training episodes, one colour per stage (the paper's Fig. 3)."""
+    plt = _pyplot()
+    fig, (acc_ax, moves_ax) = plt.subplots(1, 2, figsize=(11, 3.8))
+    offset = 0
+    for stage in stages:
+        acc, moves = read_scalar(run_dir / stage, "accuracy"), read_scalar(run_dir / stage, "moves")
+        if acc.empty:
+            continue
+        acc_ax.plot(offset + acc["episodes"], 100 * acc["accuracy"], label=f"{stage} ({LEVEL_NAMES[stage]})")
+        moves_ax.plot(offset + moves["episodes"], moves["moves"], label=stage)
+        offset += int(acc["episodes"].max())
+        for ax in (acc_ax, moves_ax):
+            ax.axvline(offset, color="0.85", lw=0.8)
+    low = min([40.0] + [line.get_ydata().min() - 5 for line in acc_ax.get_lines()])
+    acc_ax.set(xlabel="training episodes (curriculum)", ylabel="training accuracy %", ylim=(max(low, 0), 100))
+    moves_ax.set(xlabel="training episodes (curriculum)", ylabel="mean moves per episode")
+    acc_ax.legend(fontsize=8)
+    acc_ax.grid(alpha=0.3)
+    moves_ax.grid(alpha=0.3)
+    fig.suptitle(f"Training curves of {run_dir.name}: sampled moves, averaged per logging window")
+    fig.tight_layout()
+    with atomic_path(out) as tmp:
+        fig.savefig(tmp, dpi=100)
+    plt.close(fig)
+    return out
+
+
+def _outcome_text(episode, i: int) -> str:
+    from roep.env import ANSWERS
+
+    answer, label = ANSWERS[int(episode["answer"][i])], ANSWERS[int(episode["label"][i])]
+    return f"answer {answer} ({'right' if answer == label else 'wrong'}: {label})"
+
+
+def _frames(episodes, i: int) -> list[tuple]:
+    """(pixels HxWx3, caption) of each step episode i saw."""
+    from roep.env import MOVES
+
+    out = []
+    for t in range(int(episodes["steps", "mask"][i].sum())):
+        move = MOVES[int(episodes["steps", "move"][i, t])]
+        caption = f"t={t} view {int(episodes['steps', 'view'][i, t])}\n"
+        caption += move if move != "stop" else _outcome_text(episodes, i)
+        out.append((episodes["steps", "pixels"][i, t].permute(1, 2, 0).numpy(), caption))
+    return out
+
+
+def pick_episodes(episodes, count: int = 4) -> list[int]:
+    """A few telling episodes: mostly ones that moved (occlusion reasoning), one that did not."""
+    moved = [i for i in range(len(episodes)) if int(episodes["moves"][i]) > 0]
+    still = [i for i in range(len(episodes)) if int(episodes["moves"][i]) == 0]
+    return (moved[: count - 1] + still[:1] + moved[count - 1:])[:count]
+
+
+def episode_strips(episodes, chosen: list[int], out: Path) -> Path:
+    """Egocentric frame strips of some test episodes with query, moves and answer (the paper's Fig. 4)."""
+    from roep.objects import NAMES
+
+    plt = _pyplot()
+    strips = [_frames(episodes, i) for i in chosen]
+    width = max(4, *(len(s) for s in strips))
+    fig, axes = plt.subplots(len(strips), width, figsize=(2.2 * width, 2.7 * len(strips)), squeeze=False)
+    for row, (i, strip) in zip(axes, zip(chosen, strips)):
+        objects = " + ".join(NAMES[int(k)] for k in episodes["objects"][i] if k >= 0)
+        for t, ax in enumerate(row):
+            ax.set_axis_off()
+            if t < len(strip):
+                ax.imshow(strip[t][0])
+                query = f'"{NAMES[int(episodes["query"][i])]}?" on: {objects}\n' if t == 0 else "\n"
+                ax.set_title(query + strip[t][1], fontsize=7, loc="left")
+    fig.suptitle("Test episodes of the final model (L4-overall): what the robot saw at each step")
+    fig.tight_layout()
+    with atomic_path(out) as tmp:
+        fig.savefig(tmp, dpi=100)
+    plt.close(fig)
+    return out
+
+
+def episode_gif(episodes, i: int, out: Path, seconds_per_frame: float = 0.9) -> Path:
+    """One episode as a short animated GIF, the query and the step written on each frame."""
+    import numpy as np
+    from PIL import Image
+
+    from roep.objects import NAMES
+
+    plt = _pyplot()
+    images = []
+    for pixels, caption in _frames(episodes, i):
+        fig, ax = plt.subplots(figsize=(3.2, 3.6))
+        ax.imshow(pixels)
+        ax.set_axis_off()
+        ax.set_title(f'"{NAMES[int(episodes["query"][i])]}?"  ' + caption.replace("\n", "  "), fontsize=8)
+        fig.tight_layout()
+        fig.canvas.draw()
+        images.append(Image.fromarray(np.asarray(fig.canvas.buffer_rgba())[..., :3]))
+        plt.close(fig)
+    with atomic_path(out) as tmp:
+        images[0].save(tmp, format="GIF", save_all=True, append_images=images[1:] + images[-1:] * 2,
+                       duration=int(1000 * seconds_per_frame), loop=0)
+    return out

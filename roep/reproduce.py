@@ -1,0 +1,238 @@
+"""Rebuild the paper's tables and figures for one profile: train what is missing, evaluate, report.
+
+    python -m roep.reproduce --profile quick          (what ./reproduce.sh runs after its set-up)
+
+Every step is one of the documented commands (train.py / evaluate.py) run as a subprocess with
+resume=true, so an interrupted reproduction continues where it stopped, and a finished step (its
+eval.json exists) is skipped. Results land in results/<profile>/.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from roep.io import atomic_write_text
+from roep.report import (
+    GENERALIZATION_SETS,
+    PAPER_BASELINES,
+    PAPER_STAGES,
+    STAGE_SETS,
+    episode_gif,
+    episode_strips,
+    generalization_summary,
+    generalization_table,
+    pick_episodes,
+    read_eval,
+    single_model_table,
+    summary_entry,
+    training_curves,
+    write_table,
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+PROFILES = ("smoke", "quick", "paper")
+BASELINES = ("passive", "random", "exhaustive")
+HOLDOUTS, SEEDS = ("21", "42"), (0, 1, 2)
+STAGE_ROWS = {"Model_L1": "L1", "Model_L2": "L2", "Model_L3": "L3", "Final": "L4"}
+
+
+@dataclass
+class Step:
+    title: str
+    args: list[str]  # python train.py / evaluate.py arguments, the documented commands
+    done: list[Path]  # the files that prove it finished
+    in_process: bool = False  # evaluate.py's work, done here to spare a process start per checkpoint
+
+
+class Layout:
+    """Where one profile's runs and results live (ROEP_OUTPUTS / ROEP_RESULTS move them, e.g. in tests)."""
+
+    def __init__(self, profile: str, outputs: Path, results: Path):
+        self.profile, self.outputs, self.results = profile, outputs, results / profile
+
+    def run_dir(self, policy: str = "learned", holdout: str = "none", seed: int = 0) -> Path:
+        return self.outputs / self.profile / f"{policy}-holdout_{holdout}-seed{seed}"
+
+
+def plan(layout: Layout) -> list[Step]:
+    main, common = layout.run_dir(), [f"profile={layout.profile}", f"outputs={layout.outputs}", "resume=true"]
+    steps = [Step("curriculum L1 -> L4 (ours)", ["train.py", *common], [main / "L4" / "eval.json"])]
+    for stage in ("L1", "L2", "L3"):
+        steps.append(Step(f"evaluate Model_{stage}", ["evaluate.py", f"checkpoint={main / stage / 'final.pt'}",
+                                                      f"test_sets=[{','.join(STAGE_SETS)}]"],
+                          [main / stage / "eval.json"], in_process=True))
+    steps.append(Step("evaluate the oracle (our final predictor, ground-truth moves)",
+                      ["evaluate.py", f"checkpoint={main / 'L4' / 'final.pt'}", "mover=oracle"],
+                      [main / "L4" / "eval_oracle.json"], in_process=True))
+    steps.append(Step(f"baselines {', '.join(BASELINES)} (the L4 stage from our Model_L1)",
+                      ["train.py", "-m", *common, f"policy={','.join(BASELINES)}", "+stage=L4",
+                       f"init_from={main / 'L1' / 'final.pt'}"],
+                      [layout.run_dir(b) / "L4" / "eval.json" for b in BASELINES]))
+    steps.append(Step(f"holdout sweep: holdout={','.join(HOLDOUTS)} x seed={','.join(map(str, SEEDS))}",
+                      ["train.py", "-m", *common, f"holdout={','.join(HOLDOUTS)}", f"seed={','.join(map(str, SEEDS))}",
+                       f"test_sets=[{','.join(GENERALIZATION_SETS)}]"],
+                      [layout.run_dir("learned", h, s) / "L4" / "eval.json" for h in HOLDOUTS for s in SEEDS]))
+    return steps
+
+
+def evaluate_in_process(args: list[str]) -> int:
+    """What `python evaluate.py checkpoint=C [test_sets=[..]] [mover=M]` does, without a new process."""
+    from roep.evaluation import evaluate_checkpoint
+
+    from roep.config import ConfigError
+    from roep.experiment import CheckpointError
+
+    options = dict(a.split("=", 1) for a in args[1:])
+    test_sets = options["test_sets"].strip("[]").split(",") if "test_sets" in options else None
+    try:
+        evaluate_checkpoint(options["checkpoint"], test_sets, policy=options.get("mover"))
+    except (ConfigError, CheckpointError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+def _clock(seconds: float) -> str:
+    return time.strftime("%H:%M:%S", time.gmtime(seconds))
+
+
+def execute(steps: list[Step], start: float) -> list[str]:
+    """Run the steps not yet done; returns the titles of those that failed."""
+    failed = []
+    for k, step in enumerate(steps, 1):
+        prefix = f"[reproduce {k}/{len(steps)} {_clock(time.time() - start)}]"
+        if all(p.is_file() for p in step.done):
+            print(f"{prefix} {step.title}: done earlier, kept", flush=True)
+            continue
+        print(f"{prefix} {step.title}: python {' '.join(step.args)}", flush=True)
+        if step.in_process:
+            code = evaluate_in_process(step.args)
+        else:
+            code = subprocess.run([sys.executable, *step.args], cwd=ROOT).returncode
+        if code != 0:
+            print(f"{prefix} {step.title}: FAILED (its rows stay out of the tables)", flush=True)
+            failed.append(step.title)
+    return failed
+
+
+def run_seconds(directory: Path) -> tuple[int, float]:
+    """Training episodes and wall-clock seconds of a run (all its stages) plus its evaluations."""
+    episodes, seconds = 0, 0.0
+    for results in sorted(directory.glob("L*/results.json")):
+        r = json.loads(results.read_text())
+        episodes += r["episodes"]
+        seconds += r["wall_clock_seconds"]
+    for evaluation in directory.glob("L*/eval*.json"):
+        seconds += json.loads(evaluation.read_text()).get("seconds", 0.0)
+    return episodes, seconds
+
+
+def report(layout: Layout, started: float) -> dict:
+    profile, out, run_dir = layout.profile, layout.results, layout.run_dir
+    main = run_dir()
+    stage_evals = {row: read_eval(main / stage / "eval.json") for row, stage in STAGE_ROWS.items()}
+    baseline_evals = {b: read_eval(run_dir(b) / "L4" / "eval.json") for b in BASELINES}
+    baseline_evals["ours"] = stage_evals["Final"]
+    baseline_evals["oracle"] = read_eval(main / "L4" / "eval_oracle.json")
+    holdout_evals = {h: [e for s in SEEDS if (e := read_eval(run_dir("learned", h, s) / "L4" / "eval.json"))]
+                     for h in HOLDOUTS}
+
+    runs = {d.name: d for d in [main, *(run_dir(b) for b in BASELINES),
+                                *(run_dir("learned", h, s) for h in HOLDOUTS for s in SEEDS)]}
+    per_run = {name: dict(zip(("training_episodes", "seconds"), run_seconds(d))) for name, d in runs.items()}
+    any_eval = next((e for e in [*stage_evals.values(), *baseline_evals.values()] if e), None)
+    meta = {
+        "profile": profile,
+        "backbone_weights": any_eval["backbone_weights"] if any_eval else None,
+        "test_episodes": any_eval["test_episodes"] if any_eval else None,
+        "runs": per_run,
+        "total_run_seconds": round(sum(r["seconds"] for r in per_run.values()), 1),
+        "this_invocation_seconds": round(time.time() - started, 1),
+    }
+    header = [f"profile `{profile}`; backbone weights `{meta['backbone_weights']}`",
+              f"test episodes per test set: {meta['test_episodes']} (fixed test seeds, the same for every model)",
+              "accuracy in %, 95% CI is the Wilson interval; moves: mean moves per episode; "
+              "paper: the published figure"]
+    main_run = per_run[main.name]
+    write_table(single_model_table(stage_evals, PAPER_STAGES, STAGE_SETS, "model"), out, "table_stages",
+                "Table III: the curriculum's stage models on every test set",
+                header + [f"our curriculum: {main_run['training_episodes']} training episodes, "
+                          f"{main_run['seconds'] / 60:.1f} min (training + evaluation)"])
+    baseline_runs = ", ".join(f"{b} {per_run[run_dir(b).name]['training_episodes']} episodes"
+                              for b in BASELINES)
+    write_table(single_model_table(baseline_evals, PAPER_BASELINES, STAGE_SETS, "model"), out, "table_baselines",
+                "Table II: baselines against our final model",
+                header + [f"baselines: the same network, trained on L4 from our Model_L1 ({baseline_runs}); "
+                          "oracle: our final predictor with ground-truth moves (not in the paper)"])
+    write_table(generalization_table(holdout_evals), out, "table_generalization",
+                "Table IV: generalisation to held-out object pairs",
+                header + ["mean and sd over the seeds' models (each seed has its own holdout draw)"])
+    summary = {
+        "stages": {row: summary_entry(e, STAGE_SETS) for row, e in stage_evals.items() if e},
+        "baselines": {row: summary_entry(e, STAGE_SETS) for row, e in baseline_evals.items() if e},
+        "generalization": {h: generalization_summary(e) for h, e in holdout_evals.items() if e},
+        "meta": meta,
+    }
+    atomic_write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
+    return summary
+
+
+def figures(layout: Layout, episodes: int = 48) -> None:
+    """training_curves.png, episodes.png and episode.gif from the main curriculum's final model."""
+    import torch
+
+    from roep.evaluation import TEST_SETS, run_episodes, test_seed
+    from roep.env import ROEPEnv
+    from roep.experiment import load_agent
+
+    main, out = layout.run_dir(), layout.results
+    training_curves(main, out / "training_curves.png")
+    agent, state = load_agent(main / "L4" / "final.pt")
+    env = ROEPEnv(TEST_SETS["L4"][0], batch_size=episodes, resolution=state["config"]["profile"]["resolution"],
+                  seed=test_seed("L4"))
+    with torch.inference_mode():
+        played = run_episodes(agent, agent.policy(), env, episodes, keep=("pixels",))
+    chosen = pick_episodes(played)
+    episode_strips(played, chosen, out / "episodes.png")
+    episode_gif(played, chosen[0], out / "episode.gif")
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description="python -m roep.reproduce --profile quick")
+    parser.add_argument("--profile", default="quick")
+    parser.add_argument("--report-only", action="store_true", help="rebuild tables and figures from finished runs")
+    args = parser.parse_args(argv)
+    if args.profile not in PROFILES:
+        print(f"error: --profile {args.profile!r} is not valid; valid choices: {', '.join(PROFILES)}", file=sys.stderr)
+        return 2
+    start = time.time()
+    layout = Layout(args.profile, Path(os.environ.get("ROEP_OUTPUTS", ROOT / "outputs")).resolve(),
+                    Path(os.environ.get("ROEP_RESULTS", ROOT / "results")).resolve())
+    steps = plan(layout)
+    failed = [] if args.report_only else execute(steps, start)
+    missing = [s.title for s in steps if not all(p.is_file() for p in s.done)]
+    out = layout.results
+    out.mkdir(parents=True, exist_ok=True)
+    print(f"[reproduce {_clock(time.time() - start)}] tables -> {out}", flush=True)
+    summary = report(layout, start)
+    if (layout.run_dir() / "L4" / "final.pt").is_file():
+        figures(layout)
+    for name in ("table_stages", "table_baselines", "table_generalization"):
+        print((out / f"{name}.md").read_text())
+    if missing or failed:
+        print("[reproduce] NOT COMPLETE; missing: " + "; ".join(missing) +
+              ". Run it again to continue (finished runs are kept).", file=sys.stderr)
+        return 1
+    print(f"[reproduce] done in {_clock(time.time() - start)} (this invocation); "
+          f"{summary['meta']['total_run_seconds'] / 60:.1f} min of runs in all: {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

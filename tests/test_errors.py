@@ -1,0 +1,31 @@
+"""Every bad command-line value: exit code 2 within seconds, one line naming it and the valid choices."""
+import pytest
+
+from conftest import run_cli
+
+CASES = [
+    (["train.py", "+stage=L9"], "stage='L9' is not valid; valid choices: L1, L2, L3, L4"),
+    (["train.py", "holdout=13"], "holdout='13' is not valid; valid choices: none, 21, 42"),
+    (["train.py", "-m", "holdout=21,13"], "holdout='13' is not valid; valid choices: none, 21, 42"),
+    (["train.py", "stages.L2.episodes=-5"], "stages.L2.episodes=-5 is not valid; it must be an integer >= 1"),
+    (["train.py", "+stage=L1", "stage.episodes=0"], "stage.episodes=0 is not valid; it must be an integer >= 1"),
+    (["train.py", "policy=foo"], "policy='foo' is not valid; valid choices: exhaustive, learned, oracle, passive"),
+    (["train.py", "profile=fast"], "profile='fast' is not valid; valid choices: paper, quick, smoke"),
+    (["train.py", "-m", "seed=0,-1"], "seed='-1' is not valid; it must be an integer in [0, 1000000)"),
+    (["train.py", "frobnicate=1"], "unknown setting 'frobnicate'; valid settings: "),
+    (["train.py", "init_from=/no/such.pt"], "init_from='/no/such.pt': no such checkpoint file"),
+    (["train.py", "test_sets=[L3-holdout]"], "unknown test set 'L3-holdout' (the training/holdout sets need"),
+    (["evaluate.py", "checkpoint=/no/such.pt"], "checkpoint='/no/such.pt': no such checkpoint file"),
+    (["evaluate.py", "checkpoint=/no/such.pt", "mover=foo"], "mover='foo' is not valid; valid choices: learned,"),
+    (["evaluate.py", "checkpoint=/no/such.pt", "test_sets=[L7]"], "test_sets='L7' is not valid; valid choices: L1,"),
+    (["-m", "roep.show", "--object", "marbel"], "unknown object 'marbel'; valid objects: cracker_box,"),
+    (["-m", "roep.evaluation", "/no/such.pt", "--level", "L5"], "unknown level 'L5'; valid levels: L1, L2, L3, L4"),
+]
+
+
+@pytest.mark.parametrize("args, message", CASES, ids=[" ".join(a) for a, _ in CASES])
+def test_bad_value_is_one_clear_line(args, message):
+    proc = run_cli(*args, timeout=60)
+    assert proc.returncode == 2, proc.stderr[-2000:]
+    assert message in proc.stderr and "Traceback" not in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr

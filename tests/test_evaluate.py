@@ -1,0 +1,100 @@
+"""evaluate.py and roep.evaluation: fixed test sets, intervals, reasoning-table metrics, determinism."""
+import json
+
+import pytest
+
+from conftest import run_cli
+from roep.config import MAX_SEED, STAGE_ORDER
+from roep.env.roep_env import CIRCLE_LEFT, CIRCLE_RIGHT
+from roep.evaluation import (
+    TEST_SETS,
+    best_first_moves,
+    check_test_sets,
+    table_says_move,
+    test_seed,
+    wilson_interval,
+)
+from roep.experiment import stage_seed
+from roep.scenes import SceneSampler
+
+
+def test_wilson_interval():
+    lo, hi = wilson_interval(50, 100)
+    assert lo == pytest.approx(0.4038, abs=1e-3) and hi == pytest.approx(0.5962, abs=1e-3)
+    lo, hi = wilson_interval(10, 10)
+    assert hi == 1.0 and lo == pytest.approx(0.7225, abs=1e-3)
+
+
+def test_test_seeds_never_meet_training_seeds():
+    tests = {test_seed(name) for name in TEST_SETS}
+    assert len(tests) == len(TEST_SETS)
+    highest_training = stage_seed(MAX_SEED - 1, STAGE_ORDER[-1])
+    assert min(tests) > highest_training
+    assert len({stage_seed(s, st) for s in range(50) for st in STAGE_ORDER}) == 50 * len(STAGE_ORDER)
+
+
+def test_different_seeds_give_different_scenes():
+    def scenes(seed):
+        sampler = SceneSampler("L4", seed=seed)
+        return [sampler.sample() for _ in range(20)]
+
+    assert scenes(stage_seed(0, "L4")) == scenes(stage_seed(0, "L4"))
+    assert scenes(stage_seed(0, "L4")) != scenes(stage_seed(1, "L4"))
+    assert scenes(stage_seed(0, "L4")) != scenes(test_seed("L4"))
+
+
+def test_reasoning_table():
+    alone = (("cracker_box", 0.0, 0.0, 0.0),)
+    assert table_says_move("marble", alone)  # one Large seen, query Small: look behind it
+    assert table_says_move("apple", alone)  # query Medium
+    assert not table_says_move("laptop", alone)  # query Large: nothing Large hides behind it
+    assert not table_says_move("cracker_box", alone)
+    assert not table_says_move("cracker_box", (("marble", 0.0, 0.0, 0.0),))  # one Small seen
+    apart = (("cracker_box", -0.2, 0.25, 0.0), ("apple", 0.2, -0.25, 0.0))
+    assert not table_says_move("marble", apart)  # two objects seen: there are no more
+    sampler = SceneSampler("L3", seed=3)
+    scene = next(s for s in iter(sampler.sample, None) if s.label)
+    sides = best_first_moves(scene.query, scene.objects)
+    if table_says_move(scene.query, scene.objects):
+        assert sides and sides <= {CIRCLE_LEFT, CIRCLE_RIGHT}
+    assert best_first_moves("cracker_box", alone) is None
+
+
+def test_holdout_sets_need_a_holdout_model():
+    assert check_test_sets(["L1", "L3-holdout"], "21") == ("L1", "L3-holdout")
+    with pytest.raises(ValueError, match="need a model trained with a holdout"):
+        check_test_sets(["L3-holdout"], "none")
+
+
+def test_eval_json_of_the_curriculum(smoke_run):
+    report = json.loads((smoke_run / "L4" / "eval.json").read_text())
+    assert list(report["test_sets"]) == ["L1", "L2", "L3", "L4"] and report["test_episodes"] == 32
+    for name, r in report["test_sets"].items():
+        lo, hi = r["accuracy_ci95"]
+        assert lo <= r["accuracy"] <= hi and r["episodes"] == 32 and r["seed"] == test_seed(name)
+        assert 0.0 <= r["table_agreement"] <= 1.0
+        assert r["episodes_no_move_needed"] <= 32
+    holdout = json.loads((smoke_run.parent / "learned-holdout_21-seed1" / "L4" / "eval.json").read_text())
+    assert list(holdout["test_sets"]) == ["L1", "L2-training", "L3-training", "L2-holdout", "L3-holdout"]
+    assert holdout["test_sets"]["L3-holdout"]["pairs"] == "holdout"
+
+
+def test_oracle_agrees_with_the_reasoning_table(smoke_run):
+    report = json.loads((smoke_run / "L4" / "eval_oracle.json").read_text())
+    assert report["policy"] == "oracle" and report["trained_policy"] == "learned"
+    for r in report["test_sets"].values():
+        assert r["table_agreement"] >= 0.9
+        assert r["best_side_share"] in (None, 1.0)  # it always takes the shorter way round
+    assert report["test_sets"]["L3"]["moves"] > 0
+
+
+def test_evaluation_is_deterministic_and_paired(smoke_run, tmp_path):
+    earlier = json.loads((smoke_run / "L2" / "eval.json").read_text())["test_sets"]["L3"]
+    copy = tmp_path / "L2" / "final.pt"
+    copy.parent.mkdir()
+    copy.write_bytes((smoke_run / "L2" / "final.pt").read_bytes())
+    proc = run_cli("evaluate.py", f"checkpoint={copy.parent}", "test_sets=[L3]", timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    again = json.loads((copy.parent / "eval.json").read_text())["test_sets"]["L3"]
+    assert again == earlier
+    assert "L3" in proc.stdout and "accuracy" in proc.stdout

@@ -1,0 +1,109 @@
+"""./reproduce.sh --profile smoke end to end: the three tables, the summary, the figures, and reruns."""
+import json
+import os
+import subprocess
+import sys
+
+import pandas as pd
+import pytest
+from PIL import Image
+
+from conftest import ROOT
+
+STAGE_COLUMNS = ["model", "test set", "accuracy %", "95% CI", "moves", "paper accuracy %", "paper moves", "episodes"]
+TEST_SETS = ["L1-1-vis", "L2-2-vis", "L3-2-occ", "L4-overall"]
+
+
+def test_tables_have_their_rows_and_columns(reproduced):
+    out = reproduced[1] / "smoke"
+    stages = pd.read_csv(out / "table_stages.csv")
+    assert list(stages.columns) == STAGE_COLUMNS
+    assert list(stages["model"].unique()) == ["Model_L1", "Model_L2", "Model_L3", "Final"]
+    assert list(stages["test set"][:4]) == TEST_SETS
+    assert stages.loc[(stages.model == "Final") & (stages["test set"] == "L4-overall"), "paper accuracy %"].item() == 97.2
+    baselines = pd.read_csv(out / "table_baselines.csv")
+    assert list(baselines["model"].unique()) == ["passive", "random", "exhaustive", "ours", "oracle"]
+    assert (baselines.loc[baselines.model == "exhaustive", "moves"] == 6.0).all()
+    assert (baselines.loc[baselines.model == "passive", "moves"] == 0.0).all()
+    ours = baselines.loc[baselines.model == "ours"].reset_index(drop=True)
+    final = stages.loc[stages.model == "Final"].reset_index(drop=True)
+    assert ours["accuracy %"].equals(final["accuracy %"])  # the same model on the same episodes
+    general = pd.read_csv(out / "table_generalization.csv")
+    assert list(general.columns[:5]) == ["holdout", "test set", "seeds", "accuracy %", "accuracy sd"]
+    assert sorted(general["holdout"].unique()) == [21, 42] and (general["seeds"] == 3).all()
+    assert "L3-2-occ (holdout)" in set(general["test set"])
+    for name in ("table_stages", "table_baselines", "table_generalization"):
+        markdown = (out / f"{name}.md").read_text()
+        assert "profile `smoke`" in markdown and "backbone weights `random`" in markdown
+        assert "\\begin{tabular}" in (out / f"{name}.tex").read_text()
+
+
+def test_summary_nests_table_row_test_set(reproduced):
+    summary = json.loads((reproduced[1] / "smoke" / "summary.json").read_text())
+    assert set(summary) == {"stages", "baselines", "generalization", "meta"}
+    assert set(summary["stages"]) == {"Model_L1", "Model_L2", "Model_L3", "Final"}
+    assert set(summary["baselines"]) == {"passive", "random", "exhaustive", "ours", "oracle"}
+    assert set(summary["generalization"]) == {"21", "42"}
+    assert set(summary["generalization"]["42"]) == {"L1", "L2-training", "L3-training", "L2-holdout", "L3-holdout"}
+    cell = summary["stages"]["Final"]["L4"]
+    assert 0.0 <= cell["accuracy"] <= 1.0 and cell["moves"] >= 0.0
+    meta = summary["meta"]
+    assert meta["profile"] == "smoke" and meta["backbone_weights"] == "random" and meta["test_episodes"] == 32
+    assert meta["runs"]["learned-holdout_none-seed0"]["training_episodes"] == 4 * 48
+    assert meta["runs"]["passive-holdout_none-seed0"]["training_episodes"] == 48
+    assert all(run["seconds"] > 0 for run in meta["runs"].values()) and meta["total_run_seconds"] > 0
+
+
+def test_figures_and_world_evidence(reproduced):
+    out = reproduced[1] / "smoke"
+    for name in ("training_curves.png", "episodes.png"):
+        with Image.open(out / name) as image:
+            assert image.size[0] > 400
+    with Image.open(out / "episode.gif") as gif:
+        assert gif.n_frames >= 2
+    world = json.loads((out / "world" / "verification.json").read_text())
+    assert set(world) == {"L1", "L2", "L3", "L4"} and world["L3"]["scenes"] == 50  # checked against the renderer
+
+
+def test_progress_is_printed(reproduced):
+    stdout = reproduced[2].stdout
+    assert "[reproduce 1/7" in stdout and "curriculum L1 -> L4" in stdout and "holdout sweep" in stdout
+
+
+def _reproduce(outputs, results, *args):
+    env = {**os.environ, "ROEP_OUTPUTS": str(outputs), "ROEP_RESULTS": str(results)}
+    return subprocess.run([sys.executable, "-m", "roep.reproduce", "--profile", "smoke", *args], cwd=ROOT, env=env,
+                          capture_output=True, text=True, timeout=600)
+
+
+def test_rerun_keeps_finished_runs(reproduced, tmp_path):
+    outputs, results, _ = reproduced
+    before = (results / "smoke" / "table_stages.csv").read_text()
+    proc = _reproduce(outputs, results)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert proc.stdout.count("done earlier, kept") == 7
+    assert (results / "smoke" / "table_stages.csv").read_text() == before
+
+
+def test_unfinished_run_is_named_and_left_out(reproduced, tmp_path):
+    outputs, _, _ = reproduced
+    results = tmp_path / "results"
+    missing = outputs / "smoke" / "learned-holdout_42-seed2" / "L4" / "eval.json"
+    hidden = missing.with_name("eval.json.hidden")
+    missing.rename(hidden)
+    try:
+        proc = _reproduce(outputs, results, "--report-only")
+    finally:
+        hidden.rename(missing)
+    assert proc.returncode == 1 and "NOT COMPLETE; missing: holdout sweep" in proc.stderr
+    general = pd.read_csv(results / "smoke" / "table_generalization.csv")
+    assert list(general.loc[general.holdout == 42, "seeds"].unique()) == [2]
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--profile", "fast"], "--profile 'fast' is not valid; valid choices: smoke, quick, paper"),
+    (["--frobnicate"], "unknown argument '--frobnicate'"),
+])
+def test_reproduce_refuses_bad_arguments(args, message):
+    proc = subprocess.run(["./reproduce.sh", *args], cwd=ROOT, capture_output=True, text=True, timeout=30)
+    assert proc.returncode == 2 and message in proc.stderr

@@ -1,0 +1,98 @@
+"""Interrupted runs resume exactly; damaged or foreign checkpoints are detected; work is never lost."""
+import json
+import shutil
+import signal
+import subprocess
+import sys
+import time
+
+import pandas as pd
+import pytest
+import torch
+
+from conftest import ROOT, run_cli
+
+STAGE = ["train.py", "profile=smoke", "+stage=L1", "stage.episodes=320", "evaluate=false", "deterministic=true"]
+
+
+def _rows(run_dir, key="accuracy"):
+    return pd.read_csv(run_dir / "L1" / "logs" / "scalars" / f"{key}.csv", header=None)
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory):
+    run_dir = tmp_path_factory.mktemp("straight") / "run"
+    proc = run_cli(*STAGE, f"run_dir={run_dir}", timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    return run_dir
+
+
+def test_sigkill_then_resume_matches_an_uninterrupted_run(uninterrupted, tmp_path):
+    run_dir = tmp_path / "run"
+    job = subprocess.Popen([sys.executable, *STAGE, f"run_dir={run_dir}"], cwd=ROOT, stdout=subprocess.DEVNULL,
+                           stderr=subprocess.DEVNULL)
+    deadline = time.time() + 240
+    while time.time() < deadline and not list((run_dir / "L1" / "checkpoints").glob("episodes_1[0-9][0-9].pt")):
+        time.sleep(0.2)
+    job.send_signal(signal.SIGKILL)  # in the middle of the stage, no chance to clean up
+    job.wait()
+    assert not (run_dir / "L1" / "results.json").exists(), "the run finished before it was killed"
+    refused = run_cli(*STAGE, f"run_dir={run_dir}")
+    assert refused.returncode == 2 and "resume=true continues it" in refused.stderr
+
+    proc = run_cli(*STAGE, f"run_dir={run_dir}", "resume=true", timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    resumed_at = int((proc.stdout + proc.stderr).split("(episode ")[1].split(")")[0])
+    assert 0 < resumed_at < 320
+    result = json.loads((run_dir / "L1" / "results.json").read_text())
+    assert result["episodes"] == 320 and result["updates"] == 320 // 16 and result["resumed"]
+    steps = list(_rows(run_dir)[0])
+    assert steps == list(range(16, 321, 16))  # no row missing, none duplicated
+    for key in ("accuracy", "moves", "loss_prediction", "loss_actor"):
+        assert _rows(run_dir, key).equals(_rows(uninterrupted, key)), key
+    a = torch.load(run_dir / "L1" / "final.pt", weights_only=False)["model"]
+    b = torch.load(uninterrupted / "L1" / "final.pt", weights_only=False)["model"]
+    assert all(torch.equal(a[k], b[k]) for k in b)
+
+
+def test_damaged_checkpoints_fall_back_to_a_good_one(uninterrupted, tmp_path):
+    run_dir = tmp_path / "run"
+    shutil.copytree(uninterrupted, run_dir)
+    (run_dir / "L1" / "results.json").unlink()  # as if killed while saving the end of the stage
+    for name in ("final.pt", "checkpoints/episodes_320.pt"):
+        path = run_dir / "L1" / name
+        path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])  # cut in half
+    proc = run_cli(*STAGE, f"run_dir={run_dir}", "resume=true", timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    log = proc.stdout + proc.stderr  # Hydra logs to stdout
+    assert "episodes_320.pt is truncated or corrupted" in log
+    assert "resuming from" in log and "episodes_304.pt (episode 304)" in log
+    assert json.loads((run_dir / "L1" / "results.json").read_text())["episodes"] == 320
+    assert list(_rows(run_dir)[0]) == list(range(16, 321, 16))
+
+
+def test_finished_stage_is_kept_on_resume(uninterrupted, tmp_path):
+    run_dir = tmp_path / "run"
+    shutil.copytree(uninterrupted, run_dir)
+    before = (run_dir / "L1" / "final.pt").read_bytes()
+    proc = run_cli(*STAGE, f"run_dir={run_dir}", "resume=true")
+    assert proc.returncode == 0 and "finished earlier, kept" in proc.stdout + proc.stderr
+    assert (run_dir / "L1" / "final.pt").read_bytes() == before
+
+
+@pytest.mark.parametrize("override, message", [
+    ("perception.fusion=film", "differs from this run in perception.fusion: it has concat, this run film"),
+    ("holdout=21", "differs from this run in the holdout draw: it has holdout=none seed=0, this run holdout=21 seed=0"),
+])
+def test_resume_refuses_another_configuration(uninterrupted, tmp_path, override, message):
+    run_dir = tmp_path / "run"
+    shutil.copytree(uninterrupted, run_dir)
+    proc = run_cli(*STAGE, f"run_dir={run_dir}", "resume=true", override)
+    assert proc.returncode == 2 and message in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_init_from_refuses_another_holdout_draw(uninterrupted, tmp_path):
+    proc = run_cli("train.py", "profile=smoke", "+stage=L2", "holdout=42", "seed=1",
+                   f"init_from={uninterrupted / 'L1' / 'final.pt'}", f"run_dir={tmp_path / 'r'}")
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert "the holdout draw: it has holdout=none seed=0, this run holdout=42 seed=1" in proc.stderr
