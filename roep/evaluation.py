@@ -39,7 +39,7 @@ HOLDOUT_SETS = ("L2-training", "L3-training", "L2-holdout", "L3-holdout")
 TEST_SEED_BASE = 10**9
 
 
-def test_seed(name: str) -> int:
+def seed_of_test_set(name: str) -> int:
     return TEST_SEED_BASE + list(TEST_SETS).index(name)
 
 
@@ -82,9 +82,9 @@ def _scene(objects: torch.Tensor, poses: torch.Tensor) -> tuple:
 def table_says_move(query: str, scene: tuple) -> bool:
     """The reasoning table: move iff exactly one object is seen from the start and it is larger than
     the query (with two objects seen there is nothing left to hide behind)."""
-    from roep.modules.policies import visibility
+    from roep.modules.policies import seen_from
 
-    seen = [o for o, row in zip(scene, visibility(query, scene)) if row[0]]
+    seen = [o for o in scene if seen_from(o, [p for p in scene if p is not o], 0)]
     return len(seen) == 1 and size_rank(seen[0][0]) < size_rank(query)
 
 
@@ -159,10 +159,10 @@ def summarize(episodes: TensorDict) -> dict:
 def evaluate_test_set(agent, policy, name: str, episodes: int, resolution: int, holdout_pairs=frozenset(),
                       batch: int = 50, renderer=None, progress: bool = True) -> dict:
     level, pairs = TEST_SETS[name]
-    env = ROEPEnv(level, batch_size=min(batch, episodes), resolution=resolution, seed=test_seed(name),
+    env = ROEPEnv(level, batch_size=min(batch, episodes), resolution=resolution, seed=seed_of_test_set(name),
                   holdout_pairs=holdout_pairs if pairs else (), pairs=pairs or "train", renderer=renderer)
     result = summarize(run_episodes(agent, policy, env, episodes, desc=name if progress else None))
-    return {"level": level, "pairs": pairs or "all", "seed": test_seed(name), **result}
+    return {"level": level, "pairs": pairs or "all", "seed": seed_of_test_set(name), **result}
 
 
 def resolve_checkpoint(path: str | Path) -> Path:

@@ -153,7 +153,7 @@ def training_curves(run_dir: Path, out: Path, stages=STAGE_SETS) -> Path:
         offset += int(acc["episodes"].max())
         for ax in (acc_ax, moves_ax):
             ax.axvline(offset, color="0.85", lw=0.8)
-    low = min([40.0] + [line.get_ydata().min() - 5 for line in acc_ax.get_lines()])
+    low = min([40.0] + [min(line.get_ydata()) - 5 for line in acc_ax.get_lines()])
     acc_ax.set(xlabel="training episodes (curriculum)", ylabel="training accuracy %", ylim=(max(low, 0), 100))
     moves_ax.set(xlabel="training episodes (curriculum)", ylabel="mean moves per episode")
     acc_ax.legend(fontsize=8)
@@ -226,17 +226,18 @@ def episode_gif(episodes, i: int, out: Path, seconds_per_frame: float = 0.9) -> 
     from roep.objects import NAMES
 
     plt = _pyplot()
-    images = []
-    for pixels, caption in _frames(episodes, i):
+    images, frames = [], _frames(episodes, i)
+    query = f'"{NAMES[int(episodes["query"][i])]}?"'
+    for pixels, caption in [(frames[0][0], "the question"), *frames]:  # the question first, then each step
         fig, ax = plt.subplots(figsize=(3.2, 3.6))
         ax.imshow(pixels)
         ax.set_axis_off()
-        ax.set_title(f'"{NAMES[int(episodes["query"][i])]}?"  ' + caption.replace("\n", "  "), fontsize=8)
+        ax.set_title(f"{query}  " + caption.replace("\n", "  "), fontsize=8)
         fig.tight_layout()
         fig.canvas.draw()
         images.append(Image.fromarray(np.asarray(fig.canvas.buffer_rgba())[..., :3]))
         plt.close(fig)
     with atomic_path(out) as tmp:
-        images[0].save(tmp, format="GIF", save_all=True, append_images=images[1:] + images[-1:] * 2,
-                       duration=int(1000 * seconds_per_frame), loop=0)
+        durations = [int(1000 * seconds_per_frame)] * (len(images) - 1) + [int(3000 * seconds_per_frame)]
+        images[0].save(tmp, format="GIF", save_all=True, append_images=images[1:], duration=durations, loop=0)
     return out

@@ -187,7 +187,7 @@ def figures(layout: Layout, episodes: int = 48) -> None:
     """training_curves.png, episodes.png and episode.gif from the main curriculum's final model."""
     import torch
 
-    from roep.evaluation import TEST_SETS, run_episodes, test_seed
+    from roep.evaluation import TEST_SETS, run_episodes, seed_of_test_set
     from roep.env import ROEPEnv
     from roep.experiment import load_agent
 
@@ -195,7 +195,7 @@ def figures(layout: Layout, episodes: int = 48) -> None:
     training_curves(main, out / "training_curves.png")
     agent, state = load_agent(main / "L4" / "final.pt")
     env = ROEPEnv(TEST_SETS["L4"][0], batch_size=episodes, resolution=state["config"]["profile"]["resolution"],
-                  seed=test_seed("L4"))
+                  seed=seed_of_test_set("L4"))
     with torch.inference_mode():
         played = run_episodes(agent, agent.policy(), env, episodes, keep=("pixels",))
     chosen = pick_episodes(played)

@@ -1,3 +1,4 @@
+import math
 import logging
 import urllib.error
 
@@ -87,11 +88,19 @@ def test_loss_values(agent, env):
     agent.eval()
     episodes = collect_episodes(env, agent.policy(), agent.initial_memory(6))
     losses = ROEPLoss(agent, alpha=0.5, beta=2.0)(episodes)
-    assert set(losses.keys()) == {"loss_prediction", "loss_actor", "loss_baseline"}
+    assert set(losses.keys()) == {"loss_prediction", "loss_actor", "loss_baseline", "loss_entropy"}
+    assert losses["loss_entropy"].item() == 0  # no entropy bonus unless asked (the paper has none)
     assert 0.3 < losses["loss_prediction"].item() < 1.5  # near log(2) for an untrained predictor
     assert losses["loss_baseline"].item() > 0
     half = ROEPLoss(agent, alpha=0.25, beta=1.0)(episodes)
     assert torch.allclose(half["loss_actor"] * 2, losses["loss_actor"]) and torch.allclose(half["loss_baseline"] * 2, losses["loss_baseline"])
+    bonus = ROEPLoss(agent, alpha=0.5, beta=2.0, entropy=0.1)(episodes)
+    entropy = -bonus["loss_entropy"].item() / (0.5 * 0.1)  # mean entropy of the move distribution
+    assert 0 < entropy <= math.log(3) + 1e-6
+    bonus["loss_entropy"].backward()  # finite gradients although masked moves have log-probability -inf
+    grads = [p.grad for p in agent.actor.parameters() if p.grad is not None]
+    assert grads and all(torch.isfinite(g).all() for g in grads)
+    agent.zero_grad()
     fixed = ROEPLoss(agent, train_actor=False)(episodes)
     assert fixed["loss_actor"].item() == 0 and fixed["loss_baseline"].item() == 0
     assert torch.allclose(fixed["loss_prediction"], losses["loss_prediction"])

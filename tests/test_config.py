@@ -1,3 +1,4 @@
+import re
 
 import pytest
 import yaml
@@ -44,6 +45,8 @@ def test_paper_profile_is_the_paper_protocol():
     assert cfg.optim.lr == 1e-4 and cfg.profile.test_episodes == 10_000
     assert cfg.profile.resolution == 256 and cfg.perception.input_size == 224 and cfg.perception.weights == "auto"
     assert cfg.perception.dropout == 0.18
+    assert cfg.optim.actor_lr is None and cfg.profile.fresh_actor_stages == [] and cfg.profile.replay_updates == 0
+    assert all(cfg.stages[s].entropy == 0.0 for s in ("L1", "L2", "L3", "L4"))
 
 
 def test_stage_overrides():
@@ -56,6 +59,14 @@ def test_stage_overrides():
 def test_run_dir_names_the_experiment():
     cfg = make("profile=smoke", "policy=random", "holdout=21", "seed=2")
     assert cfg.run_dir == "outputs/smoke/random-holdout_21-seed2"
+    assert make("profile=smoke", "outputs=/tmp/x").run_dir == "/tmp/x/smoke/learned-holdout_none-seed0"
+
+
+def test_evaluate_config_matches_dataclass():
+    from roep.config import EvaluateConfig
+
+    keys = set(yaml.safe_load((CONF / "evaluate.yaml").read_text())) - {"defaults", "hydra"}
+    assert keys == set(EvaluateConfig.__dataclass_fields__)
 
 
 @pytest.mark.parametrize("overrides,message", [
@@ -67,7 +78,26 @@ def test_run_dir_names_the_experiment():
     (["init_from=/no/such.pt"], "init_from='/no/such.pt': no such checkpoint file"),
     (["profile.resolution=8"], "profile.resolution=8 is not valid"),
     (["perception.fusion=sum"], "perception.fusion='sum' is not valid; valid choices: concat, film"),
+    (["seed=1000000"], "seed=1000000 is not valid; it must be in [0, 1000000)"),
+    (["optim.actor_lr=0"], "optim.actor_lr=0.0 is not valid"),
+    (["profile.fresh_actor_stages=[L5]"], "profile.fresh_actor_stages='L5' is not valid; valid choices: L1"),
+    (["profile.entropy=-1"], "entropy=-1.0 must be >= 0"),
+    (["test_sets=[L2-holdout]"], "unknown test set 'L2-holdout'"),
 ])
 def test_validate_refuses_bad_values(overrides, message):
-    with pytest.raises(ConfigError, match=message.replace("(", r"\(").replace(")", r"\)")):
+    with pytest.raises(ConfigError, match=re.escape(message)):
         validate(make("profile=smoke", *overrides))
+
+
+@pytest.mark.parametrize("launcher, target", [
+    ("submitit_slurm", "hydra_plugins.hydra_submitit_launcher.submitit_launcher.SlurmLauncher"),
+    ("slurm", "hydra_plugins.hydra_submitit_launcher.submitit_launcher.SlurmLauncher"),
+    ("submitit_local", "hydra_plugins.hydra_submitit_launcher.submitit_launcher.LocalLauncher"),
+])
+def test_cluster_launchers_compose(launcher, target):
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        cfg = compose("config", overrides=[f"hydra/launcher={launcher}", "holdout=21"], return_hydra_config=True)
+    assert cfg.hydra.launcher._target_ == target
+    if launcher == "slurm":
+        assert cfg.hydra.launcher.gpus_per_node == 1 and cfg.hydra.launcher.timeout_min == 1440
+    assert cfg.hydra.sweep.subdir == "learned-holdout_21-seed0"  # readable job names

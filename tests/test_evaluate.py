@@ -11,7 +11,7 @@ from roep.evaluation import (
     best_first_moves,
     check_test_sets,
     table_says_move,
-    test_seed,
+    seed_of_test_set,
     wilson_interval,
 )
 from roep.experiment import stage_seed
@@ -26,7 +26,7 @@ def test_wilson_interval():
 
 
 def test_test_seeds_never_meet_training_seeds():
-    tests = {test_seed(name) for name in TEST_SETS}
+    tests = {seed_of_test_set(name) for name in TEST_SETS}
     assert len(tests) == len(TEST_SETS)
     highest_training = stage_seed(MAX_SEED - 1, STAGE_ORDER[-1])
     assert min(tests) > highest_training
@@ -40,7 +40,7 @@ def test_different_seeds_give_different_scenes():
 
     assert scenes(stage_seed(0, "L4")) == scenes(stage_seed(0, "L4"))
     assert scenes(stage_seed(0, "L4")) != scenes(stage_seed(1, "L4"))
-    assert scenes(stage_seed(0, "L4")) != scenes(test_seed("L4"))
+    assert scenes(stage_seed(0, "L4")) != scenes(seed_of_test_set("L4"))
 
 
 def test_reasoning_table():
@@ -71,7 +71,7 @@ def test_eval_json_of_the_curriculum(smoke_run):
     assert list(report["test_sets"]) == ["L1", "L2", "L3", "L4"] and report["test_episodes"] == 32
     for name, r in report["test_sets"].items():
         lo, hi = r["accuracy_ci95"]
-        assert lo <= r["accuracy"] <= hi and r["episodes"] == 32 and r["seed"] == test_seed(name)
+        assert lo <= r["accuracy"] <= hi and r["episodes"] == 32 and r["seed"] == seed_of_test_set(name)
         assert 0.0 <= r["table_agreement"] <= 1.0
         assert r["episodes_no_move_needed"] <= 32
     holdout = json.loads((smoke_run.parent / "learned-holdout_21-seed1" / "L4" / "eval.json").read_text())

@@ -12,11 +12,16 @@ import torch
 
 from conftest import ROOT, run_cli
 
-STAGE = ["train.py", "profile=smoke", "+stage=L1", "stage.episodes=320", "evaluate=false", "deterministic=true"]
+STAGE = ["train.py", "profile=smoke", "+stage=L1", "stage.episodes=192", "evaluate=false", "deterministic=true"]
 
 
 def _rows(run_dir, key="accuracy"):
     return pd.read_csv(run_dir / "L1" / "logs" / "scalars" / f"{key}.csv", header=None)
+
+
+def _checkpoints_from(run_dir, episodes: int) -> list:
+    found = (run_dir / "L1" / "checkpoints").glob("episodes_*.pt")
+    return [p for p in found if int(p.stem.split("_")[1]) >= episodes]
 
 
 @pytest.fixture(scope="module")
@@ -32,8 +37,8 @@ def test_sigkill_then_resume_matches_an_uninterrupted_run(uninterrupted, tmp_pat
     job = subprocess.Popen([sys.executable, *STAGE, f"run_dir={run_dir}"], cwd=ROOT, stdout=subprocess.DEVNULL,
                            stderr=subprocess.DEVNULL)
     deadline = time.time() + 240
-    while time.time() < deadline and not list((run_dir / "L1" / "checkpoints").glob("episodes_1[0-9][0-9].pt")):
-        time.sleep(0.2)
+    while time.time() < deadline and not _checkpoints_from(run_dir, 64):
+        time.sleep(0.1)
     job.send_signal(signal.SIGKILL)  # in the middle of the stage, no chance to clean up
     job.wait()
     assert not (run_dir / "L1" / "results.json").exists(), "the run finished before it was killed"
@@ -43,11 +48,11 @@ def test_sigkill_then_resume_matches_an_uninterrupted_run(uninterrupted, tmp_pat
     proc = run_cli(*STAGE, f"run_dir={run_dir}", "resume=true", timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
     resumed_at = int((proc.stdout + proc.stderr).split("(episode ")[1].split(")")[0])
-    assert 0 < resumed_at < 320
+    assert 0 < resumed_at < 192
     result = json.loads((run_dir / "L1" / "results.json").read_text())
-    assert result["episodes"] == 320 and result["updates"] == 320 // 16 and result["resumed"]
+    assert result["episodes"] == 192 and result["updates"] == 192 // 16 and result["resumed"]
     steps = list(_rows(run_dir)[0])
-    assert steps == list(range(16, 321, 16))  # no row missing, none duplicated
+    assert steps == list(range(16, 193, 16))  # no row missing, none duplicated
     for key in ("accuracy", "moves", "loss_prediction", "loss_actor"):
         assert _rows(run_dir, key).equals(_rows(uninterrupted, key)), key
     a = torch.load(run_dir / "L1" / "final.pt", weights_only=False)["model"]
@@ -59,16 +64,16 @@ def test_damaged_checkpoints_fall_back_to_a_good_one(uninterrupted, tmp_path):
     run_dir = tmp_path / "run"
     shutil.copytree(uninterrupted, run_dir)
     (run_dir / "L1" / "results.json").unlink()  # as if killed while saving the end of the stage
-    for name in ("final.pt", "checkpoints/episodes_320.pt"):
+    for name in ("final.pt", "checkpoints/episodes_192.pt"):
         path = run_dir / "L1" / name
         path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])  # cut in half
     proc = run_cli(*STAGE, f"run_dir={run_dir}", "resume=true", timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
     log = proc.stdout + proc.stderr  # Hydra logs to stdout
-    assert "episodes_320.pt is truncated or corrupted" in log
-    assert "resuming from" in log and "episodes_304.pt (episode 304)" in log
-    assert json.loads((run_dir / "L1" / "results.json").read_text())["episodes"] == 320
-    assert list(_rows(run_dir)[0]) == list(range(16, 321, 16))
+    assert "episodes_192.pt is truncated or corrupted" in log
+    assert "resuming from" in log and "episodes_176.pt (episode 176)" in log
+    assert json.loads((run_dir / "L1" / "results.json").read_text())["episodes"] == 192
+    assert list(_rows(run_dir)[0]) == list(range(16, 193, 16))
 
 
 def test_finished_stage_is_kept_on_resume(uninterrupted, tmp_path):

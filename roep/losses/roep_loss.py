@@ -58,9 +58,10 @@ class ROEPLoss(LossModule):
         log_probs = torch.log_softmax(logits, -1)
         log_prob = log_probs.gather(-1, steps["move"].unsqueeze(-1)).squeeze(-1)
         log_prob = torch.where(mask, log_prob, 0.0)
-        # masked moves have log-probability -inf: zero it before the product, or gradients turn NaN
-        entropy = -(log_probs.exp() * torch.where(steps["action_mask"], log_probs, 0.0)).sum(-1)
-        entropy = (entropy * mask).sum() / mask.sum()
+        # real steps only (padding has no allowed move); a masked move's log-probability is -inf:
+        # zero it before the product, or the gradient turns NaN
+        real, allowed = log_probs[mask], steps["action_mask"][mask]
+        entropy = -(real.exp() * torch.where(allowed, real, 0.0)).sum(-1).mean()
         value = agent.baseline.module(memories).squeeze(-1)  # detaches its input
         ret = episodes["reward"].unsqueeze(-1).expand(b, t)  # R_t = R: the only reward is the last one
         advantage = (ret - value).detach()

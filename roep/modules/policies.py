@@ -41,7 +41,8 @@ class Exhaustive(nn.Module):
         return torch.where(moves < MAX_MOVES, CIRCLE_LEFT, STOP)
 
 
-def _seen(target, others, view: int) -> bool:
+def seen_from(target, others, view: int) -> bool:
+    """Whether at least SEEN of `target`'s silhouette is unoccluded by `others` from `view`."""
     sil = Silhouette(*target, view=view)
     return all(visible_fraction(sil, Silhouette(*o, view=view)) >= SEEN for o in others)
 
@@ -50,7 +51,7 @@ def _seen(target, others, view: int) -> bool:
 def visibility(query: str, objects: tuple) -> tuple[tuple[bool, ...], ...]:
     """For each object of the scene, and then for a probe of the query's size hidden just behind the
     largest object that is larger than the query (if any), whether each of the 12 views shows it."""
-    rows = [tuple(_seen(o, [p for p in objects if p is not o], v) for v in range(NUM_VIEWS)) for o in objects]
+    rows = [tuple(seen_from(o, [p for p in objects if p is not o], v) for v in range(NUM_VIEWS)) for o in objects]
     larger = [o for o in objects if size_rank(o[0]) < size_rank(query)]
     if larger:
         occluder = min(larger, key=lambda o: size_rank(o[0]))
@@ -58,7 +59,7 @@ def visibility(query: str, objects: tuple) -> tuple[tuple[bool, ...], ...]:
         ray /= np.linalg.norm(ray)
         depth = CATALOG[occluder[0]].footprint_radius + CATALOG[query].footprint_radius + 0.01
         probe = (query, *(np.array(occluder[1:3]) + depth * ray).tolist(), 0.0)
-        rows.append(tuple(_seen(probe, list(objects), v) for v in range(NUM_VIEWS)))
+        rows.append(tuple(seen_from(probe, list(objects), v) for v in range(NUM_VIEWS)))
     return tuple(rows)
 
 
