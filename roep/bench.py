@@ -3,7 +3,8 @@
     python -m roep.bench            a table
     python -m roep.bench --json     one JSON object (render_fps, env_fps, backbone_ms, head_ms, train_eps, ...)
 
-render_fps   raw frames per second of TabletopRenderer.render at the profile's resolution
+render_fps   raw frames per second of TabletopRenderer.render at the profile's resolution (RGB only,
+             as training renders; render_segmentation_fps also reads the segmentation)
 env_fps      observations per second of ROEPEnv stepping random moves, batched as the profile trains
 backbone_ms  frozen backbone, inference, per image (batched as in training)
 head_ms      trainable perception head, forward + backward, per image
@@ -31,7 +32,7 @@ def _timed(fn, repeat: int) -> float:
     return (time.perf_counter() - start) / repeat
 
 
-def bench_render(renderer, frames: int = 100) -> float:
+def bench_render(renderer, frames: int = 100, visible: bool = False) -> float:
     from roep.scenes import SceneSampler
 
     sampler = SceneSampler("L4", seed=1)
@@ -39,7 +40,7 @@ def bench_render(renderer, frames: int = 100) -> float:
     renderer.render(scenes[0], 0)
     start = time.perf_counter()
     for i, scene in enumerate(scenes):
-        renderer.render(scene, i % 12)
+        renderer.render(scene, i % 12, visible=visible)
     return frames / (time.perf_counter() - start)
 
 
@@ -49,7 +50,8 @@ def bench_env(renderer, batch: int, steps: int = 40) -> float:
 
     from roep.env import ROEPEnv
 
-    env = ROEPEnv("L4", batch_size=batch, resolution=renderer.resolution, seed=2, renderer=renderer)
+    env = ROEPEnv("L4", batch_size=batch, resolution=renderer.resolution, seed=2, renderer=renderer,
+                  query_pixels=False)  # as in training
     generator = torch.Generator().manual_seed(0)
     td = env.reset()
     start = time.perf_counter()
@@ -108,13 +110,15 @@ def run(profile: str = "quick", train_episodes: int = 256) -> dict:
     p = cfg.profile
     renderer = TabletopRenderer(p.resolution)
     render_fps = bench_render(renderer)
+    render_segmentation_fps = bench_render(renderer, visible=True)
     env_fps = bench_env(renderer, p.parallel_episodes)
     weights = cfg.perception.weights if Path(cfg.perception.weights).is_file() else "random"
     backbone_ms, head_ms = bench_networks(cfg.perception.input_size, weights)
     train_eps = bench_training(profile, train_episodes, renderer)
     return {"profile": profile, "resolution": int(p.resolution), "input_size": int(cfg.perception.input_size),
             "batch": int(p.parallel_episodes), "threads": torch.get_num_threads(),
-            "render_fps": round(render_fps, 1), "env_fps": round(env_fps, 1),
+            "render_fps": round(render_fps, 1), "render_segmentation_fps": round(render_segmentation_fps, 1),
+            "env_fps": round(env_fps, 1),
             "env_over_render": round(env_fps / render_fps, 3), "backbone_ms": round(backbone_ms, 2),
             "head_ms": round(head_ms, 2), "train_eps": round(train_eps, 2), "train_episodes": train_episodes}
 

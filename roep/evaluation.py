@@ -160,7 +160,8 @@ def evaluate_test_set(agent, policy, name: str, episodes: int, resolution: int, 
                       batch: int = 50, renderer=None, progress: bool = True) -> dict:
     level, pairs = TEST_SETS[name]
     env = ROEPEnv(level, batch_size=min(batch, episodes), resolution=resolution, seed=seed_of_test_set(name),
-                  holdout_pairs=holdout_pairs if pairs else (), pairs=pairs or "train", renderer=renderer)
+                  holdout_pairs=holdout_pairs if pairs else (), pairs=pairs or "train", renderer=renderer,
+                  query_pixels=False)
     result = summarize(run_episodes(agent, policy, env, episodes, desc=name if progress else None))
     return {"level": level, "pairs": pairs or "all", "seed": seed_of_test_set(name), **result}
 

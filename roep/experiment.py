@@ -286,7 +286,7 @@ class Experiment:
         np.random.seed(seed)
         random.seed(seed)
         env = ROEPEnv(stage.level, batch_size=profile.parallel_episodes, resolution=profile.resolution, seed=seed,
-                      holdout_pairs=self.holdout, renderer=self.renderer)
+                      holdout_pairs=self.holdout, renderer=self.renderer, query_pixels=False)
         agent = self.build_agent()
         policy = agent.policy(mover(cfg.policy.name, agent))
         loss_fn = ROEPLoss(agent, alpha=stage.alpha, beta=stage.beta, train_actor=cfg.policy.name == "learned",

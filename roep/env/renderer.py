@@ -115,7 +115,9 @@ class TabletopRenderer:
             self._actors[name].set_pose(sapien.Pose([x, y, TABLE_HEIGHT], list(quat_axis_angle((0, 0, 1), yaw))))
         self._placed = wanted
 
-    def render(self, scene: Scene, view: int) -> tuple[np.ndarray, dict[str, int]]:
+    def render(self, scene: Scene, view: int, visible: bool = True) -> tuple[np.ndarray, dict[str, int] | None]:
+        """RGB (H x W x 3, uint8) of `scene` from `view`, and each object's visible pixels (from the
+        segmentation; visible=False skips reading it, a third of the frame's cost, and returns None)."""
         view = check_view(view)
         self.place(scene)
         position, _ = camera_pose(view)
@@ -124,6 +126,8 @@ class TabletopRenderer:
         self._camera.take_picture()
         rgba = self._camera.get_picture("Color")
         rgb = (np.clip(rgba[..., :3], 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
+        if not visible:
+            return rgb, None
         seg = self.segmentation()
         counts = np.bincount(seg.ravel(), minlength=max(self._ids) + 1)
         visible = {name: int(counts[self.actor_id(name)]) for name in scene.names}

@@ -41,15 +41,15 @@ class ROEPEnv(EnvBase):
 
     Observations: `pixels` (uint8, 3 x H x W), `query` (word index into roep.objects.NAMES),
     `moves` (moves made so far), `action_mask` (allowed moves). Ground truth for evaluation sits
-    under `info` (label, scene kind, current view, object ids and poses, the query's visible pixels);
-    policies must not read it.
+    under `info` (label, scene kind, current view, object ids and poses, the query's visible pixels,
+    -1 with query_pixels=False, which spares reading the segmentation); policies must not read it.
     """
 
     batch_locked = True
 
     def __init__(self, level: str = "L4", batch_size: int = 8, resolution: int = 256, seed: int | None = 0,
                  holdout_pairs: Iterable = (), pairs: str = "train", renderer: TabletopRenderer | None = None,
-                 device: str | torch.device = "cpu"):
+                 device: str | torch.device = "cpu", query_pixels: bool = True):
         if not isinstance(batch_size, (int, np.integer)) or isinstance(batch_size, bool) or batch_size < 1:
             raise ValueError(f"batch_size must be an integer >= 1, got {batch_size!r}")
         if renderer is not None and renderer.resolution != resolution:
@@ -58,6 +58,7 @@ class ROEPEnv(EnvBase):
         self.renderer = renderer or TabletopRenderer(resolution)
         super().__init__(batch_size=torch.Size([int(batch_size)]), device=device)
         self.level, self.resolution = level, int(resolution)
+        self.measure_query_pixels = bool(query_pixels)  # False: info.query_pixels is -1, frames are faster
         n = int(batch_size)
         self.scenes = [None] * n
         self._frames: list[dict[int, tuple[torch.Tensor, dict]]] = [dict() for _ in range(n)]
@@ -85,7 +86,7 @@ class ROEPEnv(EnvBase):
                 view=Categorical(NUM_VIEWS, shape=shape),
                 objects=Bounded(-1, len(NAMES) - 1, shape=(*shape, MAX_OBJECTS), dtype=torch.int64),
                 poses=Unbounded(shape=(*shape, MAX_OBJECTS, 3)),
-                query_pixels=Bounded(0, res * res, shape=shape, dtype=torch.int64),
+                query_pixels=Bounded(-1, res * res, shape=shape, dtype=torch.int64),  # -1: not measured
                 shape=shape,
             ),
             shape=shape,
@@ -120,11 +121,11 @@ class ROEPEnv(EnvBase):
         """Render element i at its current view (once per view and episode)."""
         view = int(self._view[i])
         if view not in self._frames[i]:
-            rgb, visible = self.renderer.render(self.scenes[i], view)
+            rgb, visible = self.renderer.render(self.scenes[i], view, visible=self.measure_query_pixels)
             self._frames[i][view] = (torch.from_numpy(rgb).permute(2, 0, 1).contiguous(), visible)
         pixels, visible = self._frames[i][view]
         self._pixels[i] = pixels
-        self._query_pixels[i] = visible.get(self.scenes[i].query, 0)
+        self._query_pixels[i] = -1 if visible is None else visible.get(self.scenes[i].query, 0)
 
     def _observation(self) -> TensorDict:
         mask = torch.ones(*self.batch_size, len(MOVES), dtype=torch.bool)

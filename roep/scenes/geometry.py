@@ -5,6 +5,8 @@ the world frame (renderer) is the same frame shifted up by TABLE_HEIGHT.
 """
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
@@ -30,14 +32,19 @@ def check_view(view) -> int:
     return int(view)
 
 
+@lru_cache(maxsize=None)
 def camera_pose(view: int) -> tuple[np.ndarray, np.ndarray]:
-    """Camera position (table frame) and rotation whose columns are forward, left, up (SAPIEN's axes)."""
+    """Camera position (table frame) and rotation whose columns are forward, left, up (SAPIEN's axes).
+    Cached: the arrays are read-only."""
     angle = check_view(view) * VIEW_STEP
     position = np.array([RING_RADIUS * np.cos(angle), RING_RADIUS * np.sin(angle), CAMERA_HEIGHT - TABLE_HEIGHT])
     forward = np.array([-np.cos(angle) * np.cos(CAMERA_PITCH), -np.sin(angle) * np.cos(CAMERA_PITCH), -np.sin(CAMERA_PITCH)])
     left = np.array([np.sin(angle), -np.cos(angle), 0.0])
     up = np.cross(forward, left)
-    return position, np.stack([forward, left, up], axis=1)
+    rotation = np.stack([forward, left, up], axis=1)
+    position.setflags(write=False)
+    rotation.setflags(write=False)
+    return position, rotation
 
 
 def camera_quat(view: int) -> tuple[float, float, float, float]:
@@ -58,11 +65,20 @@ def project(points: np.ndarray, view: int, resolution: int) -> tuple[np.ndarray,
     return uv, depth
 
 
+@lru_cache(maxsize=None)
+def _part_points(name: str) -> tuple[np.ndarray, ...]:
+    """Hull points of each part of `name` in the object's frame (fixed per object, so computed once)."""
+    points = tuple(p.points() for p in CATALOG[name].parts)
+    for array in points:
+        array.setflags(write=False)
+    return points
+
+
 def placed_part_points(name: str, x: float, y: float, yaw: float) -> list[np.ndarray]:
     """Hull points of each part of object `name` placed at (x, y) with `yaw`, table frame."""
     rot = quat_matrix(quat_axis_angle((0, 0, 1), yaw))
     offset = np.array([x, y, 0.0])
-    return [p.points() @ rot.T + offset for p in CATALOG[name].parts]
+    return [points @ rot.T + offset for points in _part_points(name)]
 
 
 class Silhouette:
@@ -70,8 +86,11 @@ class Silhouette:
 
     def __init__(self, name: str, x: float, y: float, yaw: float, view: int = 0, resolution: int = 256):
         self.polygons = []
-        for pts in placed_part_points(name, x, y, yaw):
-            uv, _ = project(pts, view, resolution)
+        parts = placed_part_points(name, x, y, yaw)
+        all_uv, _ = project(np.concatenate(parts), view, resolution)  # one projection for every part
+        start = 0
+        for pts in parts:
+            uv, start = all_uv[start:start + len(pts)], start + len(pts)
             try:
                 hull = ConvexHull(uv)
             except QhullError:  # a part seen exactly edge-on has no area
@@ -79,7 +98,6 @@ class Silhouette:
             self.polygons.append(hull.equations)
         position, _ = camera_pose(view)
         self.distance = float(np.hypot(x - position[0], y - position[1]))
-        all_uv, _ = project(np.concatenate(placed_part_points(name, x, y, yaw)), view, resolution)
         self.lo, self.hi = all_uv.min(axis=0), all_uv.max(axis=0)
 
     def contains(self, uv: np.ndarray) -> np.ndarray:
