@@ -82,7 +82,7 @@ def test_partial_reset_renders_only_what_is_needed(make_env, monkeypatch):
     env.reset()
     calls = []
     original = env.renderer.render
-    monkeypatch.setattr(env.renderer, "render", lambda scene, view: calls.append(view) or original(scene, view))
+    monkeypatch.setattr(env.renderer, "render", lambda scene, view, **kw: calls.append(view) or original(scene, view, **kw))
     env.step(act(env, CIRCLE_RIGHT, 0))
     assert len(calls) == 4
     calls.clear()
@@ -137,3 +137,13 @@ def test_serial_env_and_collector(small_renderer):
 def test_bad_input(kwargs, message):
     with pytest.raises(ValueError, match=message):
         ROEPEnv(**kwargs)
+
+
+def test_rgb_only_frames_are_the_same_frames():
+    from roep.env import TabletopRenderer
+
+    renderer = TabletopRenderer(RES)
+    fast = ROEPEnv("L3", batch_size=2, resolution=RES, seed=4, renderer=renderer, query_pixels=False).reset()
+    full = ROEPEnv("L3", batch_size=2, resolution=RES, seed=4, renderer=renderer).reset()
+    assert torch.equal(fast["pixels"], full["pixels"])
+    assert (fast["info", "query_pixels"] == -1).all() and (full["info", "query_pixels"] >= 0).all()
