@@ -15,10 +15,11 @@ MIN_ACCURACY = 0.6
 
 def test_l1_accuracy_rises_above_chance(tmp_path):
     proc = run_cli("train.py", "profile=quick", "+stage=L1", f"stage.episodes={EPISODES}", f"run_dir={tmp_path}",
+                   "evaluate=false",
                    timeout=400)
     assert proc.returncode == 0, proc.stderr[-3000:]
     agent, state = load_agent(tmp_path / "L1" / "final.pt")
-    assert state["meta"]["backbone_weights"].endswith("weights/backbone_seg128.pt")
+    assert state["meta"]["backbone_weights"].startswith("file:weights/backbone_seg128.pt (sha256 ")
     env = ROEPEnv("L1", batch_size=50, resolution=128, seed=TEST_SEED)
     metrics = evaluate_policy(agent, agent.policy(), env, TEST_EPISODES)
     assert metrics["episodes"] == TEST_EPISODES

@@ -6,7 +6,7 @@ import pytest
 
 from conftest import run_cli
 
-SMOKE = ["train.py", "profile=smoke"]
+SMOKE = ["train.py", "profile=smoke", "evaluate=false"]
 
 
 @pytest.fixture(scope="module")
