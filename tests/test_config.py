@@ -51,9 +51,9 @@ def test_paper_profile_is_the_paper_protocol():
 
 def test_stage_overrides():
     cfg = make("+stage=L3", "stage.episodes=5", "profile=smoke")
-    assert cfg.stage.level == "L3" and cfg.stage.episodes == 5 and cfg.stages.L3.episodes == 48
+    assert cfg.stage.level == "L3" and cfg.stage.episodes == 5 and cfg.stages.L3.episodes == 32
     cfg = make("stages.L2.episodes=7", "profile=smoke")
-    assert cfg.stages.L2.episodes == 7 and cfg.stages.L1.episodes == 48 and cfg.stage is None
+    assert cfg.stages.L2.episodes == 7 and cfg.stages.L1.episodes == 32 and cfg.stage is None
 
 
 def test_run_dir_names_the_experiment():

@@ -68,12 +68,12 @@ def test_holdout_sets_need_a_holdout_model():
 
 def test_eval_json_of_the_curriculum(smoke_run):
     report = json.loads((smoke_run / "L4" / "eval.json").read_text())
-    assert list(report["test_sets"]) == ["L1", "L2", "L3", "L4"] and report["test_episodes"] == 32
+    assert list(report["test_sets"]) == ["L1", "L2", "L3", "L4"] and report["test_episodes"] == 16
     for name, r in report["test_sets"].items():
         lo, hi = r["accuracy_ci95"]
-        assert lo <= r["accuracy"] <= hi and r["episodes"] == 32 and r["seed"] == seed_of_test_set(name)
+        assert lo <= r["accuracy"] <= hi and r["episodes"] == 16 and r["seed"] == seed_of_test_set(name)
         assert 0.0 <= r["table_agreement"] <= 1.0
-        assert r["episodes_no_move_needed"] <= 32
+        assert r["episodes_no_move_needed"] <= 16
     holdout = json.loads((smoke_run.parent / "learned-holdout_21-seed1" / "L4" / "eval.json").read_text())
     assert list(holdout["test_sets"]) == ["L1", "L2-training", "L3-training", "L2-holdout", "L3-holdout"]
     assert holdout["test_sets"]["L3-holdout"]["pairs"] == "holdout"

@@ -48,9 +48,9 @@ def test_summary_nests_table_row_test_set(reproduced):
     cell = summary["stages"]["Final"]["L4"]
     assert 0.0 <= cell["accuracy"] <= 1.0 and cell["moves"] >= 0.0
     meta = summary["meta"]
-    assert meta["profile"] == "smoke" and meta["backbone_weights"] == "random" and meta["test_episodes"] == 32
-    assert meta["runs"]["learned-holdout_none-seed0"]["training_episodes"] == 4 * 48
-    assert meta["runs"]["passive-holdout_none-seed0"]["training_episodes"] == 48
+    assert meta["profile"] == "smoke" and meta["backbone_weights"] == "random" and meta["test_episodes"] == 16
+    assert meta["runs"]["learned-holdout_none-seed0"]["training_episodes"] == 4 * 32
+    assert meta["runs"]["passive-holdout_none-seed0"]["training_episodes"] == 32
     assert all(run["seconds"] > 0 for run in meta["runs"].values()) and meta["total_run_seconds"] > 0
 
 

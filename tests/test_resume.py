@@ -29,6 +29,8 @@ def uninterrupted(tmp_path_factory):
     run_dir = tmp_path_factory.mktemp("straight") / "run"
     proc = run_cli(*STAGE, f"run_dir={run_dir}", timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
+    kept = sorted(p.name for p in (run_dir / "L1" / "checkpoints").glob("*.pt"))
+    assert kept == ["episodes_176.pt", "episodes_192.pt"]  # every 16 episodes, the last 2 kept
     return run_dir
 
 
@@ -53,6 +55,8 @@ def test_sigkill_then_resume_matches_an_uninterrupted_run(uninterrupted, tmp_pat
     assert result["episodes"] == 192 and result["updates"] == 192 // 16 and result["resumed"]
     steps = list(_rows(run_dir)[0])
     assert steps == list(range(16, 193, 16))  # no row missing, none duplicated
+    # rows up to the checkpoint come from the killed run, the rest from the resumed one: both equal
+    # the uninterrupted run's (so two runs with the same seed give identical metrics, too)
     for key in ("accuracy", "moves", "loss_prediction", "loss_actor"):
         assert _rows(run_dir, key).equals(_rows(uninterrupted, key)), key
     a = torch.load(run_dir / "L1" / "final.pt", weights_only=False)["model"]

@@ -20,7 +20,7 @@ def test_smoke_curriculum_writes_every_stage(curriculum):
     for i, stage in enumerate(["L1", "L2", "L3", "L4"]):
         out = run_dir / stage
         result = json.loads((out / "results.json").read_text())
-        assert result["stage"] == stage and result["episodes"] == 48 and result["policy"] == "learned"
+        assert result["stage"] == stage and result["episodes"] == 32 and result["policy"] == "learned"
         assert result["backbone_weights"] == "random" and result["holdout"] == "none" and result["seed"] == 0
         assert result["replay_updates"] == 1 and result["lr"] == 1e-3 and result["resolution"] == 32
         assert 0.0 <= result["train_accuracy"] <= 1.0 and result["wall_clock_seconds"] > 0
@@ -28,11 +28,11 @@ def test_smoke_curriculum_writes_every_stage(curriculum):
         assert result["init_from"] == expected_init
         assert (out / "final.pt").is_file()
         kept = sorted(p.name for p in (out / "checkpoints").glob("*.pt"))
-        assert kept == ["episodes_32.pt", "episodes_48.pt"]  # every 16 episodes, the last 2 kept
+        assert kept == ["episodes_16.pt", "episodes_32.pt"]  # every 16 episodes
         for metric in ("accuracy", "moves", "return", "loss_prediction", "loss_actor", "loss_baseline",
                        "episodes_per_second"):
             rows = pd.read_csv(out / "logs" / "scalars" / f"{metric}.csv", header=None)
-            assert list(rows[0]) == [16, 32, 48]
+            assert list(rows[0]) == [16, 32]
     assert (run_dir / "config.yaml").is_file()
 
 
@@ -41,7 +41,7 @@ def test_checkpoint_contents(curriculum):
 
     state = torch.load(curriculum[0] / "L2" / "final.pt", weights_only=False)
     assert {"model", "optimizer", "rng", "episodes", "updates", "meta", "config"} <= set(state)
-    assert state["episodes"] == 48 and state["updates"] == 3
+    assert state["episodes"] == 32 and state["updates"] == 2
     assert {"torch", "numpy", "python", "scenes"} == set(state["rng"])
     assert state["optimizer"]["state"]  # Adam moments were saved
 

@@ -4,13 +4,13 @@ resolution: 32
 input_size: 32
 perception_weights: random
 lr: 1.0e-3
-episodes: {L1: 48, L2: 48, L3: 48, L4: 48}
+episodes: {L1: 32, L2: 32, L3: 32, L4: 32}
 parallel_episodes: 8
 episodes_per_update: 16
 log_every: 16
 checkpoint_every: 16
 keep_checkpoints: 2
-test_episodes: 32
+test_episodes: 16
 replay_capacity: 64
 replay_updates: 1  # prediction-only updates on replayed episodes per fresh update
 entropy: 0.0  # entropy bonus of the move policy, relative to REINFORCE (the paper: none)
