@@ -62,7 +62,7 @@ class ROEPEnv(EnvBase):
         n = int(batch_size)
         self.scenes = [None] * n
         self._frames: list[dict[int, tuple[torch.Tensor, dict]]] = [dict() for _ in range(n)]
-        self._pixels = torch.zeros(n, 3, resolution, resolution, dtype=torch.uint8)
+        self._pixels = torch.zeros(n, resolution, resolution, 3, dtype=torch.uint8)  # HWC, as rendered
         self._view = torch.zeros(n, dtype=torch.int64)
         self._moves = torch.zeros(n, dtype=torch.int64)
         self._query = torch.zeros(n, dtype=torch.int64)
@@ -122,7 +122,7 @@ class ROEPEnv(EnvBase):
         view = int(self._view[i])
         if view not in self._frames[i]:
             rgb, visible = self.renderer.render(self.scenes[i], view, visible=self.measure_query_pixels)
-            self._frames[i][view] = (torch.from_numpy(rgb).permute(2, 0, 1).contiguous(), visible)
+            self._frames[i][view] = (torch.from_numpy(rgb), visible)
         pixels, visible = self._frames[i][view]
         self._pixels[i] = pixels
         self._query_pixels[i] = -1 if visible is None else visible.get(self.scenes[i].query, 0)
@@ -131,7 +131,7 @@ class ROEPEnv(EnvBase):
         mask = torch.ones(*self.batch_size, len(MOVES), dtype=torch.bool)
         mask[self._moves >= MAX_MOVES, :STOP] = False
         return TensorDict(
-            pixels=self._pixels.clone(),
+            pixels=self._pixels.permute(0, 3, 1, 2).contiguous(),  # CHW: one batched copy per step
             query=self._query.clone(),
             moves=self._moves.clone(),
             action_mask=mask,
