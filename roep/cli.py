@@ -7,7 +7,7 @@ import sys
 from dataclasses import fields
 from pathlib import Path
 
-from roep.config import HOLDOUT_CHOICES, MAX_SEED, ConfigError
+from roep.config import HOLDOUT_CHOICES, ConfigError, check_seed
 
 CONF = Path(__file__).resolve().parents[1] / "conf"
 GROUPS = ("profile", "policy", "logger", "stage")
@@ -40,8 +40,8 @@ def check_overrides(argv, schema, groups=GROUPS, choices=None) -> None:
         for value in values:
             if options is not None and value not in options:
                 raise ConfigError(f"{key}={value!r} is not valid; valid choices: {', '.join(options)}")
-            if key == "seed" and not (value.lstrip("-").isdigit() and 0 <= int(value) < MAX_SEED):
-                raise ConfigError(f"seed={value!r} is not valid; it must be an integer in [0, {MAX_SEED})")
+            if key == "seed":
+                check_seed(value)
 
 
 def check_argv(schema, choices=None, groups=GROUPS) -> None:

@@ -124,6 +124,14 @@ def _choice(name: str, value: Any, choices) -> None:
         raise ConfigError(f"{name}={value!r} is not valid; valid choices: {', '.join(map(str, choices))}")
 
 
+def check_seed(value: Any) -> int:
+    """A run seed: an integer in [0, MAX_SEED), so that its scene seeds stay below the test seeds."""
+    text = str(value)
+    if not (text.isdigit() and int(text) < MAX_SEED):
+        raise ConfigError(f"seed={value!r} is not valid; it must be an integer in [0, {MAX_SEED})")
+    return int(text)
+
+
 def _positive(name: str, value: Any) -> None:
     if not isinstance(value, int) or isinstance(value, bool) or value < 1:
         raise ConfigError(f"{name}={value!r} is not valid; it must be an integer >= 1")
@@ -136,8 +144,7 @@ def validate(cfg) -> None:
         raise ConfigError("policy=oracle is evaluation-only (it reads the ground truth); "
                           f"train one of: {', '.join(p for p in POLICIES if p != 'oracle')}")
     _choice("holdout", cfg.holdout, HOLDOUT_CHOICES)
-    if not 0 <= cfg.seed < MAX_SEED:
-        raise ConfigError(f"seed={cfg.seed} is not valid; it must be in [0, {MAX_SEED})")
+    check_seed(cfg.seed)
     _choice("logger", cfg.logger.backend, LOGGERS)
     stages = {"stage": cfg.stage} if cfg.stage is not None else {f"stages.{k}": v for k, v in cfg.stages.items()}
     for key, stage in stages.items():

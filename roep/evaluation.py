@@ -22,7 +22,7 @@ from tensordict.nn import InteractionType, set_interaction_type
 from tqdm import tqdm
 
 from roep.env import ROEPEnv
-from roep.env.roep_env import CIRCLE_RIGHT, STOP
+from roep.env.roep_env import STOP
 from roep.objects import NAMES, size_rank
 from roep.rollout import collect_episodes
 from roep.scenes import LEVELS, check_level
@@ -75,10 +75,6 @@ def episode_metrics(episodes: TensorDict) -> dict[str, float]:
             "return": episodes["reward"].mean().item(), "episodes": len(correct)}
 
 
-def _scene(objects: torch.Tensor, poses: torch.Tensor) -> tuple:
-    return tuple((NAMES[int(k)], *map(float, p)) for k, p in zip(objects, poses) if k >= 0)
-
-
 def table_says_move(query: str, scene: tuple) -> bool:
     """The reasoning table: move iff exactly one object is seen from the start and it is larger than
     the query (with two objects seen there is nothing left to hide behind)."""
@@ -91,24 +87,23 @@ def table_says_move(query: str, scene: tuple) -> bool:
 def best_first_moves(query: str, scene: tuple) -> set[int] | None:
     """The first moves that show what is hidden from the start in the fewest moves, or None when
     nothing needs to be seen (the oracle's target, roep.modules.policies)."""
-    from roep.env.roep_env import CIRCLE_LEFT
-    from roep.modules.policies import oracle_target
-    from roep.scenes.geometry import NUM_VIEWS
+    from roep.modules.policies import moves_to_see, oracle_target
 
     target = oracle_target(query, scene, 0)
     if target is None or not any(target):
         return None
-    steps = {d: next(k for k in range(1, NUM_VIEWS) if target[(d * k) % NUM_VIEWS]) for d in (+1, -1)}
-    best = min(steps.values())
-    return {CIRCLE_RIGHT if d == +1 else CIRCLE_LEFT for d, k in steps.items() if k == best}
+    steps = moves_to_see(target, 0)
+    return {move for move, k in steps.items() if k == min(steps.values())}
 
 
 def reasoning_metrics(episodes: TensorDict) -> dict[str, float | int | None]:
     """Beyond the paper: agreement of the first move with the reasoning table, moves where none is
     needed, and whether a first move goes to the side that shows the hidden place soonest."""
+    from roep.modules.policies import scene_objects
+
     agree, idle_moves, best, first_moves = 0, [], 0, 0
     for i in range(len(episodes)):
-        query, scene = NAMES[int(episodes["query"][i])], _scene(episodes["objects"][i], episodes["poses"][i])
+        query, scene = NAMES[int(episodes["query"][i])], scene_objects(episodes["objects"][i], episodes["poses"][i])
         first = int(episodes["steps", "move"][i, 0])
         needed = table_says_move(query, scene)
         agree += needed == (first != STOP)

@@ -13,6 +13,7 @@ import pandas as pd
 
 from roep.io import atomic_path, atomic_write_text
 from roep.scenes import LEVEL_NAMES
+from roep.show import pyplot, save_figure
 
 # Paper figures (REFERENCE.md section 8; Tables II-IV of the paper): accuracy in %, moves.
 PAPER_STAGES = {
@@ -123,15 +124,6 @@ def generalization_summary(reports: list[dict]) -> dict:
 
 
 # ---- figures ------------------------------------------------------------------------------------
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def read_scalar(stage_dir: Path, key: str) -> pd.DataFrame:
     path = stage_dir / "logs" / "scalars" / f"{key}.csv"
     if not path.is_file():
@@ -141,7 +133,7 @@ def read_scalar(stage_dir: Path, key: str) -> pd.DataFrame:
 
 def training_curves(run_dir: Path, out: Path, stages=STAGE_SETS) -> Path:
     """Accuracy and mean moves against training episodes, one colour per stage (the paper's Fig. 3)."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, (acc_ax, moves_ax) = plt.subplots(1, 2, figsize=(11, 3.8))
     offset = 0
     for stage in stages:
@@ -160,11 +152,7 @@ def training_curves(run_dir: Path, out: Path, stages=STAGE_SETS) -> Path:
     acc_ax.grid(alpha=0.3)
     moves_ax.grid(alpha=0.3)
     fig.suptitle(f"Training curves of {run_dir.name}: sampled moves, averaged per logging window")
-    fig.tight_layout()
-    with atomic_path(out) as tmp:
-        fig.savefig(tmp, dpi=100)
-    plt.close(fig)
-    return out
+    return save_figure(fig, out, dpi=100)
 
 
 def _outcome_text(episode, i: int) -> str:
@@ -198,7 +186,7 @@ def episode_strips(episodes, chosen: list[int], out: Path) -> Path:
     """Egocentric frame strips of some test episodes with query, moves and answer (the paper's Fig. 4)."""
     from roep.objects import NAMES
 
-    plt = _pyplot()
+    plt = pyplot()
     strips = [_frames(episodes, i) for i in chosen]
     width = max(4, *(len(s) for s in strips))
     fig, axes = plt.subplots(len(strips), width, figsize=(2.2 * width, 2.7 * len(strips)), squeeze=False)
@@ -211,11 +199,7 @@ def episode_strips(episodes, chosen: list[int], out: Path) -> Path:
                 query = f'"{NAMES[int(episodes["query"][i])]}?" on: {objects}\n' if t == 0 else "\n"
                 ax.set_title(query + strip[t][1], fontsize=7, loc="left")
     fig.suptitle("Test episodes of the final model (L4-overall): what the robot saw at each step")
-    fig.tight_layout()
-    with atomic_path(out) as tmp:
-        fig.savefig(tmp, dpi=100)
-    plt.close(fig)
-    return out
+    return save_figure(fig, out, dpi=100)
 
 
 def episode_gif(episodes, i: int, out: Path, seconds_per_frame: float = 0.9) -> Path:
@@ -225,7 +209,7 @@ def episode_gif(episodes, i: int, out: Path, seconds_per_frame: float = 0.9) -> 
 
     from roep.objects import NAMES
 
-    plt = _pyplot()
+    plt = pyplot()
     images, frames = [], _frames(episodes, i)
     query = f'"{NAMES[int(episodes["query"][i])]}?"'
     for pixels, caption in [(frames[0][0], "the question"), *frames]:  # the question first, then each step

@@ -15,7 +15,8 @@ from roep.scenes import LEVEL_NAMES, LEVELS, Scene, SceneSampler
 from roep.scenes.geometry import PLACEMENT_RADIUS, VIEW_STEP
 
 
-def _pyplot():
+def pyplot():
+    """matplotlib.pyplot with the file-only Agg backend (no display needed)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -24,18 +25,19 @@ def _pyplot():
     return plt
 
 
-def _save(fig, out: Path) -> Path:
+def save_figure(fig, out: Path, dpi: int = 90) -> Path:
+    """Lay out, write atomically and close."""
     fig.tight_layout()
     with atomic_path(out) as tmp:
-        fig.savefig(tmp, dpi=90)
-    _pyplot().close(fig)
+        fig.savefig(tmp, dpi=dpi)
+    pyplot().close(fig)
     return out
 
 
 def draw_views(scene, renderer, out: Path, title: str | None = None) -> Path:
     import numpy as np
 
-    fig, axes = _pyplot().subplots(3, 4, figsize=(12, 9.6))
+    fig, axes = pyplot().subplots(3, 4, figsize=(12, 9.6))
     for view, ax in enumerate(axes.flat):
         rgb, visible = renderer.render(scene, view)
         ax.imshow(rgb)
@@ -45,7 +47,7 @@ def draw_views(scene, renderer, out: Path, title: str | None = None) -> Path:
     names = " + ".join(scene.names)
     fig.suptitle(title or f"query: {scene.query}?  label: {'yes' if scene.label else 'no'}  kind: {scene.kind}\n"
                           f"on the table: {names}", fontsize=12)
-    return _save(fig, out)
+    return save_figure(fig, out)
 
 
 def draw_catalog(renderer, out: Path, yaw: float = 0.6) -> Path:
@@ -54,7 +56,7 @@ def draw_catalog(renderer, out: Path, yaw: float = 0.6) -> Path:
 
     from roep.objects import CATALOG, NAMES
 
-    fig, axes = _pyplot().subplots(3, 7, figsize=(14, 6.4))
+    fig, axes = pyplot().subplots(3, 7, figsize=(14, 6.4))
     for name, ax in zip(NAMES, axes.flat):
         scene = Scene(((name, PLACEMENT_RADIUS - CATALOG[name].footprint_radius, 0.0, yaw),), name, True, "one")
         rgb, _ = renderer.render(scene, 0)
@@ -66,7 +68,7 @@ def draw_catalog(renderer, out: Path, yaw: float = 0.6) -> Path:
         ax.set_axis_off()
         ax.set_title(f"{name}\n{CATALOG[name].category}, {CATALOG[name].height * 100:.1f} cm", fontsize=9)
     fig.suptitle("The 21 objects of Table I, each alone at the near edge of the table (view 0, cropped)")
-    return _save(fig, out)
+    return save_figure(fig, out)
 
 
 def main(argv=None) -> int:

@@ -78,7 +78,7 @@ def test_evaluate_config_matches_dataclass():
     (["init_from=/no/such.pt"], "init_from='/no/such.pt': no such checkpoint file"),
     (["profile.resolution=8"], "profile.resolution=8 is not valid"),
     (["perception.fusion=sum"], "perception.fusion='sum' is not valid; valid choices: concat, film"),
-    (["seed=1000000"], "seed=1000000 is not valid; it must be in [0, 1000000)"),
+    (["seed=1000000"], "seed=1000000 is not valid; it must be an integer in [0, 1000000)"),
     (["optim.actor_lr=0"], "optim.actor_lr=0.0 is not valid"),
     (["profile.fresh_actor_stages=[L5]"], "profile.fresh_actor_stages='L5' is not valid; valid choices: L1"),
     (["profile.entropy=-1"], "entropy=-1.0 must be >= 0"),

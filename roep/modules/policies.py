@@ -12,7 +12,7 @@ import torch
 from torch import nn
 from tensordict.nn import TensorDictModule
 
-from roep.env.roep_env import CIRCLE_LEFT, CIRCLE_RIGHT, MAX_MOVES, STOP
+from roep.env.roep_env import CIRCLE_LEFT, CIRCLE_RIGHT, MAX_MOVES, STOP, VIEW_DELTA
 from roep.objects import CATALOG, NAMES, size_rank
 from roep.scenes.geometry import NUM_VIEWS, Silhouette, camera_pose, visible_fraction
 
@@ -63,6 +63,17 @@ def visibility(query: str, objects: tuple) -> tuple[tuple[bool, ...], ...]:
     return tuple(rows)
 
 
+def scene_objects(objects: torch.Tensor, poses: torch.Tensor) -> tuple:
+    """A scene's (name, x, y, yaw) objects from the env's `info` tensors of one batch element."""
+    return tuple((NAMES[int(k)], *map(float, p)) for k, p in zip(objects, poses) if k >= 0)
+
+
+def moves_to_see(target: tuple[bool, ...], view: int) -> dict[int, int]:
+    """For circle_right and circle_left, the moves from `view` to the first view that shows `target`."""
+    return {move: next(k for k in range(1, NUM_VIEWS) if target[(view + delta * k) % NUM_VIEWS])
+            for move, delta in VIEW_DELTA.items()}
+
+
 def oracle_target(query: str, objects: tuple, view: int) -> tuple[bool, ...] | None:
     """The views that show what must still be seen before answering, or None to answer now.
 
@@ -92,13 +103,12 @@ class Oracle(nn.Module):
         for i in range(len(moves)):
             if moves[i] >= MAX_MOVES:
                 continue
-            scene = tuple((NAMES[int(k)], *map(float, p)) for k, p in zip(objects[i], poses[i]) if k >= 0)
             v = int(view[i])
-            target = oracle_target(NAMES[int(query[i])], scene, v)
+            target = oracle_target(NAMES[int(query[i])], scene_objects(objects[i], poses[i]), v)
             if target is None or not any(target):
                 continue
-            steps = {d: next(k for k in range(1, NUM_VIEWS) if target[(v + d * k) % NUM_VIEWS]) for d in (+1, -1)}
-            out[i] = CIRCLE_RIGHT if steps[+1] <= steps[-1] else CIRCLE_LEFT
+            steps = moves_to_see(target, v)
+            out[i] = CIRCLE_RIGHT if steps[CIRCLE_RIGHT] <= steps[CIRCLE_LEFT] else CIRCLE_LEFT
         return out
 
 
