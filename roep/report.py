@@ -199,7 +199,7 @@ def episode_strips(episodes, chosen: list[int], out: Path) -> Path:
                 query = f'"{NAMES[int(episodes["query"][i])]}?" on: {objects}\n' if t == 0 else "\n"
                 ax.set_title(query + strip[t][1], fontsize=7, loc="left")
     fig.suptitle("Test episodes of the final model (L4-overall): what the robot saw at each step")
-    return save_figure(fig, out, dpi=100)
+    return save_figure(fig, out, dpi=100, top=1 - 0.35 / fig.get_figheight())
 
 
 def episode_gif(episodes, i: int, out: Path, seconds_per_frame: float = 0.9) -> Path:

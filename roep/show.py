@@ -25,9 +25,10 @@ def pyplot():
     return plt
 
 
-def save_figure(fig, out: Path, dpi: int = 90) -> Path:
-    """Lay out, write atomically and close."""
-    fig.tight_layout()
+def save_figure(fig, out: Path, dpi: int = 90, top: float = 1.0) -> Path:
+    """Lay out (below `top`, a share of the height, to leave room for a suptitle), write atomically
+    and close."""
+    fig.tight_layout(rect=(0, 0, 1, top))
     with atomic_path(out) as tmp:
         fig.savefig(tmp, dpi=dpi)
     pyplot().close(fig)
