@@ -22,14 +22,14 @@ PAPER_STAGES = {
     "Model_L3": {"L1": (88.7, 1.20), "L2": (91.2, 0.64), "L3": (98.3, 1.23), "L4": (92.6, 1.00)},
     "Final": {"L1": (99.0, 0.74), "L2": (97.1, 0.39), "L3": (96.9, 1.02), "L4": (97.2, 0.71)},
 }
-_BASELINE_MOVES = {"passive": 0.0, "random": 1.82, "exhaustive": 6.0}
-PAPER_BASELINES = {
+_BASELINE_MOVES = {"passive": 0.0, "random": 1.82, "exhaustive": 6.0}  # the paper gives one figure each
+_BASELINE_ACCURACY = {
     "passive": {"L1": 98.0, "L2": 96.1, "L3": 77.6, "L4": 90.3},
     "random": {"L1": 97.6, "L2": 92.6, "L3": 83.3, "L4": 91.1},
     "exhaustive": {"L1": 99.2, "L2": 96.4, "L3": 97.4, "L4": 97.4},
 }
 PAPER_BASELINES = {
-    **{row: {k: (acc, _BASELINE_MOVES[row]) for k, acc in accs.items()} for row, accs in PAPER_BASELINES.items()},
+    **{row: {k: (acc, _BASELINE_MOVES[row]) for k, acc in accs.items()} for row, accs in _BASELINE_ACCURACY.items()},
     "ours": PAPER_STAGES["Final"],
     "oracle": {},  # ours, not in the paper
 }
