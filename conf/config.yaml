@@ -23,7 +23,7 @@ perception:
   weights: ${profile.perception_weights}  # auto | imagenet | random | PATH
   input_size: ${profile.input_size}
   dropout: 0.18
-  fusion: concat  # concat (the paper) | film (ours: the query also modulates the visual features)
+  fusion: ${profile.fusion}  # concat (the paper) | film | detect (ours: query-conditioned features)
 
 optim:
   lr: ${profile.lr}

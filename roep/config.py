@@ -37,6 +37,7 @@ class ProfileConfig:
     resolution: int = MISSING
     input_size: int = MISSING
     perception_weights: str = "auto"
+    fusion: str = "concat"  # the perception head (roep.modules.perception.FUSIONS); concat = the paper's
     lr: float = 1e-4
     actor_lr: Optional[float] = None
     fresh_actor_stages: list[str] = field(default_factory=list)  # stages whose move policy starts afresh
@@ -50,6 +51,9 @@ class ProfileConfig:
     replay_capacity: int = 1024  # episodes kept for extra prediction-only updates
     replay_updates: int = 0  # such updates after every fresh one; 0 = the paper's protocol
     entropy: float = 0.0  # entropy bonus of the move policy, relative to REINFORCE; 0 = the paper's
+    # stage -> share of its episodes acted with random moves, which train only the prediction (via the
+    # replay) so that it learns to read the views after moves; none in the paper
+    explore: dict[str, float] = field(default_factory=dict)
 
 
 @dataclass
@@ -164,6 +168,13 @@ def validate(cfg) -> None:
         raise ConfigError(f"profile.resolution={p.resolution} is not valid; it must be >= 16")
     for name in cfg.profile.fresh_actor_stages:
         _choice("profile.fresh_actor_stages", name, STAGE_ORDER)
+    for name, share in cfg.profile.explore.items():
+        _choice("profile.explore", name, STAGE_ORDER)
+        if not 0 <= share < 1:
+            raise ConfigError(f"profile.explore.{name}={share!r} is not valid; it must be in [0, 1)")
+        if share > 0 and p.replay_updates == 0:
+            raise ConfigError(f"profile.explore.{name}={share!r} needs profile.replay_updates >= 1 "
+                              "(exploration episodes train the prediction through the replay)")
     _choice("perception.fusion", cfg.perception.fusion, FUSIONS)
     w = cfg.perception.weights
     if w not in WEIGHT_CHOICES and not Path(w).is_file():

@@ -289,11 +289,13 @@ class Experiment:
                       holdout_pairs=self.holdout, renderer=self.renderer, query_pixels=False)
         agent = self.build_agent()
         policy = agent.policy(mover(cfg.policy.name, agent))
+        explore = float(profile.explore.get(name, 0.0)) if cfg.policy.name == "learned" else 0.0
+        exploring = agent.policy(mover("random", agent))
         loss_fn = ROEPLoss(agent, alpha=stage.alpha, beta=stage.beta, train_actor=cfg.policy.name == "learned",
                            entropy=stage.entropy)
         replay = self._replay(agent)
         optimizer = self.build_optimizer(agent)
-        progress = {"episodes": 0, "updates": 0, "seconds": 0.0, "next_log": profile.log_every,
+        progress = {"episodes": 0, "explored": 0, "updates": 0, "seconds": 0.0, "next_log": profile.log_every,
                     "next_ckpt": profile.checkpoint_every, "window": [], "last": None}
         resumed = self.resume_point(out)
         if resumed is not None:
@@ -318,12 +320,19 @@ class Experiment:
                    dynamic_ncols=True)
         while progress["episodes"] < stage.episodes:
             agent.eval()  # acting: no dropout; the loss recomputes the forward pass in train mode
-            batch = collect_episodes(env, policy, agent.initial_memory(env.batch_size[0]))
+            if progress["explored"] < explore * progress["episodes"]:
+                # off-policy for the move policy, so only the prediction learns from it
+                batch = collect_episodes(env, exploring, agent.initial_memory(env.batch_size[0]))
+                progress["explored"] += len(batch)
+                agent.train()
+                replay.update(batch, optimizer)
+            else:
+                batch = collect_episodes(env, policy, agent.initial_memory(env.batch_size[0]))
+                pending.append(batch)
+                progress["window"].append(batch.exclude("steps"))
             progress["episodes"] += len(batch)
             episodes = progress["episodes"]
-            pending.append(batch)
-            progress["window"].append(batch.exclude("steps"))
-            if sum(len(b) for b in pending) >= profile.episodes_per_update or episodes >= stage.episodes:
+            if pending and (sum(len(b) for b in pending) >= profile.episodes_per_update or episodes >= stage.episodes):
                 agent.train()
                 fresh = torch.cat(pending)
                 losses = loss_fn(fresh)
@@ -335,7 +344,7 @@ class Experiment:
                 if replay is not None:
                     replay.update(fresh, optimizer)
             bar.update(len(batch))
-            if episodes >= progress["next_log"] or episodes >= stage.episodes:
+            if progress["window"] and (episodes >= progress["next_log"] or episodes >= stage.episodes):
                 metrics = episode_metrics(torch.cat(progress["window"]))
                 metrics.update({k: v.item() for k, v in losses.items()},
                                episodes_per_second=episodes / (time.time() - start))
@@ -353,7 +362,8 @@ class Experiment:
         progress["seconds"] = time.time() - start
         last = progress["last"]
         self._save(out / "final.pt", agent, optimizer, env, replay, progress, meta)
-        result = {**meta, "episodes": progress["episodes"], "updates": progress["updates"],
+        result = {**meta, "episodes": progress["episodes"], "explored_episodes": progress.get("explored", 0),
+                  "updates": progress["updates"],
                   "wall_clock_seconds": round(progress["seconds"], 1), "resumed": resumed is not None,
                   "train_accuracy": last["accuracy"], "train_moves": last["moves"], "train_return": last["return"]}
         atomic_write_text(out / "results.json", json.dumps(result, indent=2) + "\n")
@@ -374,6 +384,7 @@ class Experiment:
             "episodes_per_update": int(profile.episodes_per_update), "replay_updates": int(profile.replay_updates),
             "init_from": str(init) if init else None,
             "fresh_actor": name in profile.fresh_actor_stages,
+            "explore": float(profile.explore.get(name, 0.0)) if cfg.policy.name == "learned" else 0.0,
         }
 
     def _replay(self, agent: Agent) -> "PredictionReplay | None":

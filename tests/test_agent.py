@@ -68,8 +68,11 @@ def test_action_mask_and_greedy_moves(agent, env):
         assert torch.equal(out["move"], out["move_logits"].argmax(-1))
 
 
-def test_gradient_routing(agent, env):
-    """Each loss alone reaches exactly the parameters the paper says it trains."""
+@pytest.mark.parametrize("fusion", perception.FUSIONS)
+def test_gradient_routing(fusion, env):
+    """Each loss alone reaches exactly the parameters the paper says it trains, whatever the head."""
+    torch.manual_seed(0)
+    agent = Agent("random", input_size=RES, fusion=fusion)
     agent.eval()
     episodes = collect_episodes(env, agent.policy(), agent.initial_memory(6))
     agent.train()
@@ -111,7 +114,7 @@ def test_rollout_records_whole_episodes(agent, env):
     steps = episodes["steps"]
     assert steps.shape == (6, MAX_MOVES + 1)
     assert torch.equal(steps["mask"].sum(1), episodes["moves"] + 1)  # one step per move plus the stop
-    assert ((episodes["reward"].abs() > 0.5)).all()
+    assert (episodes["reward"].abs() >= 0.5).all()  # +-1 plus 1/(T+2) <= 1/2: never 0
 
 
 def test_baselines_move_rules(agent, small_renderer):
@@ -193,5 +196,24 @@ def test_film_fusion_conditions_the_visual_vector_on_the_query(env):
     assert not torch.allclose(first, second)
     plain = Agent("random", input_size=RES)
     assert plain.head.in_keys == ["features"] and agent.head.in_keys == ["features", "word"]
-    with pytest.raises(ValueError, match="unknown fusion 'sum'; valid: concat, film"):
+    with pytest.raises(ValueError, match="unknown fusion 'sum'; valid: concat, film, detect"):
         Agent("random", input_size=RES, fusion="sum")
+
+
+def test_detector_head_reads_each_cell_and_max_pools():
+    """fusion=detect: the queried maps are the word's linear detectors applied to every cell, then
+    max-pooled, so a pattern in one cell counts as much as anywhere (no dilution of small objects)."""
+    torch.manual_seed(0)
+    head = perception.DetectorHead(queried=4, generic=6).eval()
+    word = torch.randn(2, 10)
+    features = torch.zeros(2, 128, 8, 8)
+    features[:, :, 2, 5] = torch.randn(128)
+    visual = head(features, word)
+    assert visual.shape == (2, 10) and head.out_dim == 10
+    detectors = head.detectors(word).view(2, 4, 129)
+    cells = torch.einsum("bkc,bchw->bkhw", detectors[..., :128], features) + detectors[..., 128, None, None]
+    assert torch.allclose(visual[:, :4], cells.amax(dim=(-2, -1)), atol=1e-6)
+    shifted = torch.roll(features, shifts=(3, -2), dims=(-2, -1))
+    assert torch.allclose(head(shifted, word), visual, atol=1e-6)
+    other_word = head(features, torch.randn(2, 10))
+    assert not torch.allclose(other_word[:, :4], visual[:, :4]) and torch.allclose(other_word[:, 4:], visual[:, 4:])

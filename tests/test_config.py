@@ -47,6 +47,7 @@ def test_paper_profile_is_the_paper_protocol():
     assert cfg.perception.dropout == 0.18
     assert cfg.optim.actor_lr is None and cfg.profile.fresh_actor_stages == [] and cfg.profile.replay_updates == 0
     assert all(cfg.stages[s].entropy == 0.0 for s in ("L1", "L2", "L3", "L4"))
+    assert cfg.perception.fusion == "concat" and set(cfg.profile.explore.values()) == {0.0}
 
 
 def test_stage_overrides():
@@ -77,11 +78,14 @@ def test_evaluate_config_matches_dataclass():
     (["perception.weights=/no/such.pt"], "perception.weights='/no/such.pt' is not valid"),
     (["init_from=/no/such.pt"], "init_from='/no/such.pt': no such checkpoint file"),
     (["profile.resolution=8"], "profile.resolution=8 is not valid"),
-    (["perception.fusion=sum"], "perception.fusion='sum' is not valid; valid choices: concat, film"),
+    (["perception.fusion=sum"], "perception.fusion='sum' is not valid; valid choices: concat, film, detect"),
     (["seed=1000000"], "seed=1000000 is not valid; it must be an integer in [0, 1000000)"),
     (["optim.actor_lr=0"], "optim.actor_lr=0.0 is not valid"),
     (["profile.fresh_actor_stages=[L5]"], "profile.fresh_actor_stages='L5' is not valid; valid choices: L1"),
     (["profile.entropy=-1"], "entropy=-1.0 must be >= 0"),
+    (["+profile.explore.L5=0.5"], "profile.explore='L5' is not valid; valid choices: L1"),
+    (["profile.explore={L3: 1.0}"], "profile.explore.L3=1.0 is not valid; it must be in [0, 1)"),
+    (["profile.explore={L3: 0.5}", "profile.replay_updates=0"], "profile.explore.L3=0.5 needs profile.replay_updates >= 1"),
     (["test_sets=[L2-holdout]"], "unknown test set 'L2-holdout'"),
 ])
 def test_validate_refuses_bad_values(overrides, message):

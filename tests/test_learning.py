@@ -5,12 +5,12 @@ from roep.experiment import load_agent
 
 from conftest import run_cli
 
-EPISODES = 1536  # about 2.5 minutes of training here (2 cores)
+EPISODES = 1536  # about 30 seconds of training here (2 cores)
 TEST_SEED = 987_654  # far from the training seeds (1000 * seed + stage)
 TEST_EPISODES = 500
-# Chance is 0.5; a 500-episode estimate has a standard deviation of 0.022 there, so 0.6 is 4.5
-# standard deviations above chance. Measured: see README, "How fast it learns".
-MIN_ACCURACY = 0.6
+# Chance is 0.5; a 500-episode estimate has a standard deviation of at most 0.022, so 0.8 is far
+# above chance. Measured: see README, "How fast it learns".
+MIN_ACCURACY = 0.8
 
 
 def test_l1_accuracy_rises_above_chance(tmp_path):

@@ -90,7 +90,7 @@ def test_finished_stage_is_kept_on_resume(uninterrupted, tmp_path):
 
 
 @pytest.mark.parametrize("override, message", [
-    ("perception.fusion=film", "differs from this run in perception.fusion: it has concat, this run film"),
+    ("perception.fusion=film", "differs from this run in perception.fusion: it has detect, this run film"),
     ("holdout=21", "differs from this run in the holdout draw: it has holdout=none seed=0, this run holdout=21 seed=0"),
 ])
 def test_resume_refuses_another_configuration(uninterrupted, tmp_path, override, message):

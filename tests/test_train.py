@@ -55,6 +55,23 @@ def test_single_stage_after_the_curriculum(curriculum, tmp_path):
     assert result["episodes"] == 16 and result["init_from"] == str(run_dir / "L2" / "final.pt")
 
 
+def test_exploration_episodes_train_only_the_prediction(curriculum, tmp_path):
+    """profile.explore: that share of a stage's episodes is acted with random moves and goes to the
+    prediction's replay; the logged accuracy and moves are the learned policy's alone."""
+    run_dir = tmp_path / "explore"
+    proc = run_cli(*SMOKE, "+stage=L3", "stage.episodes=32", f"init_from={curriculum[0] / 'L2' / 'final.pt'}",
+                   "profile.explore={L3: 0.5}", "profile.log_every=8", f"run_dir={run_dir}", timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    result = json.loads((run_dir / "L3" / "results.json").read_text())
+    assert result["explore"] == 0.5 and result["explored_episodes"] == 16 and result["episodes"] == 32
+    logged = pd.read_csv(run_dir / "L3" / "logs" / "scalars" / "moves.csv", header=None)
+    assert list(logged[0]) == [8, 24]  # the batches at 16 and 32 explored: nothing of theirs is logged
+    baseline = run_cli(*SMOKE, "policy=passive", "+stage=L3", "stage.episodes=16", "profile.explore={L3: 0.5}",
+                       f"init_from={curriculum[0] / 'L2' / 'final.pt'}", f"run_dir={tmp_path / 'passive'}")
+    assert baseline.returncode == 0, baseline.stderr[-3000:]
+    assert json.loads((tmp_path / "passive" / "L3" / "results.json").read_text())["explored_episodes"] == 0
+
+
 def test_single_stage_without_previous_model_fails_clearly(tmp_path):
     proc = run_cli(*SMOKE, "+stage=L3", f"run_dir={tmp_path / 'empty'}", timeout=120)
     assert proc.returncode == 2

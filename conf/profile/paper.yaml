@@ -4,6 +4,7 @@ name: paper
 resolution: 256
 input_size: 224
 perception_weights: auto
+fusion: concat  # the paper's head: two 3x3 convs, average pool, query joined in the memory
 lr: 1.0e-4
 episodes: {L1: 900000, L2: 900000, L3: 400000, L4: 400000}
 parallel_episodes: 32
@@ -17,3 +18,4 @@ replay_updates: 0  # the paper trains on fresh episodes only
 entropy: 0.0  # entropy bonus of the move policy, relative to REINFORCE (the paper: none)
 actor_lr: null  # the move policy's learning rate (null: lr, as in the paper)
 fresh_actor_stages: []  # stages whose move policy is re-initialised first (the paper: none)
+explore: {L1: 0.0, L2: 0.0, L3: 0.0, L4: 0.0}  # stage -> share of episodes acted with random moves, for the prediction only (the paper: none)

@@ -1,19 +1,22 @@
-# The CPU reproduction: 128 px frames and the project's own pretrained backbone (weights/*.json
-# says how it was made); the episode counts are provisional until the performance issue tunes them.
+# The CPU reproduction (about 10 minutes per curriculum here): 128 px frames, the project's own
+# pretrained backbone (weights/*.json says how it was made) and our query-conditioned detector head;
+# every change of the paper's protocol is a value here and is written to each results.json.
 name: quick
 resolution: 128
 input_size: 128
 perception_weights: weights/backbone_seg128.pt
-lr: 3.0e-4
-episodes: {L1: 20000, L2: 20000, L3: 20000, L4: 20000}
+fusion: detect  # ours: query-conditioned linear detectors, max-pooled (roep.modules.perception)
+lr: 1.0e-3
+episodes: {L1: 4096, L2: 4096, L3: 6144, L4: 6144}
 parallel_episodes: 32
 episodes_per_update: 32
 log_every: 1024
-checkpoint_every: 4096
+checkpoint_every: 2048
 keep_checkpoints: 2
 test_episodes: 2000
 replay_capacity: 1024
 replay_updates: 4  # prediction-only updates on replayed episodes per fresh update
 entropy: 0.0  # entropy bonus of the move policy, relative to REINFORCE (the paper: none)
-actor_lr: null  # the move policy's learning rate (null: lr, as in the paper)
-fresh_actor_stages: []  # stages whose move policy is re-initialised first (the paper: none)
+actor_lr: 5.0e-3  # the move policy's and its baseline's learning rate (null: lr, as in the paper)
+fresh_actor_stages: [L3]  # stages whose move policy is re-initialised first (the paper: none)
+explore: {L1: 0.0, L2: 0.0, L3: 0.5, L4: 0.25}  # stage -> share of episodes acted with random moves, for the prediction only (the paper: none)

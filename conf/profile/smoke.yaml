@@ -3,6 +3,7 @@ name: smoke
 resolution: 32
 input_size: 32
 perception_weights: random
+fusion: detect
 lr: 1.0e-3
 episodes: {L1: 32, L2: 32, L3: 32, L4: 32}
 parallel_episodes: 8
@@ -16,3 +17,4 @@ replay_updates: 1  # prediction-only updates on replayed episodes per fresh upda
 entropy: 0.0  # entropy bonus of the move policy, relative to REINFORCE (the paper: none)
 actor_lr: null  # the move policy's learning rate (null: lr, as in the paper)
 fresh_actor_stages: []  # stages whose move policy is re-initialised first (the paper: none)
+explore: {L1: 0.0, L2: 0.0, L3: 0.0, L4: 0.0}  # stage -> share of episodes acted with random moves, for the prediction only (the paper: none)

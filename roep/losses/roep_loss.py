@@ -14,7 +14,6 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.objectives import LossModule
 
 from roep.modules.agent import Agent
-from roep.modules.perception import VISUAL_DIM
 
 
 class ROEPLoss(LossModule):
@@ -37,7 +36,7 @@ class ROEPLoss(LossModule):
         mask = steps["mask"]  # [B, T]
         b, t = mask.shape
         word = agent.embedding.module(steps["query"][:, 0])
-        visual = torch.zeros(b, t, VISUAL_DIM)
+        visual = torch.zeros(b, t, agent.visual_dim)
         visual[mask] = agent.visual(steps["features"][mask], word.unsqueeze(1).expand(b, t, -1)[mask])
         memory = agent.initial_memory(b)
         memories = []

@@ -25,7 +25,7 @@ from torchrl.modules import MaskedCategorical
 from roep.env import ANSWERS, MOVES
 from roep.objects import NAMES
 
-from .perception import VISUAL_DIM, Backbone, PerceptionHead
+from .perception import VISUAL_DIM, Backbone, perception_head
 
 WORD_DIM = 10
 MEMORY_DIM = 256
@@ -69,10 +69,13 @@ class Agent(nn.Module):
     def __init__(self, weights: str = "auto", input_size: int = 224, dropout: float = 0.18, fusion: str = "concat"):
         super().__init__()
         self.backbone = TensorDictModule(Backbone(weights, input_size), in_keys=["pixels"], out_keys=["features"])
-        head_inputs = ["features", "word"] if fusion == "film" else ["features"]
-        self.head = TensorDictModule(PerceptionHead(dropout, fusion), in_keys=head_inputs, out_keys=["visual"])
+        head = perception_head(fusion, dropout, WORD_DIM)
+        head_inputs = ["features"] if fusion == "concat" else ["features", "word"]
+        self.head = TensorDictModule(head, in_keys=head_inputs, out_keys=["visual"])
+        self.visual_dim = head.out_dim
         self.embedding = TensorDictModule(nn.Embedding(len(NAMES), WORD_DIM), in_keys=["query"], out_keys=["word"])
-        self.memory = TensorDictModule(MemoryCell(), in_keys=["visual", "word", "memory"], out_keys=["memory"])
+        self.memory = TensorDictModule(MemoryCell(head.out_dim), in_keys=["visual", "word", "memory"],
+                                       out_keys=["memory"])
         self.predictor = TensorDictSequential(
             TensorDictModule(nn.Linear(MEMORY_DIM, len(ANSWERS)), in_keys=["memory"], out_keys=["answer_logits"]),
             TensorDictModule(Argmax(), in_keys=["answer_logits"], out_keys=["answer"]),
@@ -100,7 +103,7 @@ class Agent(nn.Module):
         return TensorDictSequential(self.perceive(), self.predictor, self.baseline, mover or self.actor)
 
     def visual(self, features: torch.Tensor, word: torch.Tensor) -> torch.Tensor:
-        """The perception head on stored backbone features (the word matters only with FiLM)."""
+        """The perception head on stored backbone features (the word matters unless fusion=concat)."""
         return self.head.module(features, word)
 
     def reset_move_policy(self) -> None:

@@ -116,7 +116,7 @@ class Backbone(nn.Module):
         return self.body((x - self.mean) / self.std)
 
 
-FUSIONS = ("concat", "film")
+FUSIONS = ("concat", "film", "detect")
 
 
 class PerceptionHead(nn.Module):
@@ -127,10 +127,12 @@ class PerceptionHead(nn.Module):
     and the pooling (FiLM), so that the pooled vector can say whether the queried object is in view.
     """
 
+    out_dim = VISUAL_DIM
+
     def __init__(self, dropout: float = 0.18, fusion: str = "concat", word_dim: int = 10):
         super().__init__()
-        if fusion not in FUSIONS:
-            raise ValueError(f"unknown fusion {fusion!r}; valid: {', '.join(FUSIONS)}")
+        if fusion not in ("concat", "film"):
+            raise ValueError(f"PerceptionHead has no fusion {fusion!r}; valid: concat, film")
         self.fusion = fusion
         self.conv1 = nn.Sequential(nn.Dropout(dropout), nn.Conv2d(FEATURE_CHANNELS, VISUAL_DIM, 3, padding=1), nn.ELU())
         self.conv2 = nn.Sequential(nn.Dropout(dropout), nn.Conv2d(VISUAL_DIM, VISUAL_DIM, 3, padding=1))
@@ -145,3 +147,38 @@ class PerceptionHead(nn.Module):
             gamma, beta = self.film(word).unsqueeze(-1).unsqueeze(-1).chunk(2, dim=1)
             x = (1 + gamma) * x + beta
         return F.elu(x).mean(dim=(-2, -1))
+
+
+class DetectorHead(nn.Module):
+    """fusion="detect" (ours, a model option): the query word picks `queried` linear detectors that
+    score every cell of the backbone's feature grid, plus `generic` query-independent 1x1 maps (what
+    else is in view, e.g. a large object something could hide behind); each map is max-pooled.
+
+    Max pooling keeps an object of a few pixels as strong as a large one (the paper's average pool
+    dilutes it 1:256), and a linear read-out of the features learns from far fewer episodes than
+    the paper's two 3x3 convolutions (BENCHMARKS.md), at a tenth of their cost.
+    """
+
+    def __init__(self, dropout: float = 0.18, word_dim: int = 10, queried: int = 16, generic: int = 48):
+        super().__init__()
+        self.queried = queried
+        self.out_dim = queried + generic
+        self.dropout = nn.Dropout(dropout)
+        self.detectors = nn.Linear(word_dim, queried * (FEATURE_CHANNELS + 1))  # weights and bias per map
+        self.generic = nn.Conv2d(FEATURE_CHANNELS, generic, 1)
+
+    def forward(self, features: torch.Tensor, word: torch.Tensor) -> torch.Tensor:
+        x = self.dropout(features)
+        detectors = self.detectors(word).view(*word.shape[:-1], self.queried, FEATURE_CHANNELS + 1)
+        scores = torch.einsum("...kc,...chw->...khw", detectors[..., :-1], x) + detectors[..., -1:, None]
+        generic = F.elu(self.generic(x))
+        return torch.cat([scores.flatten(-2).amax(-1), generic.flatten(-2).amax(-1)], dim=-1)
+
+
+def perception_head(fusion: str = "concat", dropout: float = 0.18, word_dim: int = 10) -> nn.Module:
+    """The trainable head for `fusion` (one of FUSIONS); its `out_dim` is the visual vector's size."""
+    if fusion not in FUSIONS:
+        raise ValueError(f"unknown fusion {fusion!r}; valid: {', '.join(FUSIONS)}")
+    if fusion == "detect":
+        return DetectorHead(dropout, word_dim)
+    return PerceptionHead(dropout, fusion, word_dim)
