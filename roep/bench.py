@@ -7,7 +7,8 @@ render_fps   raw frames per second of TabletopRenderer.render at the profile's r
              as training renders; render_segmentation_fps also reads the segmentation)
 env_fps      observations per second of ROEPEnv stepping random moves, batched as the profile trains
 backbone_ms  frozen backbone, inference, per image (batched as in training)
-head_ms      trainable perception head, forward + backward, per image
+head_ms      the profile's trainable perception head (perception.fusion), forward + backward, per
+             image; head_ms_by_fusion: every head option, in the same run
 train_eps    training episodes per second of the profile's L4 stage, end to end (a fresh agent)
 """
 from __future__ import annotations
@@ -62,22 +63,27 @@ def bench_env(renderer, batch: int, steps: int = 40) -> float:
     return steps * batch / (time.perf_counter() - start)
 
 
-def bench_networks(input_size: int, weights: str, batch: int = 32) -> tuple[float, float]:
-    from roep.modules.perception import Backbone, PerceptionHead
+def bench_networks(input_size: int, weights: str, batch: int = 32) -> tuple[float, dict[str, float]]:
+    """Milliseconds per image of the frozen backbone and of each head option's forward + backward."""
+    from roep.modules.agent import WORD_DIM
+    from roep.modules.perception import FUSIONS, Backbone, perception_head
 
-    backbone, head = Backbone(weights, input_size), PerceptionHead(0.18, "concat")
+    backbone = Backbone(weights, input_size)
     pixels = torch.randint(0, 256, (batch, 3, input_size, input_size), dtype=torch.uint8)
     with torch.inference_mode():
         backbone_s = _timed(lambda: backbone(pixels), 5)
         features = backbone(pixels)
-    features = features.clone()
+    features, word = features.clone(), torch.randn(batch, WORD_DIM)
+    heads = {}
+    for fusion in FUSIONS:
+        head = perception_head(fusion, 0.18, WORD_DIM)
 
-    def head_step():
-        head.zero_grad()
-        head(features).sum().backward()
+        def head_step():
+            head.zero_grad()
+            head(features, word).sum().backward()
 
-    head_s = _timed(head_step, 5)
-    return 1000 * backbone_s / batch, 1000 * head_s / batch
+        heads[fusion] = 1000 * _timed(head_step, 5) / batch
+    return 1000 * backbone_s / batch, heads
 
 
 def bench_training(profile: str, episodes: int, renderer) -> float:
@@ -113,14 +119,15 @@ def run(profile: str = "quick", train_episodes: int = 256) -> dict:
     render_segmentation_fps = bench_render(renderer, visible=True)
     env_fps = bench_env(renderer, p.parallel_episodes)
     weights = cfg.perception.weights if Path(cfg.perception.weights).is_file() else "random"
-    backbone_ms, head_ms = bench_networks(cfg.perception.input_size, weights)
+    backbone_ms, heads = bench_networks(cfg.perception.input_size, weights)
     train_eps = bench_training(profile, train_episodes, renderer)
     return {"profile": profile, "resolution": int(p.resolution), "input_size": int(cfg.perception.input_size),
             "batch": int(p.parallel_episodes), "threads": torch.get_num_threads(),
             "render_fps": round(render_fps, 1), "render_segmentation_fps": round(render_segmentation_fps, 1),
             "env_fps": round(env_fps, 1),
             "env_over_render": round(env_fps / render_fps, 3), "backbone_ms": round(backbone_ms, 2),
-            "head_ms": round(head_ms, 2), "train_eps": round(train_eps, 2), "train_episodes": train_episodes}
+            "fusion": cfg.perception.fusion, "head_ms": round(heads[cfg.perception.fusion], 2),
+            "head_ms_by_fusion": {k: round(v, 2) for k, v in heads.items()}, "train_eps": round(train_eps, 2), "train_episodes": train_episodes}
 
 
 def main(argv=None) -> int:

@@ -1,0 +1,24 @@
+"""python -m roep.bench: the keys the performance issue names, measured in one run."""
+import json
+
+from conftest import run_cli
+
+KEYS = ("render_fps", "render_segmentation_fps", "env_fps", "env_over_render", "backbone_ms", "head_ms",
+        "train_eps")
+
+
+def test_bench_json_has_every_key():
+    proc = run_cli("-m", "roep.bench", "--json", "--profile", "smoke", "--train-episodes", "16", timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    result = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert all(result[key] > 0 for key in KEYS), result
+    assert result["env_over_render"] == round(result["env_fps"] / result["render_fps"], 3)
+    assert set(result["head_ms_by_fusion"]) == {"concat", "film", "detect"}
+    assert result["head_ms"] == result["head_ms_by_fusion"][result["fusion"]] and result["profile"] == "smoke"
+
+
+def test_bench_refuses_bad_arguments():
+    bad = run_cli("-m", "roep.bench", "--profile", "fast")
+    assert bad.returncode == 2 and "--profile 'fast' is not valid; valid choices: paper, quick, smoke" in bad.stderr
+    bad = run_cli("-m", "roep.bench", "--train-episodes", "0")
+    assert bad.returncode == 2 and "--train-episodes 0 is not valid" in bad.stderr
