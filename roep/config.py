@@ -41,6 +41,9 @@ class ProfileConfig:
     lr: float = 1e-4
     actor_lr: Optional[float] = None
     fresh_actor_stages: list[str] = field(default_factory=list)  # stages whose move policy starts afresh
+    # episodes at the start of such a stage during which the fresh (uniform) move policy is not
+    # updated: the prediction first learns to read the views after moves, then moving can pay
+    actor_warmup: int = 0
     episodes: dict[str, int] = field(default_factory=dict)
     parallel_episodes: int = 32
     episodes_per_update: int = 32
@@ -162,6 +165,8 @@ def validate(cfg) -> None:
                  "checkpoint_every", "keep_checkpoints", "test_episodes"):
         _positive(f"profile.{name}", p[name])
     _positive("profile.replay_capacity", p.replay_capacity)
+    if not isinstance(p.actor_warmup, int) or p.actor_warmup < 0:
+        raise ConfigError(f"profile.actor_warmup={p.actor_warmup!r} is not valid; it must be an integer >= 0")
     if not isinstance(p.replay_updates, int) or p.replay_updates < 0:
         raise ConfigError(f"profile.replay_updates={p.replay_updates!r} is not valid; it must be an integer >= 0")
     if p.resolution < 16:

@@ -291,6 +291,7 @@ class Experiment:
         policy = agent.policy(mover(cfg.policy.name, agent))
         explore = float(profile.explore.get(name, 0.0)) if cfg.policy.name == "learned" else 0.0
         exploring = agent.policy(mover("random", agent))
+        warmup = name in profile.fresh_actor_stages and cfg.policy.name == "learned"
         loss_fn = ROEPLoss(agent, alpha=stage.alpha, beta=stage.beta, train_actor=cfg.policy.name == "learned",
                            entropy=stage.entropy)
         replay = self._replay(agent)
@@ -336,6 +337,8 @@ class Experiment:
                 agent.train()
                 fresh = torch.cat(pending)
                 losses = loss_fn(fresh)
+                if warmup and episodes <= profile.actor_warmup:  # the move policy stays as initialised
+                    losses.update(loss_actor=torch.zeros(()), loss_entropy=torch.zeros(()))
                 optimizer.zero_grad()
                 sum(losses.values()).backward()
                 optimizer.step()
@@ -384,6 +387,7 @@ class Experiment:
             "episodes_per_update": int(profile.episodes_per_update), "replay_updates": int(profile.replay_updates),
             "init_from": str(init) if init else None,
             "fresh_actor": name in profile.fresh_actor_stages,
+            "actor_warmup": int(profile.actor_warmup) if name in profile.fresh_actor_stages else 0,
             "explore": float(profile.explore.get(name, 0.0)) if cfg.policy.name == "learned" else 0.0,
         }
 

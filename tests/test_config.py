@@ -83,6 +83,7 @@ def test_evaluate_config_matches_dataclass():
     (["optim.actor_lr=0"], "optim.actor_lr=0.0 is not valid"),
     (["profile.fresh_actor_stages=[L5]"], "profile.fresh_actor_stages='L5' is not valid; valid choices: L1"),
     (["profile.entropy=-1"], "entropy=-1.0 must be >= 0"),
+    (["profile.actor_warmup=-1"], "profile.actor_warmup=-1 is not valid; it must be an integer >= 0"),
     (["+profile.explore.L5=0.5"], "profile.explore='L5' is not valid; valid choices: L1"),
     (["profile.explore={L3: 1.0}"], "profile.explore.L3=1.0 is not valid; it must be in [0, 1)"),
     (["profile.explore={L3: 0.5}", "profile.replay_updates=0"], "profile.explore.L3=0.5 needs profile.replay_updates >= 1"),

@@ -72,6 +72,20 @@ def test_exploration_episodes_train_only_the_prediction(curriculum, tmp_path):
     assert json.loads((tmp_path / "passive" / "L3" / "results.json").read_text())["explored_episodes"] == 0
 
 
+def test_actor_warmup_keeps_a_fresh_move_policy_still(curriculum, tmp_path):
+    """profile.actor_warmup: in a fresh-actor stage the move policy is not updated for that many
+    episodes (its REINFORCE term is 0 in the log), then it learns."""
+    run_dir = tmp_path / "warmup"
+    proc = run_cli(*SMOKE, "+stage=L3", "stage.episodes=48", f"init_from={curriculum[0] / 'L2' / 'final.pt'}",
+                   "profile.fresh_actor_stages=[L3]", "profile.actor_warmup=16", "profile.log_every=16",
+                   f"run_dir={run_dir}", timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    result = json.loads((run_dir / "L3" / "results.json").read_text())
+    assert result["fresh_actor"] and result["actor_warmup"] == 16
+    actor = pd.read_csv(run_dir / "L3" / "logs" / "scalars" / "loss_actor.csv", header=None)
+    assert list(actor[0]) == [16, 32, 48] and actor[1][0] == 0 and (actor[1][1:] != 0).all()
+
+
 def test_single_stage_without_previous_model_fails_clearly(tmp_path):
     proc = run_cli(*SMOKE, "+stage=L3", f"run_dir={tmp_path / 'empty'}", timeout=120)
     assert proc.returncode == 2
