@@ -289,9 +289,9 @@ class Experiment:
                       holdout_pairs=self.holdout, renderer=self.renderer, query_pixels=False)
         agent = self.build_agent()
         policy = agent.policy(mover(cfg.policy.name, agent))
-        explore = float(profile.explore.get(name, 0.0)) if cfg.policy.name == "learned" else 0.0
+        meta = self._meta(name, stage, agent, init)
+        explore, warmup = meta["explore"], meta["actor_warmup"]
         exploring = agent.policy(mover("random", agent))
-        warmup = name in profile.fresh_actor_stages and cfg.policy.name == "learned"
         loss_fn = ROEPLoss(agent, alpha=stage.alpha, beta=stage.beta, train_actor=cfg.policy.name == "learned",
                            entropy=stage.entropy)
         replay = self._replay(agent)
@@ -314,7 +314,6 @@ class Experiment:
                 agent.reset_move_policy()
                 log.info("%s: the move policy and its baseline start afresh (profile.fresh_actor_stages)", name)
         logger = self._logger(out)
-        meta = self._meta(name, stage, agent, init)
         start = time.time() - progress["seconds"]
         pending, losses = [], {}
         bar = tqdm(total=stage.episodes, initial=progress["episodes"], desc=f"{cfg.experiment} {name}", unit="ep",
@@ -337,7 +336,7 @@ class Experiment:
                 agent.train()
                 fresh = torch.cat(pending)
                 losses = loss_fn(fresh)
-                if warmup and episodes <= profile.actor_warmup:  # the move policy stays as initialised
+                if episodes <= warmup:  # the move policy stays as initialised
                     losses.update(loss_actor=torch.zeros(()), loss_entropy=torch.zeros(()))
                 optimizer.zero_grad()
                 sum(losses.values()).backward()
@@ -365,7 +364,7 @@ class Experiment:
         progress["seconds"] = time.time() - start
         last = progress["last"]
         self._save(out / "final.pt", agent, optimizer, env, replay, progress, meta)
-        result = {**meta, "episodes": progress["episodes"], "explored_episodes": progress.get("explored", 0),
+        result = {**meta, "episodes": progress["episodes"], "explored_episodes": progress["explored"],
                   "updates": progress["updates"],
                   "wall_clock_seconds": round(progress["seconds"], 1), "resumed": resumed is not None,
                   "train_accuracy": last["accuracy"], "train_moves": last["moves"], "train_return": last["return"]}
@@ -377,6 +376,7 @@ class Experiment:
     def _meta(self, name: str, stage: DictConfig, agent: Agent, init: Path | None) -> dict:
         """What a stage's results must state: who trained, how, and every change of the paper's protocol."""
         cfg, profile = self.cfg, self.cfg.profile
+        learned = cfg.policy.name == "learned"
         return {
             "stage": name, "level": stage.level, "seed": int(cfg.seed), "policy": cfg.policy.name,
             "holdout": str(cfg.holdout), "backbone_weights": agent.weights_used, "profile": profile.name,
@@ -387,8 +387,9 @@ class Experiment:
             "episodes_per_update": int(profile.episodes_per_update), "replay_updates": int(profile.replay_updates),
             "init_from": str(init) if init else None,
             "fresh_actor": name in profile.fresh_actor_stages,
-            "actor_warmup": int(profile.actor_warmup) if name in profile.fresh_actor_stages else 0,
-            "explore": float(profile.explore.get(name, 0.0)) if cfg.policy.name == "learned" else 0.0,
+            # only the learned move policy is warmed up, and only it explores
+            "actor_warmup": int(profile.actor_warmup) if learned and name in profile.fresh_actor_stages else 0,
+            "explore": float(profile.explore.get(name, 0.0)) if learned else 0.0,
         }
 
     def _replay(self, agent: Agent) -> "PredictionReplay | None":
