@@ -12,7 +12,8 @@ from typing import Any, Optional
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING
 
-from roep.modules.perception import FUSIONS, WEIGHT_CHOICES
+from roep.losses.roep_loss import ADVANTAGES
+from roep.modules.perception import FUSIONS, check_weights
 from roep.modules.policies import POLICIES
 from roep.scenes import HOLDOUT_SIZES, LEVELS
 
@@ -54,6 +55,9 @@ class ProfileConfig:
     replay_capacity: int = 1024  # episodes kept for extra prediction-only updates
     replay_updates: int = 0  # such updates after every fresh one; 0 = the paper's protocol
     entropy: float = 0.0  # entropy bonus of the move policy, relative to REINFORCE; 0 = the paper's
+    # what REINFORCE scores a move against (roep.losses.ADVANTAGES): baseline = the paper's learned
+    # b(m_t); stop = the reward that stopping at that step would have earned (ours)
+    advantage: str = "baseline"
     # stage -> share of its episodes acted with random moves, which train only the prediction (via the
     # replay) so that it learns to read the views after moves; none in the paper
     explore: dict[str, float] = field(default_factory=dict)
@@ -171,6 +175,7 @@ def validate(cfg) -> None:
         raise ConfigError(f"profile.replay_updates={p.replay_updates!r} is not valid; it must be an integer >= 0")
     if p.resolution < 16:
         raise ConfigError(f"profile.resolution={p.resolution} is not valid; it must be >= 16")
+    _choice("profile.advantage", p.advantage, ADVANTAGES)
     for name in cfg.profile.fresh_actor_stages:
         _choice("profile.fresh_actor_stages", name, STAGE_ORDER)
     for name, share in cfg.profile.explore.items():
@@ -181,10 +186,10 @@ def validate(cfg) -> None:
             raise ConfigError(f"profile.explore.{name}={share!r} needs profile.replay_updates >= 1 "
                               "(exploration episodes train the prediction through the replay)")
     _choice("perception.fusion", cfg.perception.fusion, FUSIONS)
-    w = cfg.perception.weights
-    if w not in WEIGHT_CHOICES and not Path(w).is_file():
-        raise ConfigError(f"perception.weights={w!r} is not valid; valid choices: "
-                          f"{', '.join(WEIGHT_CHOICES)} or an existing weights file")
+    try:
+        check_weights(cfg.perception.weights)
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
     if cfg.init_from is not None and not Path(cfg.init_from).is_file():
         raise ConfigError(f"init_from={cfg.init_from!r}: no such checkpoint file")
     from roep.evaluation import check_test_sets

@@ -94,7 +94,9 @@ class CheckpointError(RuntimeError):
 
 
 def read_checkpoint(path: str | Path) -> dict:
-    """torch.load with a clear error for a truncated or corrupted file."""
+    """torch.load with a clear error for a missing, truncated or corrupted file."""
+    if not Path(path).is_file():
+        raise CheckpointError(f"checkpoint {path} does not exist")
     try:
         state = torch.load(path, map_location="cpu", weights_only=False)
     except Exception as exc:  # torch raises RuntimeError, EOFError, UnpicklingError... for a damaged file
@@ -291,9 +293,9 @@ class Experiment:
         policy = agent.policy(mover(cfg.policy.name, agent))
         meta = self._meta(name, stage, agent, init)
         explore, warmup = meta["explore"], meta["actor_warmup"]
-        exploring = agent.policy(mover("random", agent))
+        exploring = agent.policy(mover("random", agent)) if explore > 0 else None
         loss_fn = ROEPLoss(agent, alpha=stage.alpha, beta=stage.beta, train_actor=cfg.policy.name == "learned",
-                           entropy=stage.entropy)
+                           entropy=stage.entropy, advantage=profile.advantage)
         replay = self._replay(agent)
         optimizer = self.build_optimizer(agent)
         progress = {"episodes": 0, "explored": 0, "updates": 0, "seconds": 0.0, "next_log": profile.log_every,
@@ -390,6 +392,7 @@ class Experiment:
             # only the learned move policy is warmed up, and only it explores
             "actor_warmup": int(profile.actor_warmup) if learned and name in profile.fresh_actor_stages else 0,
             "explore": float(profile.explore.get(name, 0.0)) if learned else 0.0,
+            "advantage": str(profile.advantage),
         }
 
     def _replay(self, agent: Agent) -> "PredictionReplay | None":

@@ -7,7 +7,7 @@ import torch
 from tensordict.nn import InteractionType, set_interaction_type
 
 from roep.env import MAX_MOVES, ROEPEnv
-from roep.env.roep_env import CIRCLE_LEFT, STOP
+from roep.env.roep_env import CIRCLE_LEFT, STOP, episode_reward
 from roep.losses import ROEPLoss
 from roep.modules import Agent, Backbone, MemoryCell, mover
 from roep.modules import perception
@@ -68,8 +68,8 @@ def test_action_mask_and_greedy_moves(agent, env):
         assert torch.equal(out["move"], out["move_logits"].argmax(-1))
 
 
-@pytest.mark.parametrize("fusion", perception.FUSIONS)
-def test_gradient_routing(fusion, env):
+@pytest.mark.parametrize("fusion,advantage", [(f, "baseline") for f in perception.FUSIONS] + [("detect", "stop")])
+def test_gradient_routing(fusion, advantage, env):
     """Each loss alone reaches exactly the parameters the paper says it trains, whatever the head."""
     torch.manual_seed(0)
     agent = Agent("random", input_size=RES, fusion=fusion)
@@ -80,7 +80,7 @@ def test_gradient_routing(fusion, env):
                "loss_actor": {"actor"}, "loss_baseline": {"baseline"}}
     for key, expected in reaches.items():
         agent.zero_grad(set_to_none=True)
-        ROEPLoss(agent, alpha=1.0, beta=1.0)(episodes)[key].backward()
+        ROEPLoss(agent, alpha=1.0, beta=1.0, advantage=advantage)(episodes)[key].backward()
         touched = {name for name, module in groups(agent).items()
                    if any(p.grad is not None and p.grad.abs().sum() > 0 for p in module.parameters())}
         assert touched == expected, key
@@ -107,6 +107,31 @@ def test_loss_values(agent, env):
     fixed = ROEPLoss(agent, train_actor=False)(episodes)
     assert fixed["loss_actor"].item() == 0 and fixed["loss_baseline"].item() == 0
     assert torch.allclose(fixed["loss_prediction"], losses["loss_prediction"])
+
+
+def test_stop_advantage(agent, env):
+    """advantage=stop: a move is scored against the reward that stopping there would have earned,
+    from the very answers the agent gave while acting; stops are not scored."""
+    torch.manual_seed(1)
+    agent.eval()
+    episodes = collect_episodes(env, agent.policy(mover("random", agent)), agent.initial_memory(6), keep=("answer",))
+    steps, last = episodes["steps"], episodes["moves"]
+    assert (episodes["moves"] > 0).any()
+    agent.train()  # the loss runs in train mode (dropout): the stop rewards must not depend on it
+    loss_fn = ROEPLoss(agent, alpha=1.0, advantage="stop")
+    stop = loss_fn.stop_rewards(episodes)
+    acted = episode_reward(steps["answer"] == episodes["label"].unsqueeze(-1), torch.arange(MAX_MOVES + 1).expand(6, -1))
+    assert torch.equal(stop[steps["mask"]], acted[steps["mask"]])
+    assert torch.equal(stop[torch.arange(6), last], episodes["reward"])  # stopping where it stopped: its reward
+    torch.manual_seed(2)  # the same dropout as in the loss below
+    log_probs = torch.log_softmax(agent.actor[0].module(loss_fn.memories(steps)).masked_fill(
+        ~steps["action_mask"], float("-inf")), -1).gather(-1, steps["move"].unsqueeze(-1)).squeeze(-1)
+    moved = steps["mask"] & (steps["move"] != STOP)
+    expected = -(torch.where(moved, log_probs * (episodes["reward"].unsqueeze(-1) - stop), 0.0)).sum(1).mean()
+    torch.manual_seed(2)
+    assert torch.allclose(loss_fn(episodes)["loss_actor"], expected, atol=1e-5)
+    with pytest.raises(ValueError, match="advantage='td' is not valid; valid choices: baseline, stop"):
+        ROEPLoss(agent, advantage="td")
 
 
 def test_rollout_records_whole_episodes(agent, env):
@@ -158,7 +183,7 @@ def test_oracle_moves_only_when_needed(agent, small_renderer):
 def test_unknown_policy_and_weights():
     with pytest.raises(ValueError, match="unknown policy 'greedy'; valid policies: learned, passive"):
         mover("greedy", None)
-    with pytest.raises(ValueError, match="neither one of auto, imagenet, random nor an existing file"):
+    with pytest.raises(ValueError, match="is not valid; valid choices: auto, imagenet, random or an existing weights file"):
         Backbone("imagenet21k")
 
 

@@ -48,6 +48,7 @@ def test_paper_profile_is_the_paper_protocol():
     assert cfg.optim.actor_lr is None and cfg.profile.fresh_actor_stages == [] and cfg.profile.replay_updates == 0
     assert all(cfg.stages[s].entropy == 0.0 for s in ("L1", "L2", "L3", "L4"))
     assert cfg.perception.fusion == "concat" and set(cfg.profile.explore.values()) == {0.0}
+    assert cfg.profile.advantage == "baseline"
 
 
 def test_stage_overrides():
@@ -83,6 +84,7 @@ def test_evaluate_config_matches_dataclass():
     (["optim.actor_lr=0"], "optim.actor_lr=0.0 is not valid"),
     (["profile.fresh_actor_stages=[L5]"], "profile.fresh_actor_stages='L5' is not valid; valid choices: L1"),
     (["profile.entropy=-1"], "entropy=-1.0 must be >= 0"),
+    (["profile.advantage=td"], "profile.advantage='td' is not valid; valid choices: baseline, stop"),
     (["profile.actor_warmup=-1"], "profile.actor_warmup=-1 is not valid; it must be an integer >= 0"),
     (["+profile.explore.L5=0.5"], "profile.explore='L5' is not valid; valid choices: L1"),
     (["profile.explore={L3: 1.0}"], "profile.explore.L3=1.0 is not valid; it must be in [0, 1)"),

@@ -105,3 +105,13 @@ def test_init_from_refuses_another_holdout_draw(uninterrupted, tmp_path):
                    f"init_from={uninterrupted / 'L1' / 'final.pt'}", f"run_dir={tmp_path / 'r'}")
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     assert "the holdout draw: it has holdout=none seed=0, this run holdout=42 seed=1" in proc.stderr
+
+
+def test_read_checkpoint_names_a_missing_or_foreign_file(tmp_path):
+    from roep.experiment import CheckpointError, read_checkpoint
+
+    with pytest.raises(CheckpointError, match=r"checkpoint .*none\.pt does not exist"):
+        read_checkpoint(tmp_path / "none.pt")
+    torch.save({"model": {}}, tmp_path / "foreign.pt")
+    with pytest.raises(CheckpointError, match=r"not a ROEP checkpoint \(missing version, config, meta, episodes\)"):
+        read_checkpoint(tmp_path / "foreign.pt")

@@ -1,4 +1,4 @@
 """Losses: REINFORCE with a learned baseline plus the existence-prediction cross-entropy."""
-from .roep_loss import ROEPLoss
+from .roep_loss import ADVANTAGES, ROEPLoss
 
-__all__ = ["ROEPLoss"]
+__all__ = ["ADVANTAGES", "ROEPLoss"]

@@ -5,6 +5,12 @@ word embedding and perception head. L_a, REINFORCE with the learned baseline, an
 baseline's squared error to the return, read a detached memory, so they train only the action head
 and the baseline. The forward pass is recomputed from the stored backbone features of the episodes
 (the frozen backbone is not run again).
+
+advantage="stop" (not in the paper) scores each move against what stopping at that step would have
+earned, which the predictor's answer there tells exactly in training: R - r_stop(t). With r_stop(t)
+as a baseline for the moves, the estimator stays unbiased (for the stop-or-move choice the gradient
+is sum over moves of grad pi(a) (Q(a) - r_stop)), and the +-1 of a correct or wrong answer cancels
+wherever moving did not change it, leaving the latency cost: the signal to stop once the answer is right.
 """
 from __future__ import annotations
 
@@ -13,7 +19,10 @@ import torch.nn.functional as F
 from tensordict import TensorDict, TensorDictBase
 from torchrl.objectives import LossModule
 
+from roep.env.roep_env import STOP, episode_reward
 from roep.modules.agent import Agent
+
+ADVANTAGES = ("baseline", "stop")  # baseline: R - b(m_t), the paper's; stop: R - r_stop(t), ours
 
 
 class ROEPLoss(LossModule):
@@ -25,15 +34,17 @@ class ROEPLoss(LossModule):
     """
 
     def __init__(self, agent: Agent, alpha: float = 1e-2, beta: float = 1.0, train_actor: bool = True,
-                 entropy: float = 0.0):
+                 entropy: float = 0.0, advantage: str = "baseline"):
         super().__init__()
+        if advantage not in ADVANTAGES:
+            raise ValueError(f"advantage={advantage!r} is not valid; valid choices: {', '.join(ADVANTAGES)}")
         self.agent = agent
         self.alpha, self.beta, self.train_actor = float(alpha), float(beta), bool(train_actor)
-        self.entropy = float(entropy)
+        self.entropy, self.advantage = float(entropy), advantage
 
-    def forward(self, episodes: TensorDictBase) -> TensorDict:
-        agent, steps = self.agent, episodes["steps"]
-        mask = steps["mask"]  # [B, T]
+    def memories(self, steps: TensorDictBase) -> torch.Tensor:
+        """m_t of every step [B, T, 256], recomputed from the stored features; padding keeps the last."""
+        agent, mask = self.agent, steps["mask"]  # [B, T]
         b, t = mask.shape
         word = agent.embedding.module(steps["query"][:, 0])
         visual = torch.zeros(b, t, agent.visual_dim)
@@ -44,7 +55,27 @@ class ROEPLoss(LossModule):
             new = agent.memory.module(visual[:, i], word, memory)
             memory = torch.where(mask[:, i, None], new, memory)  # finished episodes keep their memory
             memories.append(memory)
-        memories = torch.stack(memories, dim=1)  # [B, T, 256]
+        return torch.stack(memories, dim=1)
+
+    @torch.no_grad()
+    def stop_rewards(self, episodes: TensorDictBase) -> torch.Tensor:
+        """[B, T]: the reward that stopping at each step would have earned, with the answer the agent
+        gave there while acting (eval mode: no dropout) and the moves made until then."""
+        agent, steps = self.agent, episodes["steps"]
+        training = agent.training
+        agent.eval()
+        try:
+            answers = agent.predictor[0].module(self.memories(steps)).argmax(-1)
+        finally:
+            agent.train(training)
+        made = torch.arange(answers.shape[1]).expand_as(answers)  # step t comes after t moves
+        return episode_reward(answers == episodes["label"].long().unsqueeze(-1), made)
+
+    def forward(self, episodes: TensorDictBase) -> TensorDict:
+        agent, steps = self.agent, episodes["steps"]
+        mask = steps["mask"]  # [B, T]
+        b, t = mask.shape
+        memories = self.memories(steps)  # [B, T, 256]
         final = memories[torch.arange(b), mask.sum(1) - 1]
         answer_logits = agent.predictor[0].module(final)
         loss_prediction = F.cross_entropy(answer_logits, episodes["label"].long())
@@ -63,7 +94,10 @@ class ROEPLoss(LossModule):
         entropy = -(real.exp() * torch.where(allowed, real, 0.0)).sum(-1).mean()
         value = agent.baseline.module(memories).squeeze(-1)  # detaches its input
         ret = episodes["reward"].unsqueeze(-1).expand(b, t)  # R_t = R: the only reward is the last one
-        advantage = (ret - value).detach()
+        if self.advantage == "stop":  # stop steps get none: r_stop(t) is their return
+            advantage = torch.where(steps["move"] != STOP, ret - self.stop_rewards(episodes), 0.0)
+        else:
+            advantage = (ret - value).detach()
         loss_actor = -(log_prob * advantage * mask).sum(1).mean()
         loss_baseline = (((ret - value) ** 2) * mask).sum() / mask.sum()
         return out.update(loss_actor=self.alpha * loss_actor, loss_baseline=self.beta * loss_baseline,

@@ -60,8 +60,8 @@ def describe_file(path) -> str:
 def check_weights(weights: str) -> str:
     if weights in WEIGHT_CHOICES or Path(str(weights)).is_file():
         return weights
-    raise ValueError(f"perception.weights={weights!r} is neither one of {', '.join(WEIGHT_CHOICES)} "
-                     "nor an existing file")
+    raise ValueError(f"perception.weights={weights!r} is not valid; valid choices: "
+                     f"{', '.join(WEIGHT_CHOICES)} or an existing weights file")
 
 
 class Backbone(nn.Module):
