@@ -15,6 +15,7 @@ defaults:
 seed: 0
 holdout: none  # none | 21 | 42: object pairs held out of training, drawn from the seed
 init_from: null  # a checkpoint to start from (a single stage without an earlier stage in this run)
+prune_checkpoints: false  # true: delete a finished stage's checkpoints (about 0.5 GB each in quick); reproduce.sh sets it
 experiment: ${policy.name}-holdout_${holdout}-seed${seed}
 outputs: outputs  # where runs go (reproduce.sh: $ROEP_OUTPUTS)
 run_dir: ${outputs}/${profile.name}/${experiment}

@@ -98,6 +98,9 @@ class TrainConfig:
     holdout: str = "none"
     init_from: Optional[str] = None
     resume: bool = False  # continue from the last good checkpoint; finished stages are kept
+    # delete a stage's checkpoints once it has finished (final.pt and results.json written): each
+    # holds the replay, about 0.5 GB in the quick profile; reproduce.sh sets it
+    prune_checkpoints: bool = False
     deterministic: bool = False  # torch.use_deterministic_algorithms (bit-identical reruns on one machine)
     evaluate: bool = True  # evaluate the last stage's model on its test sets after training
     test_sets: Optional[list[str]] = None  # those test sets (null: all that apply, roep.evaluation)

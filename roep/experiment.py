@@ -5,8 +5,9 @@
 Set-up chain: validate the config (cheap, before anything renders) -> stages to train -> for each
 stage: environment, agent (from the previous stage or init_from), loss, optimiser, logger -> train
 -> final.pt and results.json. Files under run_dir/<stage>/:
-    checkpoints/episodes_<n>.pt   model, optimiser, RNG states and counters (the last K kept)
-    final.pt                      the same at the end of the stage
+    checkpoints/episodes_<n>.pt   model, optimiser, replay, RNG states and counters (the last K kept;
+                                  none once the stage is finished, with prune_checkpoints=true)
+    final.pt                      the same at the end of the stage, without the replay
     results.json                  what the stage did and reached
     <logger files>                scalars every profile.log_every episodes
 """
@@ -365,12 +366,16 @@ class Experiment:
         bar.close()
         progress["seconds"] = time.time() - start
         last = progress["last"]
-        self._save(out / "final.pt", agent, optimizer, env, replay, progress, meta)
+        # no replay in final.pt: the next stage starts its own, and a finished stage is never resumed
+        self._save(out / "final.pt", agent, optimizer, env, None, progress, meta)
         result = {**meta, "episodes": progress["episodes"], "explored_episodes": progress["explored"],
                   "updates": progress["updates"],
                   "wall_clock_seconds": round(progress["seconds"], 1), "resumed": resumed is not None,
                   "train_accuracy": last["accuracy"], "train_moves": last["moves"], "train_return": last["return"]}
         atomic_write_text(out / "results.json", json.dumps(result, indent=2) + "\n")
+        if cfg.prune_checkpoints:  # they only serve to resume this stage, which is now finished
+            for path in checkpoints_newest_first(out):
+                path.unlink()
         log.info("%s: %d episodes in %.0f s, last accuracy %.3f, moves %.2f", name, progress["episodes"],
                  progress["seconds"], last["accuracy"], last["moves"])
         return result

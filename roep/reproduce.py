@@ -61,7 +61,9 @@ class Layout:
 
 
 def plan(layout: Layout) -> list[Step]:
-    main, common = layout.run_dir(), [f"profile={layout.profile}", f"outputs={layout.outputs}", "resume=true"]
+    main = layout.run_dir()
+    # prune_checkpoints: a finished stage's checkpoints (0.5 GB each in quick) are never needed again here
+    common = [f"profile={layout.profile}", f"outputs={layout.outputs}", "resume=true", "prune_checkpoints=true"]
     steps = [Step("curriculum L1 -> L4 (ours)", ["train.py", *common], [main / "L4" / "eval.json"])]
     for stage in ("L1", "L2", "L3"):
         steps.append(Step(f"evaluate Model_{stage}", ["evaluate.py", f"checkpoint={main / stage / 'final.pt'}",

@@ -76,6 +76,14 @@ def _reproduce(outputs, results, *args):
                           capture_output=True, text=True, timeout=600)
 
 
+def test_finished_runs_keep_final_models_but_no_checkpoints(reproduced):
+    """reproduce passes prune_checkpoints=true: a finished stage keeps final.pt, not its checkpoints."""
+    outputs, _, _ = reproduced
+    finals = sorted((outputs / "smoke").glob("*/L*/final.pt"))
+    assert len(finals) == 4 + 3 + 6 * 4  # our curriculum, the three baselines' L4, six holdout curricula
+    assert not list((outputs / "smoke").glob("*/L*/checkpoints/*.pt"))
+
+
 def test_rerun_keeps_finished_runs(reproduced, tmp_path):
     outputs, results, _ = reproduced
     before = (results / "smoke" / "table_stages.csv").read_text()

@@ -31,6 +31,10 @@ def uninterrupted(tmp_path_factory):
     assert proc.returncode == 0, proc.stderr[-2000:]
     kept = sorted(p.name for p in (run_dir / "L1" / "checkpoints").glob("*.pt"))
     assert kept == ["episodes_176.pt", "episodes_192.pt"]  # every 16 episodes, the last 2 kept
+    # a checkpoint holds the replay, which resuming the stage needs; final.pt does not (the next stage
+    # starts its own replay), so it stays small
+    assert torch.load(run_dir / "L1" / "checkpoints" / "episodes_192.pt", weights_only=False)["replay"] is not None
+    assert torch.load(run_dir / "L1" / "final.pt", weights_only=False)["replay"] is None
     return run_dir
 
 

@@ -27,8 +27,8 @@ def test_smoke_curriculum_writes_every_stage(curriculum):
         expected_init = None if i == 0 else str(run_dir / ["L1", "L2", "L3"][i - 1] / "final.pt")
         assert result["init_from"] == expected_init
         assert (out / "final.pt").is_file()
-        kept = sorted(p.name for p in (out / "checkpoints").glob("*.pt"))
-        assert kept == ["episodes_16.pt", "episodes_32.pt"]  # every 16 episodes
+        # reproduce.sh prunes a finished stage's checkpoints (test_resume: they are kept without it)
+        assert not list((out / "checkpoints").glob("*.pt"))
         for metric in ("accuracy", "moves", "return", "loss_prediction", "loss_actor", "loss_baseline",
                        "episodes_per_second"):
             rows = pd.read_csv(out / "logs" / "scalars" / f"{metric}.csv", header=None)
@@ -44,6 +44,7 @@ def test_checkpoint_contents(curriculum):
     assert state["episodes"] == 32 and state["updates"] == 2
     assert {"torch", "numpy", "python", "scenes"} == set(state["rng"])
     assert state["optimizer"]["state"]  # Adam moments were saved
+    assert state["replay"] is None  # the next stage starts its own replay: final.pt stays small
 
 
 def test_single_stage_after_the_curriculum(curriculum, tmp_path):
