@@ -248,7 +248,7 @@ class Experiment:
         try:
             read_checkpoint(out / "final.pt")
         except CheckpointError as exc:
-            log.warning("%s; training %s again from its last good checkpoint", exc, name)
+            log.warning("%s; training %s again, from its last good checkpoint if one is left", exc, name)
             return None
         log.info("%s: finished earlier, kept (%s)", name, out / "results.json")
         return json.loads((out / "results.json").read_text())
