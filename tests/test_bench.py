@@ -1,6 +1,8 @@
 """python -m roep.bench: the keys the performance issue names, measured in one run."""
 import json
 
+import pytest
+
 from conftest import run_cli
 
 KEYS = ("render_fps", "render_segmentation_fps", "env_fps", "env_over_render", "backbone_ms", "head_ms",
@@ -12,7 +14,8 @@ def test_bench_json_has_every_key():
     assert proc.returncode == 0, proc.stderr[-3000:]
     result = json.loads(proc.stdout.strip().splitlines()[-1])
     assert all(result[key] > 0 for key in KEYS), result
-    assert result["env_over_render"] == round(result["env_fps"] / result["render_fps"], 3)
+    # The ratio is taken before the fps are rounded to 0.1, so recomputing it from them differs in the third place.
+    assert result["env_over_render"] == pytest.approx(result["env_fps"] / result["render_fps"], abs=2e-3)
     assert set(result["head_ms_by_fusion"]) == {"concat", "film", "detect"}
     assert result["head_ms"] == result["head_ms_by_fusion"][result["fusion"]] and result["profile"] == "smoke"
 
