@@ -14,6 +14,7 @@ import json
 import math
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import torch
@@ -23,6 +24,8 @@ from tqdm import tqdm
 
 from roep.env import ROEPEnv
 from roep.env.roep_env import STOP
+from roep.io import atomic_write_text
+from roep.modules.perception import FeatureMemo
 from roep.objects import NAMES, size_rank
 from roep.rollout import collect_episodes
 from roep.scenes import LEVELS, check_level
@@ -124,19 +127,79 @@ def reasoning_metrics(episodes: TensorDict) -> dict[str, float | int | None]:
     }
 
 
+class SharedViews:
+    """The renderer of models evaluated together on one test set: within a batch of episodes each
+    (scene, view) is rendered once, and each frame goes once through each distinct backbone."""
+
+    def __init__(self, renderer):
+        self.renderer, self.resolution = renderer, renderer.resolution
+        self.frames: dict[tuple, tuple] = {}
+        self.memo = FeatureMemo()
+
+    def render(self, scene, view: int, visible: bool = True):
+        key = (scene, view, visible)
+        if key not in self.frames:
+            self.frames[key] = self.renderer.render(scene, view, visible=visible)
+        return self.frames[key]
+
+    def clear(self) -> None:
+        self.frames.clear()
+        self.memo.clear()
+
+
+@dataclass
+class Player:
+    """One model on a test set: its agent, its acting policy and its own env."""
+
+    agent: object
+    policy: object
+    env: ROEPEnv
+
+
+def run_together(players: list[Player], episodes: int, desc: str | None = None, keep=(),
+                 shared: SharedViews | None = None, seed: int = 0) -> list[tuple[TensorDict, float]]:
+    """`episodes` greedy episodes (argmax moves and answers) for each player, agents in eval mode.
+
+    The players' envs draw the same scenes (same level and seed); they play batch by batch, so that
+    with `shared` as their renderer they share the batch's frames and backbone features. Each player
+    draws random numbers (the random mover's) from its own stream started at `seed`, so its episodes
+    do not depend on who plays beside it. Returns each player's episodes and the seconds they took.
+    """
+    b = players[0].env.batch_size[0]
+    modes = [p.agent.training for p in players]
+    batches, seconds = [[] for _ in players], [0.0] * len(players)
+    for p in players:
+        p.agent.eval()
+        if shared is not None:
+            shared.memo.attach(p.agent.backbone.module)
+    try:
+        with set_interaction_type(InteractionType.DETERMINISTIC), torch.inference_mode(), \
+                torch.random.fork_rng(devices=[]), \
+                tqdm(total=episodes * len(players), desc=desc, unit="ep", disable=desc is None, dynamic_ncols=True,
+                     leave=False) as bar:
+            torch.manual_seed(seed)
+            streams = [torch.get_rng_state() for _ in players]
+            for _ in range(math.ceil(episodes / b)):
+                for k, p in enumerate(players):
+                    start = time.perf_counter()
+                    torch.set_rng_state(streams[k])
+                    batch = collect_episodes(p.env, p.policy, p.agent.initial_memory(b), keep)
+                    streams[k] = torch.get_rng_state()
+                    seconds[k] += time.perf_counter() - start
+                    batches[k].append(batch.exclude(("steps", "features")))
+                    bar.update(len(batch))
+                if shared is not None:
+                    shared.clear()  # the next batch has other scenes: memory stays bounded
+    finally:
+        for p, mode in zip(players, modes):
+            p.agent.train(mode)
+            p.agent.backbone.module.memo = None
+    return [(torch.cat(found)[:episodes], s) for found, s in zip(batches, seconds)]
+
+
 def run_episodes(agent, policy, env: ROEPEnv, episodes: int, desc: str | None = None, keep=()) -> TensorDict:
     """`episodes` greedy episodes (argmax moves and answers) with the agent in eval mode."""
-    was_training = agent.training
-    agent.eval()
-    batches, b = [], env.batch_size[0]
-    with set_interaction_type(InteractionType.DETERMINISTIC), torch.inference_mode(), \
-            tqdm(total=episodes, desc=desc, unit="ep", disable=desc is None, dynamic_ncols=True, leave=False) as bar:
-        for _ in range(math.ceil(episodes / b)):
-            batch = collect_episodes(env, policy, agent.initial_memory(b), keep)
-            batches.append(batch.exclude(("steps", "features")))
-            bar.update(len(batch))
-    agent.train(was_training)
-    return torch.cat(batches)[:episodes]
+    return run_together([Player(agent, policy, env)], episodes, desc, keep)[0][0]
 
 
 def evaluate_policy(agent, policy, env: ROEPEnv, episodes: int) -> dict[str, float]:
@@ -149,16 +212,6 @@ def summarize(episodes: TensorDict) -> dict:
     metrics["accuracy_ci95"] = list(wilson_interval(correct, len(episodes)))
     metrics.update(reasoning_metrics(episodes))
     return metrics
-
-
-def evaluate_test_set(agent, policy, name: str, episodes: int, resolution: int, holdout_pairs=frozenset(),
-                      batch: int = 50, renderer=None, progress: bool = True) -> dict:
-    level, pairs = TEST_SETS[name]
-    env = ROEPEnv(level, batch_size=min(batch, episodes), resolution=resolution, seed=seed_of_test_set(name),
-                  holdout_pairs=holdout_pairs if pairs else (), pairs=pairs or "train", renderer=renderer,
-                  query_pixels=False)
-    result = summarize(run_episodes(agent, policy, env, episodes, desc=name if progress else None))
-    return {"level": level, "pairs": pairs or "all", "seed": seed_of_test_set(name), **result}
 
 
 def resolve_checkpoint(path: str | Path) -> Path:
@@ -182,35 +235,77 @@ def eval_path(checkpoint: Path, policy: str, trained_policy: str) -> Path:
     return checkpoint.parent / ("eval.json" if policy == trained_policy else f"eval_{policy}.json")
 
 
+@dataclass
+class EvalJob:
+    """One evaluation: a checkpoint, its test sets (None: all that apply) and a move rule (None: its own)."""
+
+    checkpoint: str | Path
+    test_sets: list[str] | None = None
+    policy: str | None = None
+
+
 def evaluate_checkpoint(checkpoint: str | Path, test_sets=None, episodes: int | None = None,
                         policy: str | None = None, batch: int = 50, progress: bool = True) -> tuple[dict, Path]:
     """Evaluate a checkpoint on its test sets; writes and returns eval.json (atomically)."""
+    return evaluate_checkpoints([EvalJob(checkpoint, test_sets, policy)], episodes, batch, progress)[0]
+
+
+def evaluate_checkpoints(jobs: list[EvalJob], episodes: int | None = None, batch: int = 50,
+                         progress: bool = True) -> list[tuple[dict, Path]]:
+    """Evaluate several checkpoints, each as evaluate_checkpoint would; those that meet the same test
+    set play it together and share its frames and features (the numbers are those of separate runs,
+    the time is not). Each eval.json records the seconds its own episodes took."""
+    from roep.env import TabletopRenderer
     from roep.experiment import holdout_pairs, load_agent
-    from roep.io import atomic_write_text
     from roep.modules import mover
 
-    checkpoint = resolve_checkpoint(checkpoint)
-    agent, state = load_agent(checkpoint)
-    cfg = state["config"]
-    trained = cfg["policy"]["name"]
-    policy = policy or trained
-    names = check_test_sets(test_sets or default_test_sets(cfg["holdout"]), cfg["holdout"])
-    episodes = episodes or cfg["profile"]["test_episodes"]
-    held = holdout_pairs(cfg["holdout"], cfg["seed"])
-    resolution = cfg["profile"]["resolution"]
-    acting = agent.policy(mover(policy, agent))
-    from roep.env import TabletopRenderer
+    prepared = []
+    for job in jobs:  # every check before the first frame
+        checkpoint = resolve_checkpoint(job.checkpoint)
+        agent, state = load_agent(checkpoint)
+        state = {key: state[key] for key in ("config", "meta", "episodes")}  # not an old file's replay
+        cfg = state["config"]
+        trained = cfg["policy"]["name"]
+        policy = job.policy or trained
+        names = check_test_sets(job.test_sets or default_test_sets(cfg["holdout"]), cfg["holdout"])
+        prepared.append(dict(checkpoint=checkpoint, agent=agent, state=state, cfg=cfg, trained=trained, policy=policy,
+                             names=names, episodes=episodes or cfg["profile"]["test_episodes"],
+                             held=holdout_pairs(cfg["holdout"], cfg["seed"]),
+                             resolution=cfg["profile"]["resolution"], acting=agent.policy(mover(policy, agent))))
+    groups: dict[tuple, list[int]] = {}  # one test set's very episodes -> the jobs that play them
+    for j, p in enumerate(prepared):
+        for name in p["names"]:
+            held = frozenset(p["held"]) if TEST_SETS[name][1] else frozenset()
+            groups.setdefault((name, p["resolution"], p["episodes"], held), []).append(j)
+    renderers = {r: TabletopRenderer(r) for r in sorted({p["resolution"] for p in prepared})}
+    results, seconds = [dict() for _ in prepared], [0.0] * len(prepared)
+    written: list[tuple[dict, Path] | None] = [None] * len(prepared)
+    for (name, resolution, n, held), members in groups.items():
+        level, pairs = TEST_SETS[name]
+        shared = SharedViews(renderers[resolution]) if len(members) > 1 else None
+        players = [Player(prepared[j]["agent"], prepared[j]["acting"],
+                          ROEPEnv(level, batch_size=min(batch, n), resolution=resolution, seed=seed_of_test_set(name),
+                                  holdout_pairs=held, pairs=pairs or "train", renderer=shared or renderers[resolution],
+                                  query_pixels=False)) for j in members]
+        desc = (name if len(members) == 1 else f"{name} ({len(members)} models)") if progress else None
+        for j, (played, spent) in zip(members, run_together(players, n, desc, shared=shared,
+                                                             seed=seed_of_test_set(name))):
+            results[j][name] = {"level": level, "pairs": pairs or "all", "seed": seed_of_test_set(name),
+                                **summarize(played)}
+            seconds[j] += spent
+            if len(results[j]) == len(prepared[j]["names"]):  # written as soon as it is complete
+                written[j] = write_eval(prepared[j], results[j], seconds[j])
+    return written
 
-    renderer = TabletopRenderer(resolution)
-    start = time.time()
-    results = {name: evaluate_test_set(agent, acting, name, episodes, resolution, held, batch, renderer, progress)
-               for name in names}
-    report = {"checkpoint": str(checkpoint), "policy": policy, "trained_policy": trained,
+
+def write_eval(p: dict, results: dict, seconds: float) -> tuple[dict, Path]:
+    state, cfg = p["state"], p["cfg"]
+    report = {"checkpoint": str(p["checkpoint"]), "policy": p["policy"], "trained_policy": p["trained"],
               "stage": state["meta"]["stage"], "holdout": str(cfg["holdout"]), "seed": int(cfg["seed"]),
               "profile": cfg["profile"]["name"], "backbone_weights": state["meta"]["backbone_weights"],
-              "stage_episodes": int(state["episodes"]), "test_episodes": episodes,
-              "seconds": round(time.time() - start, 1), "test_sets": results}
-    out = eval_path(checkpoint, policy, trained)
+              "stage_episodes": int(state["episodes"]), "test_episodes": p["episodes"],
+              "seconds": round(seconds, 1), "test_sets": {name: results[name] for name in p["names"]}}
+    out = eval_path(p["checkpoint"], p["policy"], p["trained"])
     atomic_write_text(out, json.dumps(report, indent=2) + "\n")
     return report, out
 

@@ -2,9 +2,11 @@
 
     python -m roep.reproduce --profile quick          (what ./reproduce.sh runs after its set-up)
 
-Every step is one of the documented commands (train.py / evaluate.py) run as a subprocess with
-resume=true, so an interrupted reproduction continues where it stopped, and a finished step (its
-eval.json exists) is skipped. Results land in results/<profile>/.
+The training steps are the documented train.py commands, run as subprocesses with resume=true and
+evaluate=false, so an interrupted reproduction continues where it stopped and a finished step is
+skipped. The last step evaluates every model here, as the evaluate.py commands it prints would, but
+together: models that meet the same test set share its frames and backbone features (same numbers,
+less time). An eval.json newer than its checkpoint is kept. Results land in results/<profile>/.
 """
 from __future__ import annotations
 
@@ -14,7 +16,7 @@ import os
 import subprocess
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from roep.io import atomic_write_text
@@ -45,9 +47,14 @@ STAGE_ROWS = {"Model_L1": "L1", "Model_L2": "L2", "Model_L3": "L3", "Final": "L4
 @dataclass
 class Step:
     title: str
-    args: list[str]  # python train.py / evaluate.py arguments, the documented commands
     done: list[Path]  # the files that prove it finished
-    in_process: bool = False  # evaluate.py's work, done here to spare a process start per checkpoint
+    args: list[str] = field(default_factory=list)  # python train.py arguments, a documented command
+    evaluations: list = field(default_factory=list)  # roep.evaluation.EvalJob, one per done file
+
+    def finished(self) -> bool:
+        if self.evaluations:  # an evaluation older than its model is redone
+            return all(fresh(out, Path(job.checkpoint)) for job, out in zip(self.evaluations, self.done))
+        return all(path.is_file() for path in self.done)
 
 
 class Layout:
@@ -61,39 +68,57 @@ class Layout:
 
 
 def plan(layout: Layout) -> list[Step]:
+    from roep.evaluation import EvalJob
+
     main = layout.run_dir()
     # prune_checkpoints: a finished stage's checkpoints (0.5 GB each in quick) are never needed again here
-    common = [f"profile={layout.profile}", f"outputs={layout.outputs}", "resume=true", "prune_checkpoints=true"]
-    steps = [Step("curriculum L1 -> L4 (ours)", ["train.py", *common], [main / "L4" / "eval.json"])]
-    for stage in ("L1", "L2", "L3"):
-        steps.append(Step(f"evaluate Model_{stage}", ["evaluate.py", f"checkpoint={main / stage / 'final.pt'}",
-                                                      f"test_sets=[{','.join(STAGE_SETS)}]"],
-                          [main / stage / "eval.json"], in_process=True))
-    steps.append(Step("evaluate the oracle (our final predictor, ground-truth moves)",
-                      ["evaluate.py", f"checkpoint={main / 'L4' / 'final.pt'}", "mover=oracle"],
-                      [main / "L4" / "eval_oracle.json"], in_process=True))
-    steps.append(Step(f"baselines {', '.join(BASELINES)} (the L4 stage from our Model_L1)",
-                      ["train.py", "-m", *common, f"policy={','.join(BASELINES)}", "+stage=L4",
-                       f"init_from={main / 'L1' / 'final.pt'}"],
-                      [layout.run_dir(b) / "L4" / "eval.json" for b in BASELINES]))
-    steps.append(Step(f"holdout sweep: holdout={','.join(HOLDOUTS)} x seed={','.join(map(str, SEEDS))}",
-                      ["train.py", "-m", *common, f"holdout={','.join(HOLDOUTS)}", f"seed={','.join(map(str, SEEDS))}",
-                       f"test_sets=[{','.join(GENERALIZATION_SETS)}]"],
-                      [layout.run_dir("learned", h, s) / "L4" / "eval.json" for h in HOLDOUTS for s in SEEDS]))
-    return steps
+    common = [f"profile={layout.profile}", f"outputs={layout.outputs}", "resume=true", "prune_checkpoints=true",
+              "evaluate=false"]
+    baselines = [layout.run_dir(b) for b in BASELINES]
+    holdouts = [layout.run_dir("learned", h, s) for h in HOLDOUTS for s in SEEDS]
+    evaluations = [EvalJob(main / stage / "final.pt", list(STAGE_SETS)) for stage in STAGE_ROWS.values()]
+    evaluations.append(EvalJob(main / "L4" / "final.pt", list(STAGE_SETS), "oracle"))
+    evaluations += [EvalJob(run / "L4" / "final.pt", list(STAGE_SETS)) for run in baselines]
+    evaluations += [EvalJob(run / "L4" / "final.pt", list(GENERALIZATION_SETS)) for run in holdouts]
+    return [
+        Step("curriculum L1 -> L4 (ours)", [main / "L4" / "results.json"], ["train.py", *common]),
+        Step(f"baselines {', '.join(BASELINES)} (the L4 stage from our Model_L1)",
+             [run / "L4" / "results.json" for run in baselines],
+             ["train.py", "-m", *common, f"policy={','.join(BASELINES)}", "+stage=L4",
+              f"init_from={main / 'L1' / 'final.pt'}"]),
+        Step(f"holdout sweep: holdout={','.join(HOLDOUTS)} x seed={','.join(map(str, SEEDS))}",
+             [run / "L4" / "results.json" for run in holdouts],
+             ["train.py", "-m", *common, f"holdout={','.join(HOLDOUTS)}", f"seed={','.join(map(str, SEEDS))}"]),
+        Step("evaluate every model (stage models, oracle, baselines, holdout models), sharing frames",
+             [eval_file(job) for job in evaluations], evaluations=evaluations),
+    ]
 
 
-def evaluate_in_process(args: list[str]) -> int:
-    """What `python evaluate.py checkpoint=C [test_sets=[..]] [mover=M]` does, without a new process."""
-    from roep.evaluation import evaluate_checkpoint
+def eval_file(job) -> Path:
+    """Where evaluate.py writes a job's results (every model here is evaluated with its own policy or the oracle)."""
+    return Path(job.checkpoint).parent / ("eval.json" if job.policy is None else f"eval_{job.policy}.json")
 
+
+def command(job) -> str:
+    sets = f" test_sets=[{','.join(job.test_sets)}]" if job.test_sets else ""
+    return f"python evaluate.py checkpoint={job.checkpoint}{sets}" + (f" mover={job.policy}" if job.policy else "")
+
+
+def fresh(path: Path, checkpoint: Path) -> bool:
+    return path.is_file() and checkpoint.is_file() and path.stat().st_mtime >= checkpoint.stat().st_mtime
+
+
+def evaluate_together(step: Step, prefix: str) -> int:
+    """The step's evaluations not yet done (their eval file is missing or older than the checkpoint)."""
     from roep.config import ConfigError
+    from roep.evaluation import evaluate_checkpoints
     from roep.experiment import CheckpointError
 
-    options = dict(a.split("=", 1) for a in args[1:])
-    test_sets = options["test_sets"].strip("[]").split(",") if "test_sets" in options else None
+    todo = [job for job, out in zip(step.evaluations, step.done) if not fresh(out, Path(job.checkpoint))]
+    for job in todo:
+        print(f"{prefix}   = {command(job)}", flush=True)
     try:
-        evaluate_checkpoint(options["checkpoint"], test_sets, policy=options.get("mover"))
+        evaluate_checkpoints(todo)
     except (ConfigError, CheckpointError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -109,13 +134,14 @@ def execute(steps: list[Step], start: float) -> list[str]:
     failed = []
     for k, step in enumerate(steps, 1):
         prefix = f"[reproduce {k}/{len(steps)} {_clock(time.time() - start)}]"
-        if all(p.is_file() for p in step.done):
+        if step.finished():
             print(f"{prefix} {step.title}: done earlier, kept", flush=True)
             continue
-        print(f"{prefix} {step.title}: python {' '.join(step.args)}", flush=True)
-        if step.in_process:
-            code = evaluate_in_process(step.args)
+        if step.evaluations:
+            print(f"{prefix} {step.title}:", flush=True)
+            code = evaluate_together(step, prefix)
         else:
+            print(f"{prefix} {step.title}: python {' '.join(step.args)}", flush=True)
             code = subprocess.run([sys.executable, *step.args], cwd=ROOT).returncode
         if code != 0:
             print(f"{prefix} {step.title}: FAILED (its rows stay out of the tables)", flush=True)
@@ -218,7 +244,7 @@ def main(argv=None) -> int:
                     Path(os.environ.get("ROEP_RESULTS", ROOT / "results")).resolve())
     steps = plan(layout)
     failed = [] if args.report_only else execute(steps, start)
-    missing = [s.title for s in steps if not all(p.is_file() for p in s.done)]
+    missing = [s.title for s in steps if not s.finished()]
     out = layout.results
     out.mkdir(parents=True, exist_ok=True)
     print(f"[reproduce {_clock(time.time() - start)}] tables -> {out}", flush=True)

@@ -1,3 +1,4 @@
+import copy
 import math
 import logging
 import urllib.error
@@ -11,6 +12,7 @@ from roep.env.roep_env import CIRCLE_LEFT, STOP, episode_reward
 from roep.losses import ROEPLoss
 from roep.modules import Agent, Backbone, MemoryCell, mover
 from roep.modules import perception
+from roep.modules.perception import FeatureMemo
 from roep.modules.policies import RandomMoves
 from roep.rollout import collect_episodes
 
@@ -242,3 +244,33 @@ def test_detector_head_reads_each_cell_and_max_pools():
     assert torch.allclose(head(shifted, word), visual, atol=1e-6)
     other_word = head(features, torch.randn(2, 10))
     assert not torch.allclose(other_word[:, :4], visual[:, :4]) and torch.allclose(other_word[:, 4:], visual[:, 4:])
+
+
+def test_channels_last_backbone_computes_the_default_format_features():
+    backbone = Backbone("random", 64)
+    reference = copy.deepcopy(backbone).to(memory_format=torch.contiguous_format)
+    pixels = torch.randint(0, 256, (4, 3, 64, 64), dtype=torch.uint8)
+    with torch.inference_mode():
+        expected = reference.body((pixels / 255.0 - reference.mean) / reference.std)
+        features = backbone(pixels)
+    assert features.is_contiguous(memory_format=torch.channels_last)
+    torch.testing.assert_close(features, expected, atol=1e-4, rtol=1e-4)
+
+
+def test_feature_memo_runs_each_frame_once_per_distinct_backbone():
+    first, twin, other = Backbone("random", 32), Backbone("random", 32), Backbone("random", 32)
+    with torch.no_grad():
+        other.body[0].weight.mul_(2.0)  # other weights: other features
+    memo = FeatureMemo()
+    for backbone in (first, twin, other):
+        memo.attach(backbone)
+    pixels = torch.randint(0, 256, (3, 3, 32, 32), dtype=torch.uint8)
+    with torch.inference_mode():
+        features = first(pixels)
+        again = twin(pixels[[2, 0]])
+        others = other(pixels)
+        assert (memo.computed, memo.reused) == (6, 2)
+        assert torch.equal(again, features[[2, 0]]) and not torch.allclose(others, features)
+        memo.clear()
+        first(pixels)
+    assert memo.computed == 9

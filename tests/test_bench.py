@@ -5,8 +5,8 @@ import pytest
 
 from conftest import run_cli
 
-KEYS = ("render_fps", "render_segmentation_fps", "env_fps", "env_over_render", "backbone_ms", "head_ms",
-        "train_eps")
+KEYS = ("render_fps", "render_segmentation_fps", "env_fps", "env_over_render", "backbone_ms",
+        "backbone_ms_contiguous", "head_ms", "train_eps")
 
 
 def test_bench_json_has_every_key():

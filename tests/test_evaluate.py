@@ -2,9 +2,11 @@
 import json
 
 import pytest
+import torch
 
 from conftest import run_cli
 from roep.config import MAX_SEED, STAGE_ORDER
+from roep.env import ROEPEnv
 from roep.env.roep_env import CIRCLE_LEFT, CIRCLE_RIGHT
 from roep.evaluation import (
     TEST_SETS,
@@ -89,6 +91,7 @@ def test_oracle_agrees_with_the_reasoning_table(smoke_run):
 
 
 def test_evaluation_is_deterministic_and_paired(smoke_run, tmp_path):
+    """reproduce evaluated every model together; evaluate.py alone gives the very same numbers."""
     earlier = json.loads((smoke_run / "L2" / "eval.json").read_text())["test_sets"]["L3"]
     copy = tmp_path / "L2" / "final.pt"
     copy.parent.mkdir()
@@ -98,3 +101,36 @@ def test_evaluation_is_deterministic_and_paired(smoke_run, tmp_path):
     again = json.loads((copy.parent / "eval.json").read_text())["test_sets"]["L3"]
     assert again == earlier
     assert "L3" in proc.stdout and "accuracy" in proc.stdout
+
+
+def test_models_played_together_share_frames_and_keep_their_own_episodes(small_renderer):
+    from roep.evaluation import Player, SharedViews, run_together
+    from roep.modules import Agent, mover
+
+    agents = [Agent(weights="random", input_size=32, fusion="detect") for _ in range(2)]
+    movers = ["exhaustive", "random"]
+
+    def players(renderer):
+        return [Player(a, a.policy(mover(m, a)), ROEPEnv("L3", batch_size=4, resolution=32, seed=5, renderer=renderer,
+                                                        query_pixels=False)) for a, m in zip(agents, movers)]
+
+    alone = [run_together([p], 8, seed=3)[0][0] for p in players(small_renderer)]
+    shared = SharedViews(small_renderer)
+    together = [played for played, _ in run_together(players(shared), 8, shared=shared, seed=3)]
+    for a, b in zip(alone, together):
+        assert torch.equal(a["answer"], b["answer"]) and torch.equal(a["moves"], b["moves"])
+        assert torch.equal(a["steps", "view"], b["steps", "view"])
+    assert together[0]["moves"].eq(6).all() and together[1]["moves"].float().mean() < 6
+    assert shared.memo.reused > 0 and not shared.frames  # cleared after the last batch
+    assert all(a.backbone.module.memo is None for a in agents)
+
+
+def test_random_baseline_alone_equals_its_evaluation_beside_the_others(smoke_run, tmp_path):
+    from roep.evaluation import evaluate_checkpoint
+
+    run = smoke_run.parent / "random-holdout_none-seed0" / "L4"
+    earlier = json.loads((run / "eval.json").read_text())["test_sets"]
+    copy = tmp_path / "final.pt"
+    copy.write_bytes((run / "final.pt").read_bytes())
+    report, _ = evaluate_checkpoint(copy, list(earlier), progress=False)
+    assert report["test_sets"] == earlier and report["test_sets"]["L4"]["moves"] > 0

@@ -67,7 +67,7 @@ def test_figures_and_world_evidence(reproduced):
 
 def test_progress_is_printed(reproduced):
     stdout = reproduced[2].stdout
-    assert "[reproduce 1/7" in stdout and "curriculum L1 -> L4" in stdout and "holdout sweep" in stdout
+    assert "[reproduce 1/4" in stdout and "curriculum L1 -> L4" in stdout and "holdout sweep" in stdout
 
 
 def _reproduce(outputs, results, *args):
@@ -89,7 +89,7 @@ def test_rerun_keeps_finished_runs(reproduced, tmp_path):
     before = (results / "smoke" / "table_stages.csv").read_text()
     proc = _reproduce(outputs, results)
     assert proc.returncode == 0, proc.stderr[-2000:]
-    assert proc.stdout.count("done earlier, kept") == 7
+    assert proc.stdout.count("done earlier, kept") == 4
     assert (results / "smoke" / "table_stages.csv").read_text() == before
 
 
@@ -103,7 +103,7 @@ def test_unfinished_run_is_named_and_left_out(reproduced, tmp_path):
         proc = _reproduce(outputs, results, "--report-only")
     finally:
         hidden.rename(missing)
-    assert proc.returncode == 1 and "NOT COMPLETE; missing: holdout sweep" in proc.stderr
+    assert proc.returncode == 1 and "NOT COMPLETE; missing: evaluate every model" in proc.stderr
     general = pd.read_csv(results / "smoke" / "table_generalization.csv")
     assert list(general.loc[general.holdout == 42, "seeds"].unique()) == [2]
 

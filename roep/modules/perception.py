@@ -10,6 +10,7 @@ Whatever was used is reported by `Backbone.weights_used`, for the run's metadata
 """
 from __future__ import annotations
 
+import hashlib
 import logging
 from pathlib import Path
 
@@ -82,6 +83,9 @@ class Backbone(nn.Module):
         self.register_buffer("std", torch.tensor(IMAGENET_STD).view(1, 3, 1, 1), persistent=False)
         self.requires_grad_(False)
         self.eval()
+        # channels-last convolutions take about 0.7 of the time here (BENCHMARKS.md), same features to 1e-4
+        self.to(memory_format=torch.channels_last)
+        self.memo: FeatureMemo | None = None  # set while models are evaluated together (roep.evaluation)
 
     @staticmethod
     def _load(net: nn.Module, weights: str) -> str:
@@ -107,13 +111,55 @@ class Backbone(nn.Module):
     def train(self, mode: bool = True):
         return super().train(False)  # frozen: batch-norm statistics never change
 
+    def fingerprint(self) -> str:
+        """Digest of the weights and input size: backbones that compute the same features share it."""
+        digest = hashlib.blake2b(str(self.input_size).encode(), digest_size=16)
+        for name, tensor in self.state_dict().items():
+            digest.update(name.encode())
+            digest.update(tensor.contiguous().numpy().tobytes())
+        return digest.hexdigest()
+
     @torch.no_grad()
     def forward(self, pixels: torch.Tensor) -> torch.Tensor:
-        x = pixels.to(torch.float32) / 255.0
+        if self.memo is not None:
+            return self.memo.features(self, pixels)
+        return self.features(pixels)
+
+    @torch.no_grad()
+    def features(self, pixels: torch.Tensor) -> torch.Tensor:
+        x = pixels.to(torch.float32).contiguous(memory_format=torch.channels_last) / 255.0
         if x.shape[-1] != self.input_size or x.shape[-2] != self.input_size:
             x = F.interpolate(x, size=(self.input_size, self.input_size), mode="bilinear", antialias=True,
                               align_corners=False)
         return self.body((x - self.mean) / self.std)
+
+
+class FeatureMemo:
+    """Backbone features by frame content, for models evaluated together on the same episodes: a
+    frame that one model's backbone has seen is not run again through an identical backbone."""
+
+    def __init__(self):
+        self._features: dict[tuple[str, bytes], torch.Tensor] = {}
+        self._fingerprints: dict[int, str] = {}
+        self.computed = self.reused = 0
+
+    def attach(self, backbone: Backbone) -> None:
+        self._fingerprints[id(backbone)] = backbone.fingerprint()
+        backbone.memo = self
+
+    def features(self, backbone: Backbone, pixels: torch.Tensor) -> torch.Tensor:
+        owner = self._fingerprints[id(backbone)]
+        keys = [(owner, hashlib.blake2b(frame.numpy().tobytes(), digest_size=16).digest()) for frame in pixels]
+        missing = [i for i, key in enumerate(keys) if key not in self._features]
+        if missing:
+            for i, value in zip(missing, backbone.features(pixels[missing])):
+                self._features[keys[i]] = value
+        self.computed += len(missing)
+        self.reused += len(keys) - len(missing)
+        return torch.stack([self._features[key] for key in keys])
+
+    def clear(self) -> None:
+        self._features.clear()
 
 
 FUSIONS = ("concat", "film", "detect")
