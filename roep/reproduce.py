@@ -149,16 +149,17 @@ def execute(steps: list[Step], start: float) -> list[str]:
     return failed
 
 
-def run_seconds(directory: Path) -> tuple[int, float]:
-    """Training episodes and wall-clock seconds of a run (all its stages) plus its evaluations."""
-    episodes, seconds = 0, 0.0
+def run_seconds(directory: Path) -> dict:
+    """Training episodes and wall-clock seconds of a run (all its stages) and of its evaluations."""
+    episodes, training, evaluation = 0, 0.0, 0.0
     for results in sorted(directory.glob("L*/results.json")):
         r = json.loads(results.read_text())
         episodes += r["episodes"]
-        seconds += r["wall_clock_seconds"]
-    for evaluation in directory.glob("L*/eval*.json"):
-        seconds += json.loads(evaluation.read_text()).get("seconds", 0.0)
-    return episodes, seconds
+        training += r["wall_clock_seconds"]
+    for found in directory.glob("L*/eval*.json"):
+        evaluation += json.loads(found.read_text()).get("seconds", 0.0)
+    return {"training_episodes": episodes, "training_seconds": round(training, 1),
+            "evaluation_seconds": round(evaluation, 1), "seconds": round(training + evaluation, 1)}
 
 
 def report(layout: Layout, started: float) -> dict:
@@ -173,13 +174,15 @@ def report(layout: Layout, started: float) -> dict:
 
     runs = {d.name: d for d in [main, *(run_dir(b) for b in BASELINES),
                                 *(run_dir("learned", h, s) for h in HOLDOUTS for s in SEEDS)]}
-    per_run = {name: dict(zip(("training_episodes", "seconds"), run_seconds(d))) for name, d in runs.items()}
+    per_run = {name: run_seconds(d) for name, d in runs.items()}
     any_eval = next((e for e in [*stage_evals.values(), *baseline_evals.values()] if e), None)
     meta = {
         "profile": profile,
         "backbone_weights": any_eval["backbone_weights"] if any_eval else None,
         "test_episodes": any_eval["test_episodes"] if any_eval else None,
         "runs": per_run,
+        "total_training_seconds": round(sum(r["training_seconds"] for r in per_run.values()), 1),
+        "total_evaluation_seconds": round(sum(r["evaluation_seconds"] for r in per_run.values()), 1),
         "total_run_seconds": round(sum(r["seconds"] for r in per_run.values()), 1),
         "this_invocation_seconds": round(time.time() - started, 1),
     }

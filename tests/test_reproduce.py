@@ -51,7 +51,11 @@ def test_summary_nests_table_row_test_set(reproduced):
     assert meta["profile"] == "smoke" and meta["backbone_weights"] == "random" and meta["test_episodes"] == 16
     assert meta["runs"]["learned-holdout_none-seed0"]["training_episodes"] == 4 * 32
     assert meta["runs"]["passive-holdout_none-seed0"]["training_episodes"] == 32
-    assert all(run["seconds"] > 0 for run in meta["runs"].values()) and meta["total_run_seconds"] > 0
+    for run in meta["runs"].values():
+        assert run["training_seconds"] > 0 and run["evaluation_seconds"] > 0
+        assert run["seconds"] == pytest.approx(run["training_seconds"] + run["evaluation_seconds"], abs=0.11)
+    assert meta["total_run_seconds"] == pytest.approx(
+        meta["total_training_seconds"] + meta["total_evaluation_seconds"], abs=0.11)
 
 
 def test_figures_and_world_evidence(reproduced):
