@@ -230,9 +230,17 @@ def resolve_checkpoint(path: str | Path) -> Path:
                             "with a final.pt")
 
 
-def eval_path(checkpoint: Path, policy: str, trained_policy: str) -> Path:
-    """eval.json beside the checkpoint for its own policy, eval_<policy>.json for another move rule."""
-    return checkpoint.parent / ("eval.json" if policy == trained_policy else f"eval_{policy}.json")
+def eval_path(checkpoint: str | Path, policy: str | None, trained_policy: str | None = None) -> Path:
+    """eval.json beside the checkpoint for its own policy (None: the one it was trained with),
+    eval_<policy>.json for another move rule."""
+    own = policy is None or policy == trained_policy
+    return Path(checkpoint).parent / ("eval.json" if own else f"eval_{policy}.json")
+
+
+def is_fresh(evaluation: Path, checkpoint: str | Path) -> bool:
+    """An evaluation file written after its checkpoint (an older one belongs to an earlier model)."""
+    checkpoint = Path(checkpoint)
+    return evaluation.is_file() and checkpoint.is_file() and evaluation.stat().st_mtime >= checkpoint.stat().st_mtime
 
 
 @dataclass

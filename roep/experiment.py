@@ -254,10 +254,10 @@ class Experiment:
         return json.loads((out / "results.json").read_text())
 
     def evaluate(self, final: Path) -> None:
-        from roep.evaluation import eval_path, evaluate_checkpoint
+        from roep.evaluation import eval_path, evaluate_checkpoint, is_fresh
 
-        done = eval_path(final, self.cfg.policy.name, self.cfg.policy.name)
-        if self.cfg.resume and done.is_file() and done.stat().st_mtime >= final.stat().st_mtime:
+        done = eval_path(final, None)
+        if self.cfg.resume and is_fresh(done, final):
             log.info("evaluation of %s: kept (%s)", final, done)
             return
         test_sets = list(self.cfg.test_sets) if self.cfg.test_sets else None

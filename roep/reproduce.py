@@ -19,6 +19,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from roep.evaluation import EvalJob, eval_path, is_fresh
 from roep.io import atomic_write_text
 from roep.report import (
     GENERALIZATION_SETS,
@@ -53,7 +54,7 @@ class Step:
 
     def finished(self) -> bool:
         if self.evaluations:  # an evaluation older than its model is redone
-            return all(fresh(out, Path(job.checkpoint)) for job, out in zip(self.evaluations, self.done))
+            return all(is_fresh(out, job.checkpoint) for job, out in zip(self.evaluations, self.done))
         return all(path.is_file() for path in self.done)
 
 
@@ -68,7 +69,6 @@ class Layout:
 
 
 def plan(layout: Layout) -> list[Step]:
-    from roep.evaluation import EvalJob
 
     main = layout.run_dir()
     # prune_checkpoints: a finished stage's checkpoints (0.5 GB each in quick) are never needed again here
@@ -90,22 +90,13 @@ def plan(layout: Layout) -> list[Step]:
              [run / "L4" / "results.json" for run in holdouts],
              ["train.py", "-m", *common, f"holdout={','.join(HOLDOUTS)}", f"seed={','.join(map(str, SEEDS))}"]),
         Step("evaluate every model (stage models, oracle, baselines, holdout models), sharing frames",
-             [eval_file(job) for job in evaluations], evaluations=evaluations),
+             [eval_path(job.checkpoint, job.policy) for job in evaluations], evaluations=evaluations),
     ]
-
-
-def eval_file(job) -> Path:
-    """Where evaluate.py writes a job's results (every model here is evaluated with its own policy or the oracle)."""
-    return Path(job.checkpoint).parent / ("eval.json" if job.policy is None else f"eval_{job.policy}.json")
 
 
 def command(job) -> str:
     sets = f" test_sets=[{','.join(job.test_sets)}]" if job.test_sets else ""
     return f"python evaluate.py checkpoint={job.checkpoint}{sets}" + (f" mover={job.policy}" if job.policy else "")
-
-
-def fresh(path: Path, checkpoint: Path) -> bool:
-    return path.is_file() and checkpoint.is_file() and path.stat().st_mtime >= checkpoint.stat().st_mtime
 
 
 def evaluate_together(step: Step, prefix: str) -> int:
@@ -114,7 +105,7 @@ def evaluate_together(step: Step, prefix: str) -> int:
     from roep.evaluation import evaluate_checkpoints
     from roep.experiment import CheckpointError
 
-    todo = [job for job, out in zip(step.evaluations, step.done) if not fresh(out, Path(job.checkpoint))]
+    todo = [job for job, out in zip(step.evaluations, step.done) if not is_fresh(out, job.checkpoint)]
     for job in todo:
         print(f"{prefix}   = {command(job)}", flush=True)
     try:
