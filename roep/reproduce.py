@@ -149,8 +149,9 @@ def run_seconds(directory: Path) -> dict:
         training += r["wall_clock_seconds"]
     for found in directory.glob("L*/eval*.json"):
         evaluation += json.loads(found.read_text()).get("seconds", 0.0)
-    return {"training_episodes": episodes, "training_seconds": round(training, 1),
-            "evaluation_seconds": round(evaluation, 1), "seconds": round(training + evaluation, 1)}
+    training, evaluation = round(training, 1), round(evaluation, 1)  # the total is their sum, as printed
+    return {"training_episodes": episodes, "training_seconds": training, "evaluation_seconds": evaluation,
+            "seconds": round(training + evaluation, 1)}
 
 
 def report(layout: Layout, started: float) -> dict:
