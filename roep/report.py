@@ -176,10 +176,11 @@ def _frames(episodes, i: int) -> list[tuple]:
 
 
 def pick_episodes(episodes, count: int = 4) -> list[int]:
-    """A few telling episodes: mostly ones that moved (occlusion reasoning), one that did not."""
+    """A few telling episodes: mostly ones that moved (occlusion reasoning), one that did not;
+    still ones fill the rest when the model seldom moves."""
     moved = [i for i in range(len(episodes)) if int(episodes["moves"][i]) > 0]
     still = [i for i in range(len(episodes)) if int(episodes["moves"][i]) == 0]
-    return (moved[: count - 1] + still[:1] + moved[count - 1:])[:count]
+    return (moved[: count - 1] + still[:1] + moved[count - 1:] + still[1:])[:count]
 
 
 def episode_strips(episodes, chosen: list[int], out: Path) -> Path:

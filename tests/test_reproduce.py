@@ -119,3 +119,18 @@ def test_unfinished_run_is_named_and_left_out(reproduced, tmp_path):
 def test_reproduce_refuses_bad_arguments(args, message):
     proc = subprocess.run(["./reproduce.sh", *args], cwd=ROOT, capture_output=True, text=True, timeout=30)
     assert proc.returncode == 2 and message in proc.stderr
+
+
+@pytest.mark.parametrize("moves, chosen", [
+    ([0, 2, 0, 1, 3, 4, 0], [1, 3, 4, 0]),  # three that moved, then one that did not
+    ([0, 0, 0, 0, 0], [0, 1, 2, 3]),  # a model that never moves still shows four episodes
+    ([0, 5, 0], [1, 0, 2]),
+])
+def test_episode_figure_shows_moving_episodes_first_and_fills_up(moves, chosen):
+    import torch
+    from tensordict import TensorDict
+
+    from roep.report import pick_episodes
+
+    played = TensorDict({"moves": torch.tensor(moves)}, batch_size=[len(moves)])
+    assert pick_episodes(played) == chosen
