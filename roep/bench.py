@@ -7,7 +7,8 @@ render_fps   raw frames per second of TabletopRenderer.render at the profile's r
              as training renders; render_segmentation_fps also reads the segmentation)
 env_fps      observations per second of ROEPEnv stepping random moves, batched as the profile trains
 backbone_ms  frozen backbone, inference, per image (batched as in training), channels-last as the
-             code runs it; backbone_ms_contiguous: the same with the default memory format (before)
+             code runs it; backbone_ms_contiguous: the same with the default memory format (before);
+             backbone_train_ms: the same backbone trained instead of frozen, forward + backward
 head_ms      the profile's trainable perception head (perception.fusion), forward + backward, per
              image; head_ms_by_fusion: every head option, in the same run
 train_eps    training episodes per second of the profile's L4 stage, end to end (a fresh agent)
@@ -65,9 +66,9 @@ def bench_env(renderer, batch: int, steps: int = 40) -> float:
     return steps * batch / (time.perf_counter() - start)
 
 
-def bench_networks(input_size: int, weights: str, batch: int = 32) -> tuple[float, float, dict[str, float]]:
-    """Milliseconds per image of the frozen backbone (channels-last, and contiguous as before) and of
-    each head option's forward + backward."""
+def bench_networks(input_size: int, weights: str, batch: int = 32) -> dict:
+    """Milliseconds per image of the frozen backbone (channels-last, and contiguous as before), of the
+    same backbone's forward + backward if it were trained, and of each head option's forward + backward."""
     from roep.modules.agent import WORD_DIM
     from roep.modules.perception import FUSIONS, Backbone, perception_head
 
@@ -78,6 +79,14 @@ def bench_networks(input_size: int, weights: str, batch: int = 32) -> tuple[floa
         backbone_s = _timed(lambda: backbone(pixels), 5)
         contiguous_s = _timed(lambda: contiguous.body((pixels / 255.0 - contiguous.mean) / contiguous.std), 5)
         features = backbone(pixels)
+    trained = copy.deepcopy(backbone).requires_grad_(True)
+    scaled = (pixels.to(torch.float32).contiguous(memory_format=torch.channels_last) / 255.0 - trained.mean) / trained.std
+
+    def backbone_step():
+        trained.zero_grad()
+        trained.body(scaled).mean().backward()
+
+    train_s = _timed(backbone_step, 5)
     features, word = features.clone(), torch.randn(batch, WORD_DIM)
     heads = {}
     for fusion in FUSIONS:
@@ -88,7 +97,8 @@ def bench_networks(input_size: int, weights: str, batch: int = 32) -> tuple[floa
             head(features, word).sum().backward()
 
         heads[fusion] = 1000 * _timed(head_step, 5) / batch
-    return 1000 * backbone_s / batch, 1000 * contiguous_s / batch, heads
+    per_image = {"backbone_ms": backbone_s, "backbone_ms_contiguous": contiguous_s, "backbone_train_ms": train_s}
+    return {**{k: 1000 * s / batch for k, s in per_image.items()}, "heads": heads}
 
 
 def bench_training(profile: str, episodes: int, renderer) -> float:
@@ -124,14 +134,14 @@ def run(profile: str = "quick", train_episodes: int = 256) -> dict:
     render_segmentation_fps = bench_render(renderer, visible=True)
     env_fps = bench_env(renderer, p.parallel_episodes)
     weights = cfg.perception.weights if Path(cfg.perception.weights).is_file() else "random"
-    backbone_ms, backbone_ms_contiguous, heads = bench_networks(cfg.perception.input_size, weights)
+    networks = bench_networks(cfg.perception.input_size, weights)
+    heads = networks.pop("heads")
     train_eps = bench_training(profile, train_episodes, renderer)
     return {"profile": profile, "resolution": int(p.resolution), "input_size": int(cfg.perception.input_size),
             "batch": int(p.parallel_episodes), "threads": torch.get_num_threads(),
             "render_fps": round(render_fps, 1), "render_segmentation_fps": round(render_segmentation_fps, 1),
             "env_fps": round(env_fps, 1),
-            "env_over_render": round(env_fps / render_fps, 3), "backbone_ms": round(backbone_ms, 2),
-            "backbone_ms_contiguous": round(backbone_ms_contiguous, 2),
+            "env_over_render": round(env_fps / render_fps, 3), **{k: round(v, 2) for k, v in networks.items()},
             "fusion": cfg.perception.fusion, "head_ms": round(heads[cfg.perception.fusion], 2),
             "head_ms_by_fusion": {k: round(v, 2) for k, v in heads.items()}, "train_eps": round(train_eps, 2), "train_episodes": train_episodes}
 

@@ -6,7 +6,7 @@ import pytest
 from conftest import run_cli
 
 KEYS = ("render_fps", "render_segmentation_fps", "env_fps", "env_over_render", "backbone_ms",
-        "backbone_ms_contiguous", "head_ms", "train_eps")
+        "backbone_ms_contiguous", "backbone_train_ms", "head_ms", "train_eps")
 
 
 def test_bench_json_has_every_key():
@@ -16,6 +16,7 @@ def test_bench_json_has_every_key():
     assert all(result[key] > 0 for key in KEYS), result
     # The ratio is taken before the fps are rounded to 0.1, so recomputing it from them differs in the third place.
     assert result["env_over_render"] == pytest.approx(result["env_fps"] / result["render_fps"], abs=2e-3)
+    assert result["backbone_train_ms"] > result["backbone_ms"]  # a backward pass is never free
     assert set(result["head_ms_by_fusion"]) == {"concat", "film", "detect"}
     assert result["head_ms"] == result["head_ms_by_fusion"][result["fusion"]] and result["profile"] == "smoke"
 
