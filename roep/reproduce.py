@@ -19,7 +19,6 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from roep.evaluation import EvalJob, eval_path, is_fresh
 from roep.io import atomic_write_text
 from roep.report import (
     GENERALIZATION_SETS,
@@ -54,6 +53,8 @@ class Step:
 
     def finished(self) -> bool:
         if self.evaluations:  # an evaluation older than its model is redone
+            from roep.evaluation import is_fresh
+
             return all(is_fresh(out, job.checkpoint) for job, out in zip(self.evaluations, self.done))
         return all(path.is_file() for path in self.done)
 
@@ -69,6 +70,7 @@ class Layout:
 
 
 def plan(layout: Layout) -> list[Step]:
+    from roep.evaluation import EvalJob, eval_path  # torch and the renderer: not before arguments are checked
 
     main = layout.run_dir()
     # prune_checkpoints: a finished stage's checkpoints (0.5 GB each in quick) are never needed again here
@@ -102,7 +104,7 @@ def command(job) -> str:
 def evaluate_together(step: Step, prefix: str) -> int:
     """The step's evaluations not yet done (their eval file is missing or older than the checkpoint)."""
     from roep.config import ConfigError
-    from roep.evaluation import evaluate_checkpoints
+    from roep.evaluation import evaluate_checkpoints, is_fresh
     from roep.experiment import CheckpointError
 
     todo = [job for job, out in zip(step.evaluations, step.done) if not is_fresh(out, job.checkpoint)]

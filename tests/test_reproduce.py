@@ -134,3 +134,9 @@ def test_episode_figure_shows_moving_episodes_first_and_fills_up(moves, chosen):
 
     played = TensorDict({"moves": torch.tensor(moves)}, batch_size=[len(moves)])
     assert pick_episodes(played) == chosen
+
+
+def test_reproduce_checks_arguments_before_importing_torch():
+    # A bad --profile must be answered at once, not after seconds of torch, torchrl and SAPIEN imports.
+    code = "import sys, roep.reproduce; sys.exit('torch' in sys.modules)"
+    assert subprocess.run([sys.executable, "-c", code], cwd=ROOT, timeout=60).returncode == 0
