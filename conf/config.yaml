@@ -18,7 +18,7 @@ init_from: null  # a checkpoint to start from (a single stage without an earlier
 prune_checkpoints: false  # true: delete a finished stage's checkpoints (about 0.5 GB each in quick); reproduce.sh sets it
 experiment: ${policy.name}-holdout_${holdout}-seed${seed}
 outputs: outputs  # where runs go (reproduce.sh: $ROEP_OUTPUTS)
-run_dir: ${outputs}/${profile.name}/${experiment}
+run_dir: null  # null: Hydra's output directory below (hydra.run.dir=X or, with -m, hydra.sweep.dir/subdir); run_dir=X sets both
 
 perception:
   weights: ${profile.perception_weights}  # auto | imagenet | random | PATH
@@ -32,7 +32,7 @@ optim:
 
 hydra:
   run:
-    dir: ${run_dir}
+    dir: ${roep.either:${run_dir},'${outputs}/${profile.name}/${experiment}'}
   sweep:
     dir: ${outputs}/${profile.name}
     subdir: ${experiment}

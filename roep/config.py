@@ -10,12 +10,15 @@ from pathlib import Path
 from typing import Any, Optional
 
 from hydra.core.config_store import ConfigStore
-from omegaconf import MISSING
+from omegaconf import MISSING, OmegaConf
 
+from roep.errors import ConfigError
+from roep.learner import LEARNERS
 from roep.losses.roep_loss import ADVANTAGES
 from roep.modules.perception import FUSIONS, check_weights
 from roep.modules.policies import POLICIES
 from roep.scenes import HOLDOUT_SIZES, LEVELS
+from roep.scenes.testsets import TEST_SETS, check_test_sets
 
 STAGE_ORDER = ("L1", "L2", "L3", "L4")
 HOLDOUT_CHOICES = ("none", *map(str, HOLDOUT_SIZES))
@@ -58,6 +61,8 @@ class ProfileConfig:
     # what REINFORCE scores a move against (roep.losses.ADVANTAGES): baseline = the paper's learned
     # b(m_t); stop = the reward that stopping at that step would have earned (ours)
     advantage: str = "baseline"
+    # the learning rule (roep.learner.LEARNERS): what a stage collects, which losses and optimiser steps
+    learner: str = "reinforce"
     # stage -> share of its episodes acted with random moves, which train only the prediction (via the
     # replay) so that it learns to read the views after moves; none in the paper
     explore: dict[str, float] = field(default_factory=dict)
@@ -106,7 +111,7 @@ class TrainConfig:
     test_sets: Optional[list[str]] = None  # those test sets (null: all that apply, roep.evaluation)
     experiment: str = MISSING
     outputs: str = "outputs"
-    run_dir: str = MISSING
+    run_dir: Optional[str] = None  # null: Hydra's output directory (hydra.run.dir; -m: hydra.sweep.dir/subdir)
     perception: PerceptionConfig = field(default_factory=PerceptionConfig)
     optim: OptimConfig = field(default_factory=OptimConfig)
 
@@ -121,16 +126,16 @@ class EvaluateConfig:
 
 
 def register() -> None:
+    """The schemas in Hydra's ConfigStore, and the `roep.either` resolver (its first argument unless
+    that is null) with which hydra.run.dir follows run_dir=X."""
+    if not OmegaConf.has_resolver("roep.either"):
+        OmegaConf.register_new_resolver("roep.either", lambda value, default: default if value is None else value)
     cs = ConfigStore.instance()
     cs.store(name="base_config", node=TrainConfig)
     cs.store(name="base_evaluate", node=EvaluateConfig)
     for group, node in (("profile", ProfileConfig), ("policy", PolicyConfig), ("logger", LoggerConfig),
                         ("stage", StageConfig)):
         cs.store(group=group, name=f"base_{group}", node=node)
-
-
-class ConfigError(ValueError):
-    """A bad configuration value: the message is one line for the user."""
 
 
 def _choice(name: str, value: Any, choices) -> None:
@@ -179,6 +184,7 @@ def validate(cfg) -> None:
     if p.resolution < 16:
         raise ConfigError(f"profile.resolution={p.resolution} is not valid; it must be >= 16")
     _choice("profile.advantage", p.advantage, ADVANTAGES)
+    _choice("profile.learner", p.learner, LEARNERS)
     for name in cfg.profile.fresh_actor_stages:
         _choice("profile.fresh_actor_stages", name, STAGE_ORDER)
     for name, share in cfg.profile.explore.items():
@@ -195,8 +201,6 @@ def validate(cfg) -> None:
         raise ConfigError(str(exc)) from None
     if cfg.init_from is not None and not Path(cfg.init_from).is_file():
         raise ConfigError(f"init_from={cfg.init_from!r}: no such checkpoint file")
-    from roep.evaluation import check_test_sets
-
     check_test_sets(cfg.test_sets or (), cfg.holdout)
     if not cfg.optim.lr > 0:
         raise ConfigError(f"optim.lr={cfg.optim.lr} is not valid; it must be > 0")
@@ -206,7 +210,7 @@ def validate(cfg) -> None:
 
 def validate_evaluation(cfg) -> "Path":
     """Check evaluate.py's values; returns the checkpoint file it will evaluate."""
-    from roep.evaluation import TEST_SETS, resolve_checkpoint
+    from roep.checkpoint import resolve_checkpoint
 
     if cfg.mover is not None:
         _choice("mover", cfg.mover, POLICIES)

@@ -1,8 +1,8 @@
 """Greedy evaluation on fixed test sets: accuracy (with a 95% interval), moves, return, and how the
 moves compare with the reasoning table (REFERENCE.md section 5).
 
-Every test set is drawn from its own fixed seed, far from the training seeds, so every model (and
-every baseline) meets the very same episodes: comparisons between models are paired.
+The test sets themselves (fixed seeds, the same episodes for every model) are defined with the
+scenes, in roep.scenes.testsets.
 
     python evaluate.py checkpoint=outputs/quick/learned-holdout_none-seed0      (evaluate.py, Hydra)
     python -m roep.evaluation CHECKPOINT --level L4 --episodes 500               (one level, quick look)
@@ -22,45 +22,16 @@ from tensordict import TensorDict
 from tensordict.nn import InteractionType, set_interaction_type
 from tqdm import tqdm
 
+from roep.checkpoint import load_agent, resolve_checkpoint
 from roep.env import ROEPEnv
 from roep.env.roep_env import STOP
 from roep.io import atomic_write_text
 from roep.modules.perception import FeatureMemo
 from roep.objects import NAMES, size_rank
 from roep.rollout import collect_episodes
+from roep.errors import UsageError
 from roep.scenes import LEVELS, check_level
-
-# name -> (level, pairs); "training"/"holdout" sets exist only for a model trained with a holdout.
-TEST_SETS = {
-    "L1": ("L1", None), "L2": ("L2", None), "L3": ("L3", None), "L4": ("L4", None),
-    "L2-training": ("L2", "train"), "L3-training": ("L3", "train"),
-    "L2-holdout": ("L2", "holdout"), "L3-holdout": ("L3", "holdout"),
-}
-PLAIN_SETS = ("L1", "L2", "L3", "L4")
-HOLDOUT_SETS = ("L2-training", "L3-training", "L2-holdout", "L3-holdout")
-# Training scenes use seeds 1000 * seed + stage (seed < 10**6, roep.config); test sets live above 10**9.
-TEST_SEED_BASE = 10**9
-
-
-def seed_of_test_set(name: str) -> int:
-    return TEST_SEED_BASE + list(TEST_SETS).index(name)
-
-
-def default_test_sets(holdout: str) -> tuple[str, ...]:
-    return PLAIN_SETS if str(holdout) == "none" else PLAIN_SETS + HOLDOUT_SETS
-
-
-def check_test_sets(names, holdout: str) -> tuple[str, ...]:
-    """Validate test set names for a model trained with `holdout`; one line naming the bad value."""
-    from roep.config import ConfigError
-
-    valid = default_test_sets(holdout)
-    for name in names:
-        if name not in valid:
-            extra = "" if name not in HOLDOUT_SETS else " (the training/holdout sets need a model trained with a holdout)"
-            raise ConfigError(f"unknown test set {name!r}{extra}; valid test sets: {', '.join(valid)}")
-    return tuple(names)
-
+from roep.scenes.testsets import TEST_SETS, check_test_sets, default_test_sets, holdout_pairs, seed_of_test_set
 
 def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
     """95% confidence interval of a proportion (Wilson score interval; sane near 0 and 1)."""
@@ -214,22 +185,6 @@ def summarize(episodes: TensorDict) -> dict:
     return metrics
 
 
-def resolve_checkpoint(path: str | Path) -> Path:
-    """A checkpoint file, a stage directory (its final.pt) or a run directory (its last stage's final.pt)."""
-    from roep.config import STAGE_ORDER, ConfigError
-
-    path = Path(path)
-    if path.is_file():
-        return path
-    if (path / "final.pt").is_file():
-        return path / "final.pt"
-    finals = [path / stage / "final.pt" for stage in STAGE_ORDER if (path / stage / "final.pt").is_file()]
-    if finals:
-        return finals[-1]
-    raise ConfigError(f"checkpoint={str(path)!r}: no such checkpoint file, nor a stage or run directory "
-                            "with a final.pt")
-
-
 def eval_path(checkpoint: str | Path, policy: str | None, trained_policy: str | None = None) -> Path:
     """eval.json beside the checkpoint for its own policy (None: the one it was trained with),
     eval_<policy>.json for another move rule."""
@@ -264,7 +219,6 @@ def evaluate_checkpoints(jobs: list[EvalJob], episodes: int | None = None, batch
     set play it together and share its frames and features (the numbers are those of separate runs,
     the time is not). Each eval.json records the seconds its own episodes took."""
     from roep.env import TabletopRenderer
-    from roep.experiment import holdout_pairs, load_agent
     from roep.modules import mover
 
     prepared = []
@@ -338,9 +292,11 @@ def main(argv=None) -> int:
     if args.episodes < 1 or args.batch < 1:
         print(f"error: --episodes and --batch must be >= 1, got {args.episodes} and {args.batch}", file=sys.stderr)
         return 2
-    from roep.experiment import load_agent
-
-    agent, state = load_agent(args.checkpoint)
+    try:
+        agent, state = load_agent(args.checkpoint)
+    except UsageError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     env = ROEPEnv(args.level, batch_size=args.batch, resolution=state["config"]["profile"]["resolution"],
                   seed=args.seed)
     metrics = evaluate_policy(agent, agent.policy(), env, args.episodes)

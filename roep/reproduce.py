@@ -103,16 +103,15 @@ def command(job) -> str:
 
 def evaluate_together(step: Step, prefix: str) -> int:
     """The step's evaluations not yet done (their eval file is missing or older than the checkpoint)."""
-    from roep.config import ConfigError
+    from roep.errors import UsageError
     from roep.evaluation import evaluate_checkpoints, is_fresh
-    from roep.experiment import CheckpointError
 
     todo = [job for job, out in zip(step.evaluations, step.done) if not is_fresh(out, job.checkpoint)]
     for job in todo:
         print(f"{prefix}   = {command(job)}", flush=True)
     try:
         evaluate_checkpoints(todo)
-    except (ConfigError, CheckpointError) as exc:
+    except UsageError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     return 0
@@ -156,7 +155,9 @@ def run_seconds(directory: Path) -> dict:
             "seconds": round(training + evaluation, 1)}
 
 
-def report(layout: Layout, started: float) -> dict:
+def report(layout: Layout, started: float, report_only: bool = False) -> dict:
+    """The three tables and summary.json. With report_only, meta keeps the seconds of the invocation
+    that reproduced the runs, not those of the report."""
     profile, out, run_dir = layout.profile, layout.results, layout.run_dir
     main = run_dir()
     stage_evals = {row: read_eval(main / stage / "eval.json") for row, stage in STAGE_ROWS.items()}
@@ -180,6 +181,11 @@ def report(layout: Layout, started: float) -> dict:
         "total_run_seconds": round(sum(r["seconds"] for r in per_run.values()), 1),
         "this_invocation_seconds": round(time.time() - started, 1),
     }
+    earlier = out / "summary.json"
+    if report_only and earlier.is_file():
+        kept = json.loads(earlier.read_text()).get("meta", {}).get("this_invocation_seconds")
+        if kept is not None:
+            meta["this_invocation_seconds"] = kept
     header = [f"profile `{profile}`; backbone weights `{meta['backbone_weights']}`",
               f"test episodes per test set: {meta['test_episodes']} (fixed test seeds, the same for every model)",
               "accuracy in %, 95% CI is the Wilson interval; moves: mean moves per episode; "
@@ -212,9 +218,10 @@ def figures(layout: Layout, episodes: int = 48) -> None:
     """training_curves.png, episodes.png and episode.gif from the main curriculum's final model."""
     import torch
 
-    from roep.evaluation import TEST_SETS, run_episodes, seed_of_test_set
+    from roep.checkpoint import load_agent
     from roep.env import ROEPEnv
-    from roep.experiment import load_agent
+    from roep.evaluation import run_episodes
+    from roep.scenes.testsets import TEST_SETS, seed_of_test_set
 
     main, out = layout.run_dir(), layout.results
     training_curves(main, out / "training_curves.png")
@@ -245,7 +252,7 @@ def main(argv=None) -> int:
     out = layout.results
     out.mkdir(parents=True, exist_ok=True)
     print(f"[reproduce {_clock(time.time() - start)}] tables -> {out}", flush=True)
-    summary = report(layout, start)
+    summary = report(layout, start, args.report_only)
     if (layout.run_dir() / "L4" / "final.pt").is_file():
         figures(layout)
     for name in ("table_stages", "table_baselines", "table_generalization"):

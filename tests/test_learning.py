@@ -1,7 +1,7 @@
 """Does the paper's agent learn at all? A short L1 training run, evaluated on fresh episodes."""
 from roep.env import ROEPEnv
 from roep.evaluation import evaluate_policy
-from roep.experiment import load_agent
+from roep.checkpoint import load_agent
 
 from conftest import run_cli
 

@@ -112,7 +112,7 @@ def test_init_from_refuses_another_holdout_draw(uninterrupted, tmp_path):
 
 
 def test_read_checkpoint_names_a_missing_or_foreign_file(tmp_path):
-    from roep.experiment import CheckpointError, read_checkpoint
+    from roep.checkpoint import CheckpointError, read_checkpoint
 
     with pytest.raises(CheckpointError, match=r"checkpoint .*none\.pt does not exist"):
         read_checkpoint(tmp_path / "none.pt")

@@ -1,0 +1,184 @@
+"""Checkpoint files: written atomically, read only as tensors and plain values (never code).
+
+A checkpoint holds the model, the optimiser, the RNG states, counters, the run's settings and meta,
+all as tensors, numbers, strings, lists, tuples and dicts, so that `torch.load(weights_only=True)`
+reads it: a file that needs anything else (a pickled callable, a numpy array, a foreign class) is
+refused with one line naming it, before any of it is run. Researchers exchange checkpoints, and
+`init_from=`, `evaluate.py` and `resume=true` all read them through `read_checkpoint`.
+
+    python -m roep.checkpoint upgrade FILE [FILE ...]   convert a version-2 checkpoint you trust
+"""
+from __future__ import annotations
+
+import argparse
+import random
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from roep.errors import CheckpointError, ConfigError
+from roep.io import atomic_path
+from roep.scenes import LEVELS
+from roep.scenes.testsets import holdout_pairs
+
+# 3: RNG states as tensors and plain values (weights_only); 2 held numpy's state as an ndarray
+CHECKPOINT_VERSION = 3
+REQUIRED = ("version", "model", "config", "meta", "episodes")
+
+# Settings a checkpoint must share with the run that loads it: the model's shapes and the holdout draw
+# (a model that saw held-out pairs must not be tested on them); resuming also needs the rest of the run.
+MODEL_KEYS = ("perception.input_size", "perception.fusion", "holdout_draw")
+RESUME_KEYS = MODEL_KEYS + ("seed", "holdout", "policy.name", "profile.name", "profile.resolution")
+
+
+def rng_state(scene_rng: np.random.Generator) -> dict:
+    """Every random stream a stage draws from, as tensors and plain values."""
+    name, keys, pos, has_gauss, gauss = np.random.get_state()
+    return {"torch": torch.get_rng_state(),
+            "numpy": {"name": name, "keys": torch.from_numpy(keys.astype(np.int64)), "pos": int(pos),
+                      "has_gauss": int(has_gauss), "cached_gaussian": float(gauss)},
+            "python": random.getstate(), "scenes": scene_rng.bit_generator.state}
+
+
+def set_rng_state(scene_rng: np.random.Generator, state: dict) -> None:
+    torch.set_rng_state(state["torch"])
+    n = state["numpy"]
+    np.random.set_state((n["name"], n["keys"].numpy().astype(np.uint32), n["pos"], n["has_gauss"],
+                         n["cached_gaussian"]))
+    random.setstate(state["python"])
+    scene_rng.bit_generator.state = state["scenes"]
+
+
+def save_checkpoint(path: str | Path, **content) -> None:
+    with atomic_path(path) as tmp:
+        torch.save({"version": CHECKPOINT_VERSION, **content}, tmp)
+
+
+def _first_line(exc: Exception) -> str:
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else "no detail"
+
+
+def read_checkpoint(path: str | Path) -> dict:
+    """The checkpoint's contents, loaded with weights_only=True; CheckpointError (one line) for a
+    missing, damaged or unsafe file, or one that is not a ROEP checkpoint."""
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"checkpoint {path} does not exist")
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # UnpicklingError (unsafe content), RuntimeError / EOFError (damaged file)
+        unsafe = next((line.strip() for line in str(exc).splitlines() if "Unsupported global" in line), None)
+        if unsafe is not None:
+            raise CheckpointError(
+                f"checkpoint {path} is refused: it holds more than tensors and plain values ({unsafe}), which "
+                "could run code; if you trust its source and it is a ROEP checkpoint of version 2, "
+                f"convert it with: python -m roep.checkpoint upgrade {path}") from None
+        raise CheckpointError(f"checkpoint {path} is truncated or corrupted ({type(exc).__name__}: "
+                              f"{_first_line(exc)})") from None
+    if not isinstance(state, dict):
+        raise CheckpointError(f"checkpoint {path} is not a ROEP checkpoint (it holds a {type(state).__name__})")
+    missing = [k for k in REQUIRED if k not in state]
+    if missing:
+        raise CheckpointError(f"checkpoint {path} is not a ROEP checkpoint (missing {', '.join(missing)})")
+    if state["version"] != CHECKPOINT_VERSION:
+        raise CheckpointError(f"checkpoint {path} has version {state['version']!r}; this code reads version "
+                              f"{CHECKPOINT_VERSION}")
+    return state
+
+
+def resolve_checkpoint(path: str | Path) -> Path:
+    """A checkpoint file, a stage directory (its final.pt) or a run directory (its last stage's final.pt)."""
+    path = Path(path)
+    if path.is_file():
+        return path
+    if (path / "final.pt").is_file():
+        return path / "final.pt"
+    finals = [path / stage / "final.pt" for stage in LEVELS if (path / stage / "final.pt").is_file()]
+    if finals:
+        return finals[-1]
+    raise ConfigError(f"checkpoint={str(path)!r}: no such checkpoint file, nor a stage or run directory "
+                      "with a final.pt")
+
+
+def _setting(config: dict, key: str):
+    if key == "holdout_draw":
+        return sorted(map(sorted, holdout_pairs(config["holdout"], config["seed"])))
+    value = config
+    for part in key.split("."):
+        value = value[part]
+    return value
+
+
+def check_compatible(saved: dict, current: dict, keys, what: str) -> None:
+    """CheckpointError naming the first of `keys` in which the saved settings differ from the current."""
+    for key in keys:
+        a, b = _setting(saved, key), _setting(current, key)
+        if a != b:
+            if key == "holdout_draw":
+                a, b = (f"holdout={c['holdout']} seed={c['seed']}" for c in (saved, current))
+                key = "the holdout draw"
+            raise CheckpointError(f"{what} differs from this run in {key}: it has {a}, this run {b}")
+
+
+def load_agent(checkpoint: str | Path):
+    """The agent saved in `checkpoint` (built with the perception settings of its run) and the file."""
+    from roep.modules import Agent
+
+    state = read_checkpoint(checkpoint)
+    p = state["config"]["perception"]
+    agent = Agent(weights="random", input_size=p["input_size"], dropout=p["dropout"], fusion=p["fusion"])
+    agent.load_state_dict(state["model"])  # the backbone's weights come with the checkpoint
+    agent.backbone.module.weights_used = state["meta"]["backbone_weights"]
+    return agent, state
+
+
+def checkpoints_newest_first(stage_dir: Path) -> list[Path]:
+    found = sorted((stage_dir / "checkpoints").glob("episodes_*.pt"), key=lambda p: int(p.stem.split("_")[1]))
+    return found[::-1]
+
+
+def upgrade(path: Path) -> str:
+    """Rewrite a version-2 checkpoint (numpy's RNG state as an ndarray) as version 3. It is unpickled
+    without weights_only: only for files whose source the user trusts, which the command says."""
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as exc:
+        raise CheckpointError(f"checkpoint {path} is truncated or corrupted ({type(exc).__name__}: "
+                              f"{_first_line(exc)})") from None
+    if not isinstance(state, dict) or state.get("version") != 2:
+        found = state.get("version") if isinstance(state, dict) else type(state).__name__
+        raise CheckpointError(f"checkpoint {path} is not a version-2 ROEP checkpoint (version {found!r})")
+    name, keys, pos, has_gauss, gauss = state["rng"]["numpy"]
+    state["rng"]["numpy"] = {"name": name, "keys": torch.from_numpy(np.asarray(keys).astype(np.int64)),
+                             "pos": int(pos), "has_gauss": int(has_gauss), "cached_gaussian": float(gauss)}
+    progress = state.get("progress") or {}
+    progress["window"] = [w.to_dict() if hasattr(w, "to_dict") else w for w in progress.get("window", [])]
+    state.pop("version")
+    save_checkpoint(path, **state)
+    read_checkpoint(path)  # it now loads safely
+    return f"upgraded {path} to version {CHECKPOINT_VERSION}"
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description="python -m roep.checkpoint upgrade FILE [FILE ...]: convert "
+                                                 "version-2 checkpoints of a source you trust")
+    parser.add_argument("command", choices=["upgrade"])
+    parser.add_argument("files", nargs="+", type=Path)
+    args = parser.parse_args(argv)
+    try:
+        for path in args.files:
+            if not path.is_file():
+                raise CheckpointError(f"checkpoint {path} does not exist")
+        for path in args.files:
+            print(upgrade(path))
+    except CheckpointError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

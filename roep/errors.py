@@ -1,0 +1,16 @@
+"""The errors a user can cause: each message is one line naming the value and what is valid.
+
+Command lines catch `UsageError` and print it as `error: ...` with exit code 2, never a traceback.
+"""
+
+
+class UsageError(Exception):
+    """Bad input from the user (a setting, a file): the message is one line."""
+
+
+class ConfigError(UsageError, ValueError):
+    """A bad configuration value."""
+
+
+class CheckpointError(UsageError, RuntimeError):
+    """A checkpoint that cannot be read safely, is damaged, or belongs to another configuration."""

@@ -1,0 +1,155 @@
+"""Learning rules: what a stage collects, which losses it takes and which optimiser steps it makes.
+
+The stage loop (`roep.experiment.Experiment.train_stage`) owns the counters, logging, checkpoints
+and resume; a learner owns its losses, optimiser and replay, and saves them through `state_dict`.
+A new learning rule (another reward, a per-step loss, a schedule) is a `Learner` subclass registered
+in `LEARNERS` and chosen with `profile.learner=NAME`; resume, logging and checkpointing stay as they are.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from tensordict import TensorDictBase
+
+from roep.losses import ROEPLoss
+from roep.modules import Agent, mover
+from roep.rollout import collect_episodes
+
+
+@dataclass
+class Collected:
+    """One batch of episodes and what the learner did with it."""
+
+    episodes: TensorDictBase
+    on_policy: bool  # acted by the stage's policy, so it counts in the logged metrics
+    updated: bool  # an update of the model followed it
+
+
+class PredictionReplay:
+    """Extra prediction-only updates on recent episodes (a torchrl replay buffer of their features).
+
+    The existence prediction is supervised, so replaying stored frames with their labels is exact;
+    the REINFORCE loss is on-policy and is only applied to fresh episodes. Features are kept in
+    bfloat16 to halve the memory. `profile.replay_updates=0` (the paper profile) switches it off.
+    """
+
+    def __init__(self, loss_fn: ROEPLoss, capacity: int, batch_size: int, updates: int):
+        from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+
+        self.loss_fn, self.updates = loss_fn, updates
+        self.buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(capacity), batch_size=batch_size)
+
+    def update(self, fresh, optimizer) -> None:
+        stored = fresh.select("label", ("steps", "mask"), ("steps", "query"), ("steps", "features"))
+        stored.set(("steps", "features"), stored["steps", "features"].to(torch.bfloat16))
+        self.buffer.extend(stored)
+        for _ in range(self.updates):
+            batch = self.buffer.sample()
+            batch.set(("steps", "features"), batch["steps", "features"].to(torch.float32))
+            loss = self.loss_fn(batch)["loss_prediction"]
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+
+
+class Learner:
+    """The interface the stage loop drives: `collect` a batch (updating when one is due), `idle`
+    (no half-used episodes: a checkpoint may be taken), `losses` of the last update for the log,
+    and `state_dict` / `load_state_dict` for checkpoints."""
+
+    losses: dict[str, torch.Tensor]
+
+    def collect(self, env, progress: dict, total: int) -> Collected:
+        raise NotImplementedError
+
+    @property
+    def idle(self) -> bool:
+        raise NotImplementedError
+
+    def state_dict(self, replay: bool = True) -> dict:
+        raise NotImplementedError
+
+    def load_state_dict(self, state: dict) -> None:
+        raise NotImplementedError
+
+
+class ReinforceLearner(Learner):
+    """The paper's rule, L = L_p + alpha L_a + beta L_b on fresh on-policy episodes, every
+    `episodes_per_update` episodes, with our options: prediction-only replay updates after each
+    fresh one, exploration episodes (random moves, for the prediction only) and an actor warm-up.
+
+    stage: the StageConfig; profile, optim: the run's settings; meta: the stage's meta (roep.experiment),
+    which states the exploration share and warm-up in force.
+    """
+
+    def __init__(self, agent: Agent, stage, profile, optim, policy_name: str, meta: dict):
+        self.agent = agent
+        self.acting = agent.policy(mover(policy_name, agent))
+        self.explore, self.warmup = meta["explore"], meta["actor_warmup"]
+        self.exploring = agent.policy(mover("random", agent)) if self.explore > 0 else None
+        self.loss_fn = ROEPLoss(agent, alpha=stage.alpha, beta=stage.beta, train_actor=policy_name == "learned",
+                                entropy=stage.entropy, advantage=profile.advantage)
+        self.replay = (PredictionReplay(ROEPLoss(agent, train_actor=False), profile.replay_capacity,
+                                        profile.episodes_per_update, profile.replay_updates)
+                       if profile.replay_updates > 0 else None)
+        self.optimizer = self.build_optimizer(agent, optim)
+        self.episodes_per_update = int(profile.episodes_per_update)
+        self.pending: list[TensorDictBase] = []
+        self.losses = {}
+
+    @staticmethod
+    def build_optimizer(agent: Agent, optim) -> torch.optim.Optimizer:
+        """Adam; the move policy and its baseline may get their own learning rate (optim.actor_lr).
+        Under Adam, alpha barely scales their steps (they see no other loss), so this is the knob."""
+        acting = {id(p) for m in (agent.actor, agent.baseline) for p in m.parameters()}
+        trainable = [p for p in agent.parameters() if p.requires_grad]
+        groups = [{"params": [p for p in trainable if id(p) not in acting]},
+                  {"params": [p for p in trainable if id(p) in acting], "lr": optim.actor_lr or optim.lr}]
+        return torch.optim.Adam(groups, lr=optim.lr)
+
+    def collect(self, env, progress: dict, total: int) -> Collected:
+        agent = self.agent
+        agent.eval()  # acting: no dropout; the loss recomputes the forward pass in train mode
+        if progress["explored"] < self.explore * progress["episodes"]:
+            # off-policy for the move policy, so only the prediction learns from it
+            batch = collect_episodes(env, self.exploring, agent.initial_memory(env.batch_size[0]))
+            agent.train()
+            self.replay.update(batch, self.optimizer)
+            return Collected(batch, on_policy=False, updated=False)
+        batch = collect_episodes(env, self.acting, agent.initial_memory(env.batch_size[0]))
+        self.pending.append(batch)
+        episodes = progress["episodes"] + len(batch)
+        due = sum(len(b) for b in self.pending) >= self.episodes_per_update or episodes >= total
+        if due:
+            self.update(torch.cat(self.pending), episodes)
+            self.pending = []
+        return Collected(batch, on_policy=True, updated=due)
+
+    def update(self, fresh: TensorDictBase, episodes: int) -> None:
+        self.agent.train()
+        losses = self.loss_fn(fresh)
+        if episodes <= self.warmup:  # the move policy stays as initialised
+            losses.update(loss_actor=torch.zeros(()), loss_entropy=torch.zeros(()))
+        self.optimizer.zero_grad()
+        sum(losses.values()).backward()
+        self.optimizer.step()
+        self.losses = losses
+        if self.replay is not None:
+            self.replay.update(fresh, self.optimizer)
+
+    @property
+    def idle(self) -> bool:
+        return not self.pending
+
+    def state_dict(self, replay: bool = True) -> dict:
+        return {"optimizer": self.optimizer.state_dict(),
+                "replay": self.replay.buffer.state_dict() if replay and self.replay is not None else None}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.optimizer.load_state_dict(state["optimizer"])
+        if self.replay is not None:
+            self.replay.buffer.load_state_dict(state["replay"])
+
+
+LEARNERS = {"reinforce": ReinforceLearner}

@@ -1,0 +1,44 @@
+"""The fixed test sets and the holdout draw of a run: which scenes a model is tested on.
+
+Every test set is drawn from its own fixed seed, far from the training seeds, so every model (and
+every baseline) meets the very same episodes: comparisons between models are paired.
+"""
+from __future__ import annotations
+
+from roep.errors import ConfigError
+
+from .holdout import draw_holdout
+
+# name -> (level, pairs); "training"/"holdout" sets exist only for a model trained with a holdout.
+TEST_SETS = {
+    "L1": ("L1", None), "L2": ("L2", None), "L3": ("L3", None), "L4": ("L4", None),
+    "L2-training": ("L2", "train"), "L3-training": ("L3", "train"),
+    "L2-holdout": ("L2", "holdout"), "L3-holdout": ("L3", "holdout"),
+}
+PLAIN_SETS = ("L1", "L2", "L3", "L4")
+HOLDOUT_SETS = ("L2-training", "L3-training", "L2-holdout", "L3-holdout")
+# Training scenes use seeds 1000 * seed + stage (seed < 10**6, roep.config); test sets live above 10**9.
+TEST_SEED_BASE = 10**9
+
+
+def holdout_pairs(holdout: str, seed: int) -> frozenset:
+    """The object pairs a run with this holdout setting ("none", "21", "42") and seed never trains on."""
+    return frozenset() if str(holdout) == "none" else draw_holdout(int(holdout), seed)
+
+
+def seed_of_test_set(name: str) -> int:
+    return TEST_SEED_BASE + list(TEST_SETS).index(name)
+
+
+def default_test_sets(holdout: str) -> tuple[str, ...]:
+    return PLAIN_SETS if str(holdout) == "none" else PLAIN_SETS + HOLDOUT_SETS
+
+
+def check_test_sets(names, holdout: str) -> tuple[str, ...]:
+    """Validate test set names for a model trained with `holdout`; one line naming the bad value."""
+    valid = default_test_sets(holdout)
+    for name in names:
+        if name not in valid:
+            extra = "" if name not in HOLDOUT_SETS else " (the training/holdout sets need a model trained with a holdout)"
+            raise ConfigError(f"unknown test set {name!r}{extra}; valid test sets: {', '.join(valid)}")
+    return tuple(names)
