@@ -11,10 +11,10 @@ import sys
 import hydra
 from omegaconf import DictConfig, OmegaConf
 
-from roep.modules.policies import POLICIES
-
 from roep.cli import check_argv
-from roep.config import ConfigError, EvaluateConfig, register, validate_evaluation
+from roep.config import EvaluateConfig, register, validate_evaluation
+from roep.errors import UsageError
+from roep.modules.policies import POLICIES
 
 register()
 
@@ -27,7 +27,7 @@ def main(cfg: DictConfig) -> None:
     try:  # every check runs before the first frame is rendered
         checkpoint = validate_evaluation(cfg)
         report, out = evaluate_checkpoint(checkpoint, test_sets, cfg.episodes, cfg.mover, cfg.batch)
-    except ConfigError as exc:
+    except UsageError as exc:  # a bad value, or a checkpoint that is damaged, unsafe or foreign
         print(f"error: {exc}", file=sys.stderr)
         sys.exit(2)
     for name, r in report["test_sets"].items():
@@ -38,5 +38,5 @@ def main(cfg: DictConfig) -> None:
 
 
 if __name__ == "__main__":
-    check_argv(EvaluateConfig, {"mover": POLICIES}, groups=())
+    check_argv(EvaluateConfig, "evaluate", validate_evaluation, {"mover": POLICIES}, groups=())
     main()

@@ -13,7 +13,8 @@ import hydra
 from omegaconf import DictConfig
 
 from roep.cli import TRAIN_CHOICES, check_argv
-from roep.config import ConfigError, TrainConfig, register
+from roep.config import TrainConfig, register, validate
+from roep.errors import UsageError
 
 register()
 
@@ -24,12 +25,12 @@ def main(cfg: DictConfig) -> None:
 
     try:
         experiment = Experiment(cfg)
-    except ConfigError as exc:
+    except UsageError as exc:
         print(f"error: {exc}", file=sys.stderr)
         sys.exit(2)
     experiment.run()
 
 
 if __name__ == "__main__":
-    check_argv(TrainConfig, TRAIN_CHOICES)
+    check_argv(TrainConfig, "config", validate, TRAIN_CHOICES)
     main()

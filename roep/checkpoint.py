@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import random
 import sys
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -61,23 +62,34 @@ def _first_line(exc: Exception) -> str:
     return text.splitlines()[0] if text else "no detail"
 
 
+ADVICE = ("Weights only load failed", "Please file an issue", "Check the documentation", "(1)", "(2)")
+
+
+def _unpickler_detail(exc: Exception) -> str:
+    """The sentence of torch's weights_only error that says what was found (the rest is advice)."""
+    lines = [line.strip().removeprefix("WeightsUnpickler error:").strip() for line in str(exc).splitlines()]
+    found = [line for line in lines if line and not line.startswith(ADVICE)]
+    return (found or ["no detail"])[0].split(". ")[0].rstrip(".")
+
+
 def read_checkpoint(path: str | Path) -> dict:
     """The checkpoint's contents, loaded with weights_only=True; CheckpointError (one line) for a
     missing, damaged or unsafe file, or one that is not a ROEP checkpoint."""
     path = Path(path)
     if not path.is_file():
         raise CheckpointError(f"checkpoint {path} does not exist")
+    if not zipfile.is_zipfile(path):  # torch.save writes a zip archive; a cut one loses its directory
+        raise CheckpointError(f"checkpoint {path} is truncated or corrupted (not a complete torch.save file)")
     try:
         state = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # UnpicklingError (unsafe content), RuntimeError / EOFError (damaged file)
-        unsafe = next((line.strip() for line in str(exc).splitlines() if "Unsupported global" in line), None)
-        if unsafe is not None:
+        detail = _unpickler_detail(exc)
+        if "global" in detail.lower():  # a class or function to import: could run code
             raise CheckpointError(
-                f"checkpoint {path} is refused: it holds more than tensors and plain values ({unsafe}), which "
+                f"checkpoint {path} is refused: it holds more than tensors and plain values ({detail}), which "
                 "could run code; if you trust its source and it is a ROEP checkpoint of version 2, "
                 f"convert it with: python -m roep.checkpoint upgrade {path}") from None
-        raise CheckpointError(f"checkpoint {path} is truncated or corrupted ({type(exc).__name__}: "
-                              f"{_first_line(exc)})") from None
+        raise CheckpointError(f"checkpoint {path} is truncated or corrupted ({type(exc).__name__}: {detail})") from None
     if not isinstance(state, dict):
         raise CheckpointError(f"checkpoint {path} is not a ROEP checkpoint (it holds a {type(state).__name__})")
     missing = [k for k in REQUIRED if k not in state]

@@ -199,6 +199,8 @@ def validate(cfg) -> None:
         check_weights(cfg.perception.weights)
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
+    if cfg.run_dir is not None and not str(cfg.run_dir).strip():
+        raise ConfigError(f"run_dir={cfg.run_dir!r} is not valid; give a directory (or leave it out: Hydra's)")
     if cfg.init_from is not None and not Path(cfg.init_from).is_file():
         raise ConfigError(f"init_from={cfg.init_from!r}: no such checkpoint file")
     check_test_sets(cfg.test_sets or (), cfg.holdout)
