@@ -226,3 +226,46 @@ def episode_gif(episodes, i: int, out: Path, seconds_per_frame: float = 0.9) -> 
         durations = [int(1000 * seconds_per_frame)] * (len(images) - 1) + [int(3000 * seconds_per_frame)]
         images[0].save(tmp, format="GIF", save_all=True, append_images=images[1:], duration=durations, loop=0)
     return out
+
+
+def glance(summary: dict) -> str:
+    """The three tables of a summary.json at a glance, as Markdown: one row per model, one column per
+    test set, each cell `ours accuracy % / moves (paper's)`."""
+
+    def cell(ours: dict | None, paper: tuple) -> str:
+        if not ours:
+            return "-"
+        text = f"{100 * ours['accuracy']:.1f} / {ours['moves']:.2f}"
+        return text + (f" ({paper[0]:g} / {paper[1]:g})" if paper[0] is not None else "")
+
+    def block(title: str, rows: dict, paper: dict, sets) -> list[str]:
+        head = [f"**{title}**", "", "| model | " + " | ".join(test_set_title(s) for s in sets) + " |",
+                "|---" * (len(sets) + 1) + "|"]
+        return head + [f"| {row} | " + " | ".join(cell(cells.get(s), _paper(paper, row, s)) for s in sets) + " |"
+                       for row, cells in rows.items()] + [""]
+
+    general = {f"holdout {h}": cells for h, cells in summary.get("generalization", {}).items()}
+    paper_general = {f"holdout {h}": cells for h, cells in PAPER_GENERALIZATION.items()}
+    lines = block("Table III, the curriculum's stage models", summary.get("stages", {}), PAPER_STAGES, STAGE_SETS)
+    lines += block("Table II, baselines", summary.get("baselines", {}), PAPER_BASELINES, STAGE_SETS)
+    lines += block("Table IV, held-out pairs (mean over seeds)", general, paper_general, GENERALIZATION_SETS)
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    import argparse
+    import sys
+
+    parser = argparse.ArgumentParser(description="python -m roep.report results/quick: the tables at a glance")
+    parser.add_argument("results", type=Path, help="a results/<profile> folder with a summary.json")
+    args = parser.parse_args(argv)
+    summary = args.results / "summary.json"
+    if not summary.is_file():
+        print(f"error: {summary} does not exist; ./reproduce.sh writes it", file=sys.stderr)
+        return 2
+    print(glance(json.loads(summary.read_text())))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -58,10 +58,20 @@ def test_stage_overrides():
     assert cfg.stages.L2.episodes == 7 and cfg.stages.L1.episodes == 32 and cfg.stage is None
 
 
+def _hydra_run_dir(*overrides):
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        return compose("config", overrides=list(overrides), return_hydra_config=True).hydra.run.dir
+
+
 def test_run_dir_names_the_experiment():
+    from roep.experiment import default_run_dir
+
     cfg = make("profile=smoke", "policy=random", "holdout=21", "seed=2")
-    assert cfg.run_dir == "outputs/smoke/random-holdout_21-seed2"
-    assert make("profile=smoke", "outputs=/tmp/x").run_dir == "/tmp/x/smoke/learned-holdout_none-seed0"
+    assert cfg.run_dir is None  # Hydra's output directory, named after the experiment
+    assert str(default_run_dir(cfg)) == "outputs/smoke/random-holdout_21-seed2"  # the same without a Hydra app
+    assert _hydra_run_dir("profile=smoke", "policy=random", "holdout=21", "seed=2") == str(default_run_dir(cfg))
+    assert _hydra_run_dir("profile=smoke", "outputs=/tmp/x") == "/tmp/x/smoke/learned-holdout_none-seed0"
+    assert _hydra_run_dir("profile=smoke", "run_dir=/tmp/y") == "/tmp/y"  # Hydra's files go with the run
 
 
 def test_evaluate_config_matches_dataclass():
@@ -90,6 +100,8 @@ def test_evaluate_config_matches_dataclass():
     (["profile.explore={L3: 1.0}"], "profile.explore.L3=1.0 is not valid; it must be in [0, 1)"),
     (["profile.explore={L3: 0.5}", "profile.replay_updates=0"], "profile.explore.L3=0.5 needs profile.replay_updates >= 1"),
     (["test_sets=[L2-holdout]"], "unknown test set 'L2-holdout'"),
+    (["profile.learner=ppo"], "profile.learner='ppo' is not valid; valid choices: reinforce"),
+    (["run_dir=' '"], "run_dir=' ' is not valid; give a directory"),
 ])
 def test_validate_refuses_bad_values(overrides, message):
     with pytest.raises(ConfigError, match=re.escape(message)):

@@ -33,8 +33,8 @@ def uninterrupted(tmp_path_factory):
     assert kept == ["episodes_176.pt", "episodes_192.pt"]  # every 16 episodes, the last 2 kept
     # a checkpoint holds the replay, which resuming the stage needs; final.pt does not (the next stage
     # starts its own replay), so it stays small
-    assert torch.load(run_dir / "L1" / "checkpoints" / "episodes_192.pt", weights_only=False)["replay"] is not None
-    assert torch.load(run_dir / "L1" / "final.pt", weights_only=False)["replay"] is None
+    assert torch.load(run_dir / "L1" / "checkpoints" / "episodes_192.pt", weights_only=True)["replay"] is not None
+    assert torch.load(run_dir / "L1" / "final.pt", weights_only=True)["replay"] is None
     return run_dir
 
 
@@ -63,8 +63,8 @@ def test_sigkill_then_resume_matches_an_uninterrupted_run(uninterrupted, tmp_pat
     # the uninterrupted run's (so two runs with the same seed give identical metrics, too)
     for key in ("accuracy", "moves", "loss_prediction", "loss_actor"):
         assert _rows(run_dir, key).equals(_rows(uninterrupted, key)), key
-    a = torch.load(run_dir / "L1" / "final.pt", weights_only=False)["model"]
-    b = torch.load(uninterrupted / "L1" / "final.pt", weights_only=False)["model"]
+    a = torch.load(run_dir / "L1" / "final.pt", weights_only=True)["model"]
+    b = torch.load(uninterrupted / "L1" / "final.pt", weights_only=True)["model"]
     assert all(torch.equal(a[k], b[k]) for k in b)
 
 

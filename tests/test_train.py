@@ -39,7 +39,7 @@ def test_smoke_curriculum_writes_every_stage(curriculum):
 def test_checkpoint_contents(curriculum):
     import torch
 
-    state = torch.load(curriculum[0] / "L2" / "final.pt", weights_only=False)
+    state = torch.load(curriculum[0] / "L2" / "final.pt", weights_only=True)
     assert {"model", "optimizer", "rng", "episodes", "updates", "meta", "config"} <= set(state)
     assert state["episodes"] == 32 and state["updates"] == 2
     assert {"torch", "numpy", "python", "scenes"} == set(state["rng"])
