@@ -1,6 +1,7 @@
 """./reproduce.sh --profile smoke end to end: the three tables, the summary, the figures, and reruns."""
 import json
 import os
+import shutil
 import subprocess
 import sys
 
@@ -140,3 +141,29 @@ def test_reproduce_checks_arguments_before_importing_torch():
     # A bad --profile must be answered at once, not after seconds of torch, torchrl and SAPIEN imports.
     code = "import sys, roep.reproduce; sys.exit('torch' in sys.modules)"
     assert subprocess.run([sys.executable, "-c", code], cwd=ROOT, timeout=60).returncode == 0
+
+
+def test_report_only_keeps_the_reproductions_seconds(reproduced, tmp_path):
+    outputs, results, _ = reproduced
+    copy = tmp_path / "results"
+    shutil.copytree(results, copy)
+    before = json.loads((copy / "smoke" / "summary.json").read_text())["meta"]["this_invocation_seconds"]
+    proc = _reproduce(outputs, copy, "--report-only")
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    after = json.loads((copy / "smoke" / "summary.json").read_text())["meta"]
+    assert after["this_invocation_seconds"] == before > 0  # the reproduction's, not the report's few seconds
+    assert (copy / "smoke" / "table_stages.csv").read_text() == (results / "smoke" / "table_stages.csv").read_text()
+
+
+def test_tables_at_a_glance(reproduced, tmp_path):
+    from roep.report import glance
+
+    summary = json.loads((reproduced[1] / "smoke" / "summary.json").read_text())
+    text = glance(summary)
+    final = summary["stages"]["Final"]["L4"]
+    assert f"{100 * final['accuracy']:.1f} / {final['moves']:.2f} (97.2 / 0.71)" in text  # ours, then the paper's
+    assert "| oracle |" in text and "| holdout 42 |" in text and "L3-2-occ (holdout)" in text
+    proc = subprocess.run([sys.executable, "-m", "roep.report", str(tmp_path)], cwd=ROOT, capture_output=True,
+                          text=True, timeout=60)
+    assert proc.returncode == 2 and proc.stderr.strip() == f"error: {tmp_path / 'summary.json'} does not exist; " \
+                                                          "./reproduce.sh writes it"

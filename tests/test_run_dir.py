@@ -29,7 +29,7 @@ def test_hydra_run_dir(tmp_path):
 
 
 def test_hydra_sweep_dir_and_subdir(tmp_path):
-    proc = run_cli(*TINY, "-m", "seed=0,1", f"outputs={tmp_path / 'outputs'}", f"hydra.sweep.dir={tmp_path / 'sweep'}",
+    proc = run_cli(TINY[0], "-m", *TINY[1:], "seed=0,1", f"outputs={tmp_path / 'outputs'}", f"hydra.sweep.dir={tmp_path / 'sweep'}",
                    "hydra.sweep.subdir=job_${seed}", timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
     for seed in (0, 1):
