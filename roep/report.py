@@ -13,7 +13,7 @@ import pandas as pd
 
 from roep.io import atomic_path, atomic_write_text
 from roep.scenes import LEVEL_NAMES
-from roep.show import pyplot, save_figure
+from roep.show import animate, pyplot, save_figure
 
 # Paper figures (REFERENCE.md section 8; Tables II-IV of the paper): accuracy in %, moves.
 PAPER_STAGES = {
@@ -205,27 +205,13 @@ def episode_strips(episodes, chosen: list[int], out: Path) -> Path:
 
 def episode_gif(episodes, i: int, out: Path, seconds_per_frame: float = 0.9) -> Path:
     """One episode as a short animated GIF, the query and the step written on each frame."""
-    import numpy as np
-    from PIL import Image
-
     from roep.objects import NAMES
 
-    plt = pyplot()
-    images, frames = [], _frames(episodes, i)
+    frames = _frames(episodes, i)
     query = f'"{NAMES[int(episodes["query"][i])]}?"'
-    for pixels, caption in [(frames[0][0], "the question"), *frames]:  # the question first, then each step
-        fig, ax = plt.subplots(figsize=(3.2, 3.6))
-        ax.imshow(pixels)
-        ax.set_axis_off()
-        ax.set_title(f"{query}  " + caption.replace("\n", "  "), fontsize=8)
-        fig.tight_layout()
-        fig.canvas.draw()
-        images.append(Image.fromarray(np.asarray(fig.canvas.buffer_rgba())[..., :3]))
-        plt.close(fig)
-    with atomic_path(out) as tmp:
-        durations = [int(1000 * seconds_per_frame)] * (len(images) - 1) + [int(3000 * seconds_per_frame)]
-        images[0].save(tmp, format="GIF", save_all=True, append_images=images[1:], duration=durations, loop=0)
-    return out
+    panels = [(pixels, f"{query}  " + caption.replace("\n", "  "))
+              for pixels, caption in [(frames[0][0], "the question"), *frames]]  # the question first
+    return animate(panels, out, seconds_per_frame)
 
 
 def glance(summary: dict) -> str:

@@ -35,6 +35,29 @@ def save_figure(fig, out: Path, dpi: int = 90, top: float = 1.0) -> Path:
     return out
 
 
+def animate(panels, out: Path, seconds_per_frame: float = 0.9, figsize=(3.2, 3.6), fontsize: int = 8) -> Path:
+    """An animated GIF of (pixels, title) panels, one frame each, the last held three times as long;
+    written atomically."""
+    import numpy as np
+    from PIL import Image
+
+    plt = pyplot()
+    images = []
+    for pixels, title in panels:
+        fig, ax = plt.subplots(figsize=figsize)
+        ax.imshow(pixels)
+        ax.set_axis_off()
+        ax.set_title(title, fontsize=fontsize)
+        fig.tight_layout()
+        fig.canvas.draw()
+        images.append(Image.fromarray(np.asarray(fig.canvas.buffer_rgba())[..., :3]))
+        plt.close(fig)
+    with atomic_path(out) as tmp:
+        durations = [int(1000 * seconds_per_frame)] * (len(images) - 1) + [int(3000 * seconds_per_frame)]
+        images[0].save(tmp, format="GIF", save_all=True, append_images=images[1:], duration=durations, loop=0)
+    return out
+
+
 def draw_views(scene, renderer, out: Path, title: str | None = None) -> Path:
     import numpy as np
 

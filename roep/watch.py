@@ -118,29 +118,14 @@ def draw(scene: Scene, steps: list[dict], answer: str, out: Path, source: str) -
     return save_figure(fig, out, dpi=100, top=1 - 0.55 / fig.get_figheight())
 
 
-def gif(scene: Scene, steps: list[dict], answer: str, out: Path, seconds_per_frame: float = 1.0) -> Path:
-    import numpy as np
-    from PIL import Image
+def gif(scene: Scene, steps: list[dict], answer: str, out: Path) -> Path:
+    """The episode as an animated GIF, one frame per step."""
+    from roep.show import animate
 
-    from roep.io import atomic_path
-    from roep.show import pyplot
-
-    plt = pyplot()
-    images = []
-    for step in steps:
-        fig, ax = plt.subplots(figsize=(3.2, 3.7))
-        ax.imshow(step["pixels"])
-        ax.set_axis_off()
-        action = step["move"] if step["move"] != "stop" else f"answer {answer} (truth {'yes' if scene.label else 'no'})"
-        ax.set_title(f'"{scene.query}?" step {step["step"]}\np(there) {step["p_present"]:.2f}: {action}', fontsize=8)
-        fig.tight_layout()
-        fig.canvas.draw()
-        images.append(Image.fromarray(np.asarray(fig.canvas.buffer_rgba())[..., :3]))
-        plt.close(fig)
-    with atomic_path(out) as tmp:
-        durations = [int(1000 * seconds_per_frame)] * (len(images) - 1) + [int(3000 * seconds_per_frame)]
-        images[0].save(tmp, format="GIF", save_all=True, append_images=images[1:], duration=durations, loop=0)
-    return out
+    truth = "yes" if scene.label else "no"
+    panels = [(step["pixels"], f'"{scene.query}?" step {step["step"]}\np(there) {step["p_present"]:.2f}: '
+               + (step["move"] if step["move"] != "stop" else f"answer {answer} (truth {truth})")) for step in steps]
+    return animate(panels, out, seconds_per_frame=1.0, figsize=(3.2, 3.7))
 
 
 def main(argv=None) -> int:
