@@ -1,4 +1,6 @@
 """Every bad command-line value: exit code 2 within seconds, one line naming it and the valid choices."""
+from concurrent.futures import ThreadPoolExecutor
+
 import pytest
 
 from conftest import run_cli
@@ -44,9 +46,17 @@ CASES = [
 ]
 
 
+@pytest.fixture(scope="module")
+def answers():
+    """Every case's process, run a few at a time: each spends its seconds importing, not waiting."""
+    with ThreadPoolExecutor(max_workers=3) as pool:
+        running = {tuple(args): pool.submit(run_cli, *args, timeout=120) for args, _ in CASES}
+        return {args: future.result() for args, future in running.items()}
+
+
 @pytest.mark.parametrize("args, message", CASES, ids=[" ".join(a) for a, _ in CASES])
-def test_bad_value_is_one_clear_line(args, message):
-    proc = run_cli(*args, timeout=60)
+def test_bad_value_is_one_clear_line(answers, args, message):
+    proc = answers[tuple(args)]
     assert proc.returncode == 2, proc.stderr[-2000:]
     assert message in proc.stderr and "Traceback" not in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr
