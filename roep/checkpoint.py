@@ -34,12 +34,16 @@ MODEL_KEYS = ("perception.input_size", "perception.fusion", "holdout_draw")
 RESUME_KEYS = MODEL_KEYS + ("seed", "holdout", "policy.name", "profile.name", "profile.resolution")
 
 
+def plain_numpy_state(state: tuple) -> dict:
+    """numpy's legacy RNG state (a tuple holding an ndarray) as a tensor and plain values."""
+    name, keys, pos, has_gauss, gauss = state
+    return {"name": name, "keys": torch.from_numpy(np.asarray(keys).astype(np.int64)), "pos": int(pos),
+            "has_gauss": int(has_gauss), "cached_gaussian": float(gauss)}
+
+
 def rng_state(scene_rng: np.random.Generator) -> dict:
     """Every random stream a stage draws from, as tensors and plain values."""
-    name, keys, pos, has_gauss, gauss = np.random.get_state()
-    return {"torch": torch.get_rng_state(),
-            "numpy": {"name": name, "keys": torch.from_numpy(keys.astype(np.int64)), "pos": int(pos),
-                      "has_gauss": int(has_gauss), "cached_gaussian": float(gauss)},
+    return {"torch": torch.get_rng_state(), "numpy": plain_numpy_state(np.random.get_state()),
             "python": random.getstate(), "scenes": scene_rng.bit_generator.state}
 
 
@@ -163,9 +167,7 @@ def upgrade(path: Path) -> str:
     if not isinstance(state, dict) or state.get("version") != 2:
         found = state.get("version") if isinstance(state, dict) else type(state).__name__
         raise CheckpointError(f"checkpoint {path} is not a version-2 ROEP checkpoint (version {found!r})")
-    name, keys, pos, has_gauss, gauss = state["rng"]["numpy"]
-    state["rng"]["numpy"] = {"name": name, "keys": torch.from_numpy(np.asarray(keys).astype(np.int64)),
-                             "pos": int(pos), "has_gauss": int(has_gauss), "cached_gaussian": float(gauss)}
+    state["rng"]["numpy"] = plain_numpy_state(state["rng"]["numpy"])
     progress = state.get("progress") or {}
     progress["window"] = [w.to_dict() if hasattr(w, "to_dict") else w for w in progress.get("window", [])]
     state.pop("version")

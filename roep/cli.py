@@ -124,7 +124,6 @@ def check_composition(config_name: str, argv, validator: Callable) -> None:
     multirun = any(arg in MULTIRUN for arg in argv)
     overrides = [arg for arg in argv if not arg.startswith("-")]
     with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
-        base = compose(config_name, overrides=[])
         try:
             for variant in jobs(overrides, multirun):
                 cfg = compose(config_name, overrides=variant, return_hydra_config=True)
@@ -137,7 +136,7 @@ def check_composition(config_name: str, argv, validator: Callable) -> None:
         except UsageError:
             raise
         except (HydraException, OmegaConfBaseException, ValueError) as exc:
-            raise composition_error(exc, base) from None
+            raise composition_error(exc, compose(config_name, overrides=[])) from None
 
 
 def check_argv(schema, config_name: str, validator: Callable, choices=None, groups=GROUPS) -> None:

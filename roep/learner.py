@@ -7,6 +7,7 @@ in `LEARNERS` and chosen with `profile.learner=NAME`; resume, logging and checkp
 """
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
 import torch
@@ -53,25 +54,29 @@ class PredictionReplay:
             optimizer.step()
 
 
-class Learner:
+class Learner(ABC):
     """The interface the stage loop drives: `collect` a batch (updating when one is due), `idle`
     (no half-used episodes: a checkpoint may be taken), `losses` of the last update for the log,
     and `state_dict` / `load_state_dict` for checkpoints."""
 
     losses: dict[str, torch.Tensor]
 
+    @abstractmethod
     def collect(self, env, progress: dict, total: int) -> Collected:
-        raise NotImplementedError
+        """One batch of episodes; `progress` holds the stage's counters, `total` its episode count."""
 
     @property
+    @abstractmethod
     def idle(self) -> bool:
-        raise NotImplementedError
+        """True when no collected episode waits for an update."""
 
+    @abstractmethod
     def state_dict(self, replay: bool = True) -> dict:
-        raise NotImplementedError
+        """What resuming needs, as tensors and plain values (replay=False: without the replay)."""
 
+    @abstractmethod
     def load_state_dict(self, state: dict) -> None:
-        raise NotImplementedError
+        """Restore what state_dict returned (the checkpoint's dict)."""
 
 
 class ReinforceLearner(Learner):
