@@ -13,10 +13,6 @@ from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, OmegaConf
 
 from roep.errors import ConfigError
-from roep.learner import LEARNERS
-from roep.losses.roep_loss import ADVANTAGES
-from roep.modules.perception import FUSIONS, check_weights
-from roep.modules.policies import POLICIES
 from roep.scenes import HOLDOUT_SIZES, LEVELS
 from roep.scenes.testsets import TEST_SETS, check_test_sets
 
@@ -158,6 +154,13 @@ def _positive(name: str, value: Any) -> None:
 
 def validate(cfg) -> None:
     """Check every value that would fail later, cheaply: no rendering, no model building."""
+    # the choices live beside the code that uses them (torch, torchrl): imported here, not with the
+    # schema, so that the command lines' first checks answer before those imports (about 3 s)
+    from roep.learner import LEARNERS
+    from roep.losses.roep_loss import ADVANTAGES
+    from roep.modules.perception import FUSIONS, check_weights
+    from roep.modules.policies import POLICIES
+
     _choice("policy", cfg.policy.name, POLICIES)
     if cfg.policy.name == "oracle":
         raise ConfigError("policy=oracle is evaluation-only (it reads the ground truth); "
@@ -212,6 +215,8 @@ def validate(cfg) -> None:
 
 def validate_evaluation(cfg) -> "Path":
     """Check evaluate.py's values; returns the checkpoint file it will evaluate."""
+    from roep.modules.policies import POLICIES
+
     from roep.checkpoint import resolve_checkpoint
 
     if cfg.mover is not None:

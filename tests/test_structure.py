@@ -82,3 +82,13 @@ def test_no_module_imports_one_that_imports_it_back():
 
 def test_the_cycle_finder_finds_a_circle():
     assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+
+
+def test_command_line_checks_answer_before_torch_is_imported():
+    # train.py's first checks (unknown settings and choices, Hydra's composition and type errors)
+    # need only the schema: a bad value is answered in well under a second, not after torch's imports
+    import subprocess
+    import sys
+
+    code = "import sys, roep.cli, roep.config; sys.exit('torch' in sys.modules)"
+    assert subprocess.run([sys.executable, "-c", code], cwd=ROOT, timeout=60).returncode == 0
