@@ -21,7 +21,7 @@ register()
 
 @hydra.main(config_path="conf", config_name="evaluate", version_base="1.3")
 def main(cfg: DictConfig) -> None:
-    from roep.evaluation import evaluate_checkpoint
+    from roep.evaluation import evaluate_checkpoint, worst_cells
 
     test_sets = OmegaConf.to_container(cfg.test_sets) if cfg.test_sets is not None else None
     try:  # every check runs before the first frame is rendered
@@ -34,6 +34,7 @@ def main(cfg: DictConfig) -> None:
         lo, hi = r["accuracy_ci95"]
         print(f"{name:12s} accuracy {100 * r['accuracy']:5.1f}% [{100 * lo:.1f}, {100 * hi:.1f}]  "
               f"moves {r['moves']:.2f}  return {r['return']:.3f}  ({r['episodes']} episodes)")
+        print(f"{'':12s} worst: {', '.join(worst_cells(r['breakdown'])) or 'no cell of 20 episodes'}")
     print(f"wrote {out}")
 
 

@@ -27,7 +27,7 @@ from roep.env import ROEPEnv
 from roep.env.roep_env import STOP
 from roep.io import atomic_write_text
 from roep.modules.perception import FeatureMemo
-from roep.objects import NAMES, size_rank
+from roep.objects import CATALOG, NAMES, size_rank
 from roep.rollout import collect_episodes
 from roep.errors import UsageError
 from roep.scenes import LEVELS, check_level
@@ -177,11 +177,59 @@ def evaluate_policy(agent, policy, env: ROEPEnv, episodes: int) -> dict[str, flo
     return episode_metrics(run_episodes(agent, policy, env, episodes))
 
 
+CATEGORY_ORDER = ("large", "medium", "small")
+# visible pixels of the queried object, the most the model saw of it in one view: bins (low, high)
+PIXEL_BINS = ((0, 0), (1, 9), (10, 29), (30, 99), (100, None))
+SEEN_PIXELS = ("steps", "info", "query_pixels")  # what collect_episodes keeps for the breakdown
+
+
+def _bin_name(low: int, high: int | None) -> str:
+    return f"{low}+" if high is None else (str(low) if low == high else f"{low}-{high}")
+
+
+def _cell(correct: torch.Tensor, mask: torch.Tensor) -> dict:
+    n = int(mask.sum())
+    return {"accuracy": correct[mask].float().mean().item() if n else None, "episodes": n}
+
+
+def breakdown(episodes: TensorDict) -> dict:
+    """Where a model fails: accuracy by the query's category x label ("small/yes": a small object asked
+    about and present), and, for present queries, by the most pixels of it seen in one view of the
+    episode (`by_seen_pixels`; None where the episodes did not measure them)."""
+    correct = episodes["answer"] == episodes["label"].long()
+    label = episodes["label"].bool()
+    category = [CATALOG[NAMES[int(q)]].category for q in episodes["query"]]
+    out = {"by_category_label": {}}
+    for name in CATEGORY_ORDER:
+        of_category = torch.tensor([c == name for c in category], dtype=torch.bool)
+        for answer, present in (("yes", label), ("no", ~label)):
+            out["by_category_label"][f"{name}/{answer}"] = _cell(correct, of_category & present)
+    pixels = episodes.get(SEEN_PIXELS, None)
+    if pixels is None or bool((pixels[episodes["steps", "mask"]] < 0).any()):
+        out["by_seen_pixels"] = None
+        return out
+    seen = torch.where(episodes["steps", "mask"], pixels, -1).max(1).values
+    out["by_seen_pixels"] = {}
+    for low, high in PIXEL_BINS:
+        in_bin = (seen >= low) if high is None else (seen >= low) & (seen <= high)
+        out["by_seen_pixels"][_bin_name(low, high)] = _cell(correct, label & in_bin)
+    return out
+
+
+def worst_cells(breakdown_of_set: dict, count: int = 3, min_episodes: int = 20) -> list[str]:
+    """The `count` least accurate cells of a breakdown with at least `min_episodes` episodes, as text."""
+    cells = [(f"{k}", c) for k, c in breakdown_of_set["by_category_label"].items()]
+    cells += [(f"present, seen {k} px", c) for k, c in (breakdown_of_set["by_seen_pixels"] or {}).items()]
+    cells = sorted((c["accuracy"], k, c["episodes"]) for k, c in cells if c["episodes"] >= min_episodes)
+    return [f"{k} {100 * a:.1f}% ({n})" for a, k, n in cells[:count]]
+
+
 def summarize(episodes: TensorDict) -> dict:
     metrics = episode_metrics(episodes)
     correct = int((episodes["answer"] == episodes["label"].long()).sum())
     metrics["accuracy_ci95"] = list(wilson_interval(correct, len(episodes)))
     metrics.update(reasoning_metrics(episodes))
+    metrics["breakdown"] = breakdown(episodes)
     return metrics
 
 
@@ -248,10 +296,10 @@ def evaluate_checkpoints(jobs: list[EvalJob], episodes: int | None = None, batch
         players = [Player(prepared[j]["agent"], prepared[j]["acting"],
                           ROEPEnv(level, batch_size=min(batch, n), resolution=resolution, seed=seed_of_test_set(name),
                                   holdout_pairs=held, pairs=pairs or "train", renderer=shared or renderers[resolution],
-                                  query_pixels=False)) for j in members]
+                                  query_pixels=True)) for j in members]
         desc = (name if len(members) == 1 else f"{name} ({len(members)} models)") if progress else None
-        for j, (played, spent) in zip(members, run_together(players, n, desc, shared=shared,
-                                                             seed=seed_of_test_set(name))):
+        together = run_together(players, n, desc, keep=(SEEN_PIXELS[1:],), shared=shared, seed=seed_of_test_set(name))
+        for j, (played, spent) in zip(members, together):
             results[j][name] = {"level": level, "pairs": pairs or "all", "seed": seed_of_test_set(name),
                                 **summarize(played)}
             seconds[j] += spent

@@ -109,7 +109,9 @@ def write_table(table: pd.DataFrame, out_dir: Path, name: str, title: str, heade
 
 
 def summary_entry(report: dict, sets) -> dict:
-    return {name: {"accuracy": report["test_sets"][name]["accuracy"], "moves": report["test_sets"][name]["moves"]}
+    """A model's row of summary.json: per test set its accuracy, moves and failure breakdown."""
+    return {name: {key: report["test_sets"][name][key] for key in ("accuracy", "moves", "breakdown")
+                   if key in report["test_sets"][name]}
             for name in sets if name in report["test_sets"]}
 
 

@@ -100,7 +100,7 @@ def test_evaluation_is_deterministic_and_paired(smoke_run, tmp_path):
     assert proc.returncode == 0, proc.stderr[-2000:]
     again = json.loads((copy.parent / "eval.json").read_text())["test_sets"]["L3"]
     assert again == earlier
-    assert "L3" in proc.stdout and "accuracy" in proc.stdout
+    assert "L3" in proc.stdout and "accuracy" in proc.stdout and "worst:" in proc.stdout
 
 
 def test_models_played_together_share_frames_and_keep_their_own_episodes(small_renderer):
@@ -134,3 +134,41 @@ def test_random_baseline_alone_equals_its_evaluation_beside_the_others(smoke_run
     copy.write_bytes((run / "final.pt").read_bytes())
     report, _ = evaluate_checkpoint(copy, list(earlier), progress=False)
     assert report["test_sets"] == earlier and report["test_sets"]["L4"]["moves"] > 0
+
+
+def test_breakdown_by_category_label_and_seen_pixels():
+    from tensordict import TensorDict
+
+    from roep.evaluation import breakdown, worst_cells
+    from roep.objects import NAMES
+
+    q = [NAMES.index("cracker_box"), NAMES.index("marble"), NAMES.index("marble"), NAMES.index("marble")]
+    label = torch.tensor([True, True, True, False])
+    answer = torch.tensor([1, 0, 1, 0])  # right, wrong, right, right
+    mask = torch.tensor([[True, False], [True, True], [True, True], [True, False]])
+    pixels = torch.tensor([[400, 0], [0, 3], [0, 50], [0, 0]])  # the most seen in one view: 400, 3, 50, 0
+    episodes = TensorDict(query=torch.tensor(q), label=label, answer=answer,
+                          steps=TensorDict(mask=mask, info=TensorDict(query_pixels=pixels, batch_size=[4, 2]),
+                                           batch_size=[4, 2]), batch_size=[4])
+    cells = breakdown(episodes)
+    assert cells["by_category_label"]["large/yes"] == {"accuracy": 1.0, "episodes": 1}
+    assert cells["by_category_label"]["small/yes"] == {"accuracy": 0.5, "episodes": 2}
+    assert cells["by_category_label"]["small/no"] == {"accuracy": 1.0, "episodes": 1}
+    assert cells["by_category_label"]["medium/no"] == {"accuracy": None, "episodes": 0}
+    seen = cells["by_seen_pixels"]
+    assert list(seen) == ["0", "1-9", "10-29", "30-99", "100+"]
+    assert seen["1-9"] == {"accuracy": 0.0, "episodes": 1} and seen["30-99"] == {"accuracy": 1.0, "episodes": 1}
+    assert seen["100+"] == {"accuracy": 1.0, "episodes": 1} and seen["0"]["episodes"] == 0  # absent ones not counted
+    assert worst_cells(cells, count=2, min_episodes=1) == ["present, seen 1-9 px 0.0% (1)", "small/yes 50.0% (2)"]
+    unmeasured = episodes.clone()
+    unmeasured["steps", "info", "query_pixels"] = torch.full((4, 2), -1)
+    assert breakdown(unmeasured)["by_seen_pixels"] is None
+
+
+def test_eval_json_breaks_failures_down(smoke_run):
+    report = json.loads((smoke_run / "L4" / "eval.json").read_text())
+    for r in report["test_sets"].values():
+        cells = r["breakdown"]["by_category_label"]
+        assert len(cells) == 6 and sum(c["episodes"] for c in cells.values()) == r["episodes"]
+        present = sum(c["episodes"] for k, c in cells.items() if k.endswith("/yes"))
+        assert sum(c["episodes"] for c in r["breakdown"]["by_seen_pixels"].values()) == present

@@ -48,6 +48,8 @@ def test_summary_nests_table_row_test_set(reproduced):
     assert set(summary["generalization"]["42"]) == {"L1", "L2-training", "L3-training", "L2-holdout", "L3-holdout"}
     cell = summary["stages"]["Final"]["L4"]
     assert 0.0 <= cell["accuracy"] <= 1.0 and cell["moves"] >= 0.0
+    assert set(cell["breakdown"]) == {"by_category_label", "by_seen_pixels"}  # where it fails, for every row
+    assert all("breakdown" in cells["L3"] for cells in summary["baselines"].values())
     meta = summary["meta"]
     assert meta["profile"] == "smoke" and meta["backbone_weights"] == "random" and meta["test_episodes"] == 16
     assert meta["runs"]["learned-holdout_none-seed0"]["training_episodes"] == 4 * 32
