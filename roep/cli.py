@@ -78,7 +78,8 @@ def composition_error(exc: Exception, base=None) -> ConfigError:
         parent = omega.full_key.rpartition(".")[0]
         node = OmegaConf.select(base, parent) if base is not None and parent else None
         if isinstance(node, DictConfig):
-            return ConfigError(f"unknown setting {omega.full_key!r}; valid keys of {parent}: {', '.join(map(str, node))}")
+            valid = ", ".join(map(str, node))
+            return ConfigError(f"unknown setting {omega.full_key!r}; valid keys of {parent}: {valid}")
         if is_dataclass(getattr(omega, "object_type", None)):
             valid = ", ".join(f.name for f in fields(omega.object_type))
             return ConfigError(f"unknown setting {omega.full_key!r}; valid keys there: {valid}")

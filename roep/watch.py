@@ -14,6 +14,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from roep.errors import UsageError
 from roep.objects import CATALOG, NAMES
 from roep.scenes import LEVELS, Scene, SceneSampler, check_level, validate_scene
 
@@ -154,11 +155,7 @@ def main(argv=None) -> int:
         from roep.checkpoint import load_agent, resolve_checkpoint
 
         agent, state = load_agent(resolve_checkpoint(args.checkpoint))
-    except Exception as exc:  # ValueError (our checks), UsageError (config, checkpoint)
-        from roep.errors import UsageError
-
-        if not isinstance(exc, (ValueError, UsageError)):
-            raise
+    except (ValueError, UsageError) as exc:  # our checks; a bad or unsafe checkpoint
         print(f"error: {exc}", file=sys.stderr)
         return 2
     from roep.env import ANSWERS
