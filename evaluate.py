@@ -26,7 +26,8 @@ def main(cfg: DictConfig) -> None:
     test_sets = OmegaConf.to_container(cfg.test_sets) if cfg.test_sets is not None else None
     try:  # every check runs before the first frame is rendered
         checkpoint = validate_evaluation(cfg)
-        report, out = evaluate_checkpoint(checkpoint, test_sets, cfg.episodes, cfg.mover, cfg.batch)
+        report, out = evaluate_checkpoint(checkpoint, test_sets, cfg.episodes, cfg.mover, cfg.batch,
+                                          seen=cfg.seen_share)
     except UsageError as exc:  # a bad value, or a checkpoint that is damaged, unsafe or foreign
         print(f"error: {exc}", file=sys.stderr)
         sys.exit(2)

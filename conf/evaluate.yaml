@@ -9,6 +9,7 @@ test_sets: null  # null: L1..L4, plus L2/L3-training and L2/L3-holdout for a mod
 episodes: null  # null: the checkpoint's profile.test_episodes
 mover: null  # null: the policy it was trained with; or learned | passive | random | exhaustive | oracle
 batch: 50
+seen_share: 0.05  # share of an object's silhouette that counts as seen: the oracle's stop rule and table_agreement, best_side_share
 
 hydra:
   run:

@@ -119,6 +119,9 @@ class EvaluateConfig:
     episodes: Optional[int] = None
     mover: Optional[str] = None
     batch: int = 50
+    # the share of an object's silhouette that counts as seen, for the oracle's moves and the reasoning
+    # metrics alike (roep.modules.policies.SEEN)
+    seen_share: float = 0.05
 
 
 def register() -> None:
@@ -226,4 +229,6 @@ def validate_evaluation(cfg) -> "Path":
     if cfg.episodes is not None:
         _positive("episodes", cfg.episodes)
     _positive("batch", cfg.batch)
+    if not 0 < cfg.seen_share <= 1:
+        raise ConfigError(f"seen_share={cfg.seen_share!r} is not valid; it must be in (0, 1]")
     return resolve_checkpoint(cfg.checkpoint)

@@ -49,28 +49,28 @@ def episode_metrics(episodes: TensorDict) -> dict[str, float]:
             "return": episodes["reward"].mean().item(), "episodes": len(correct)}
 
 
-def table_says_move(query: str, scene: tuple) -> bool:
+def table_says_move(query: str, scene: tuple, seen: float | None = None) -> bool:
     """The reasoning table: move iff exactly one object is seen from the start and it is larger than
     the query (with two objects seen there is nothing left to hide behind)."""
-    from roep.modules.policies import seen_from
+    from roep.modules.policies import SEEN, seen_from
 
-    seen = [o for o in scene if seen_from(o, [p for p in scene if p is not o], 0)]
-    return len(seen) == 1 and size_rank(seen[0][0]) < size_rank(query)
+    shown = [o for o in scene if seen_from(o, [p for p in scene if p is not o], 0, SEEN if seen is None else seen)]
+    return len(shown) == 1 and size_rank(shown[0][0]) < size_rank(query)
 
 
-def best_first_moves(query: str, scene: tuple) -> set[int] | None:
+def best_first_moves(query: str, scene: tuple, seen: float | None = None) -> set[int] | None:
     """The first moves that show what is hidden from the start in the fewest moves, or None when
     nothing needs to be seen (the oracle's target, roep.modules.policies)."""
-    from roep.modules.policies import moves_to_see, oracle_target
+    from roep.modules.policies import SEEN, moves_to_see, oracle_target
 
-    target = oracle_target(query, scene, 0)
+    target = oracle_target(query, scene, 0, SEEN if seen is None else seen)
     if target is None or not any(target):
         return None
     steps = moves_to_see(target, 0)
     return {move for move, k in steps.items() if k == min(steps.values())}
 
 
-def reasoning_metrics(episodes: TensorDict) -> dict[str, float | int | None]:
+def reasoning_metrics(episodes: TensorDict, seen: float | None = None) -> dict[str, float | int | None]:
     """Beyond the paper: agreement of the first move with the reasoning table, moves where none is
     needed, and whether a first move goes to the side that shows the hidden place soonest."""
     from roep.modules.policies import scene_objects
@@ -79,12 +79,12 @@ def reasoning_metrics(episodes: TensorDict) -> dict[str, float | int | None]:
     for i in range(len(episodes)):
         query, scene = NAMES[int(episodes["query"][i])], scene_objects(episodes["objects"][i], episodes["poses"][i])
         first = int(episodes["steps", "move"][i, 0])
-        needed = table_says_move(query, scene)
+        needed = table_says_move(query, scene, seen)
         agree += needed == (first != STOP)
         if not needed:
             idle_moves.append(int(episodes["moves"][i]))
         if first != STOP:
-            sides = best_first_moves(query, scene)
+            sides = best_first_moves(query, scene, seen)
             if sides is not None:
                 first_moves += 1
                 best += first in sides
@@ -224,11 +224,13 @@ def worst_cells(breakdown_of_set: dict, count: int = 3, min_episodes: int = 20) 
     return [f"{k} {100 * a:.1f}% ({n})" for a, k, n in cells[:count]]
 
 
-def summarize(episodes: TensorDict) -> dict:
+def summarize(episodes: TensorDict, seen: float | None = None) -> dict:
+    """A test set's figures; `seen` (None: the default share) decides what the reasoning metrics
+    count as seen, as it does for the oracle."""
     metrics = episode_metrics(episodes)
     correct = int((episodes["answer"] == episodes["label"].long()).sum())
     metrics["accuracy_ci95"] = list(wilson_interval(correct, len(episodes)))
-    metrics.update(reasoning_metrics(episodes))
+    metrics.update(reasoning_metrics(episodes, seen))
     metrics["breakdown"] = breakdown(episodes)
     return metrics
 
@@ -256,18 +258,24 @@ class EvalJob:
 
 
 def evaluate_checkpoint(checkpoint: str | Path, test_sets=None, episodes: int | None = None,
-                        policy: str | None = None, batch: int = 50, progress: bool = True) -> tuple[dict, Path]:
+                        policy: str | None = None, batch: int = 50, progress: bool = True,
+                        seen: float | None = None) -> tuple[dict, Path]:
     """Evaluate a checkpoint on its test sets; writes and returns eval.json (atomically)."""
-    return evaluate_checkpoints([EvalJob(checkpoint, test_sets, policy)], episodes, batch, progress)[0]
+    return evaluate_checkpoints([EvalJob(checkpoint, test_sets, policy)], episodes, batch, progress, seen)[0]
 
 
 def evaluate_checkpoints(jobs: list[EvalJob], episodes: int | None = None, batch: int = 50,
-                         progress: bool = True) -> list[tuple[dict, Path]]:
+                         progress: bool = True, seen: float | None = None) -> list[tuple[dict, Path]]:
     """Evaluate several checkpoints, each as evaluate_checkpoint would; those that meet the same test
     set play it together and share its frames and features (the numbers are those of separate runs,
-    the time is not). Each eval.json records the seconds its own episodes took."""
+    the time is not). Each eval.json records the seconds its own episodes took. `seen` (None: the
+    default, roep.modules.policies.SEEN) is the share of a silhouette that counts as seen, for the
+    oracle and the reasoning metrics alike; eval.json records it as seen_share."""
     from roep.env import TabletopRenderer
     from roep.modules import mover
+    from roep.modules.policies import SEEN
+
+    seen = SEEN if seen is None else float(seen)
 
     prepared = []
     for job in jobs:  # every check before the first frame
@@ -281,7 +289,7 @@ def evaluate_checkpoints(jobs: list[EvalJob], episodes: int | None = None, batch
         prepared.append(dict(checkpoint=checkpoint, agent=agent, state=state, cfg=cfg, trained=trained, policy=policy,
                              names=names, episodes=episodes or cfg["profile"]["test_episodes"],
                              held=holdout_pairs(cfg["holdout"], cfg["seed"]),
-                             resolution=cfg["profile"]["resolution"], acting=agent.policy(mover(policy, agent))))
+                             resolution=cfg["profile"]["resolution"], acting=agent.policy(mover(policy, agent, seen))))
     groups: dict[tuple, list[int]] = {}  # one test set's very episodes -> the jobs that play them
     for j, p in enumerate(prepared):
         for name in p["names"]:
@@ -301,19 +309,19 @@ def evaluate_checkpoints(jobs: list[EvalJob], episodes: int | None = None, batch
         together = run_together(players, n, desc, keep=(SEEN_PIXELS[1:],), shared=shared, seed=seed_of_test_set(name))
         for j, (played, spent) in zip(members, together):
             results[j][name] = {"level": level, "pairs": pairs or "all", "seed": seed_of_test_set(name),
-                                **summarize(played)}
+                                **summarize(played, seen)}
             seconds[j] += spent
             if len(results[j]) == len(prepared[j]["names"]):  # written as soon as it is complete
-                written[j] = write_eval(prepared[j], results[j], seconds[j])
+                written[j] = write_eval(prepared[j], results[j], seconds[j], seen)
     return written
 
 
-def write_eval(p: dict, results: dict, seconds: float) -> tuple[dict, Path]:
+def write_eval(p: dict, results: dict, seconds: float, seen: float) -> tuple[dict, Path]:
     state, cfg = p["state"], p["cfg"]
     report = {"checkpoint": str(p["checkpoint"]), "policy": p["policy"], "trained_policy": p["trained"],
               "stage": state["meta"]["stage"], "holdout": str(cfg["holdout"]), "seed": int(cfg["seed"]),
               "profile": cfg["profile"]["name"], "backbone_weights": state["meta"]["backbone_weights"],
-              "stage_episodes": int(state["episodes"]), "test_episodes": p["episodes"],
+              "stage_episodes": int(state["episodes"]), "test_episodes": p["episodes"], "seen_share": seen,
               "seconds": round(seconds, 1), "test_sets": {name: results[name] for name in p["names"]}}
     out = eval_path(p["checkpoint"], p["policy"], p["trained"])
     atomic_write_text(out, json.dumps(report, indent=2) + "\n")

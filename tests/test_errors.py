@@ -36,6 +36,7 @@ CASES = [
     (["train.py", "hydra.run.dir="], "hydra.run.dir='' is not valid; give a directory"),
     (["train.py", "-m", "hydra.sweep.dir="], "hydra.sweep.dir='' is not valid; give a directory"),
     (["evaluate.py", "checkpoint=/no/such.pt", "episodes=1.5"], "episodes=1.5 is not valid: Value '1.5'"),
+    (["evaluate.py", "checkpoint=README.md", "seen_share=0"], "seen_share=0.0 is not valid; it must be in (0, 1]"),
     # files that are not checkpoints: named, never a traceback
     (["evaluate.py", "checkpoint=README.md"], "checkpoint README.md is truncated or corrupted"),
     (["train.py", "init_from=README.md"], "checkpoint README.md is truncated or corrupted"),

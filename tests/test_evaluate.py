@@ -71,6 +71,7 @@ def test_holdout_sets_need_a_holdout_model():
 def test_eval_json_of_the_curriculum(smoke_run):
     report = json.loads((smoke_run / "L4" / "eval.json").read_text())
     assert list(report["test_sets"]) == ["L1", "L2", "L3", "L4"] and report["test_episodes"] == 16
+    assert report["seen_share"] == 0.05
     for name, r in report["test_sets"].items():
         lo, hi = r["accuracy_ci95"]
         assert lo <= r["accuracy"] <= hi and r["episodes"] == 16 and r["seed"] == seed_of_test_set(name)
@@ -172,3 +173,23 @@ def test_eval_json_breaks_failures_down(smoke_run):
         assert len(cells) == 6 and sum(c["episodes"] for c in cells.values()) == r["episodes"]
         present = sum(c["episodes"] for k, c in cells.items() if k.endswith("/yes"))
         assert sum(c["episodes"] for c in r["breakdown"]["by_seen_pixels"].values()) == present
+
+
+def test_seen_share_decides_what_counts_as_seen():
+    """evaluate.py seen_share=S: the oracle (and the reasoning metrics) count a partly hidden object
+    as seen only once a share S of its silhouette shows."""
+    from roep.modules.policies import oracle_target
+    from roep.scenes.geometry import Silhouette, visible_fraction
+
+    sampler = SceneSampler("L3", seed=3)
+    for _ in range(2000):
+        scene = sampler.sample()
+        occluder, hidden = scene.objects
+        share = visible_fraction(Silhouette(*hidden, view=0), Silhouette(*occluder, view=0))
+        if scene.label and scene.query == hidden[0] and 0.1 < share < 0.3:
+            break
+    else:
+        pytest.fail("no L3 scene with a partly hidden queried object")
+    assert oracle_target(scene.query, scene.objects, 0, 0.05) is None  # enough of it shows: answer now
+    assert oracle_target(scene.query, scene.objects, 0, 0.5) is not None  # too little: go and look
+    assert table_says_move(scene.query, scene.objects, 0.5) and not table_says_move(scene.query, scene.objects, 0.05)

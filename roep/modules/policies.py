@@ -17,7 +17,9 @@ from roep.objects import CATALOG, NAMES, size_rank
 from roep.scenes.geometry import NUM_VIEWS, Silhouette, camera_pose, visible_fraction
 
 POLICIES = ("learned", "passive", "random", "exhaustive", "oracle")
-SEEN = 0.05  # the oracle counts an object as seen once this share of its silhouette is unoccluded
+# the oracle and the reasoning metrics count an object as seen once this share of its silhouette is
+# unoccluded (the default of evaluate.py's seen_share)
+SEEN = 0.05
 
 
 class Passive(nn.Module):
@@ -41,17 +43,18 @@ class Exhaustive(nn.Module):
         return torch.where(moves < MAX_MOVES, CIRCLE_LEFT, STOP)
 
 
-def seen_from(target, others, view: int) -> bool:
-    """Whether at least SEEN of `target`'s silhouette is unoccluded by `others` from `view`."""
+def seen_from(target, others, view: int, seen: float = SEEN) -> bool:
+    """Whether at least `seen` of `target`'s silhouette is unoccluded by `others` from `view`."""
     sil = Silhouette(*target, view=view)
-    return all(visible_fraction(sil, Silhouette(*o, view=view)) >= SEEN for o in others)
+    return all(visible_fraction(sil, Silhouette(*o, view=view)) >= seen for o in others)
 
 
 @lru_cache(maxsize=4096)
-def visibility(query: str, objects: tuple) -> tuple[tuple[bool, ...], ...]:
+def visibility(query: str, objects: tuple, seen: float = SEEN) -> tuple[tuple[bool, ...], ...]:
     """For each object of the scene, and then for a probe of the query's size hidden just behind the
     largest object that is larger than the query (if any), whether each of the 12 views shows it."""
-    rows = [tuple(seen_from(o, [p for p in objects if p is not o], v) for v in range(NUM_VIEWS)) for o in objects]
+    rows = [tuple(seen_from(o, [p for p in objects if p is not o], v, seen) for v in range(NUM_VIEWS))
+            for o in objects]
     larger = [o for o in objects if size_rank(o[0]) < size_rank(query)]
     if larger:
         occluder = min(larger, key=lambda o: size_rank(o[0]))
@@ -59,7 +62,7 @@ def visibility(query: str, objects: tuple) -> tuple[tuple[bool, ...], ...]:
         ray /= np.linalg.norm(ray)
         depth = CATALOG[occluder[0]].footprint_radius + CATALOG[query].footprint_radius + 0.01
         probe = (query, *(np.array(occluder[1:3]) + depth * ray).tolist(), 0.0)
-        rows.append(tuple(seen_from(probe, list(objects), v) for v in range(NUM_VIEWS)))
+        rows.append(tuple(seen_from(probe, list(objects), v, seen) for v in range(NUM_VIEWS)))
     return tuple(rows)
 
 
@@ -74,14 +77,14 @@ def moves_to_see(target: tuple[bool, ...], view: int) -> dict[int, int]:
             for move, delta in VIEW_DELTA.items()}
 
 
-def oracle_target(query: str, objects: tuple, view: int) -> tuple[bool, ...] | None:
+def oracle_target(query: str, objects: tuple, view: int, seen: float = SEEN) -> tuple[bool, ...] | None:
     """The views that show what must still be seen before answering, or None to answer now.
 
     The reasoning table with perfect perception: the queried object, while it is on the table and
     hidden; otherwise, while only one object is seen and it is larger than the query, the place
     behind it (the second object when there is one, else an empty hiding place).
     """
-    rows = visibility(query, objects)
+    rows = visibility(query, objects, seen)
     names = [o[0] for o in objects]
     if query in names:
         target = rows[names.index(query)]
@@ -96,7 +99,12 @@ def oracle_target(query: str, objects: tuple, view: int) -> tuple[bool, ...] | N
 
 class Oracle(nn.Module):
     """Ground truth from `info`: moves only while the queried object could be hidden from the current
-    view, towards the side that shows the hiding place in fewer moves; evaluation only."""
+    view, towards the side that shows the hiding place in fewer moves; evaluation only. `seen`: the
+    share of a silhouette that must show for the object to count as seen."""
+
+    def __init__(self, seen: float = SEEN):
+        super().__init__()
+        self.seen = float(seen)
 
     def forward(self, query, moves, view, objects, poses):
         out = torch.full_like(moves, STOP)
@@ -104,7 +112,7 @@ class Oracle(nn.Module):
             if moves[i] >= MAX_MOVES:
                 continue
             v = int(view[i])
-            target = oracle_target(NAMES[int(query[i])], scene_objects(objects[i], poses[i]), v)
+            target = oracle_target(NAMES[int(query[i])], scene_objects(objects[i], poses[i]), v, self.seen)
             if target is None or not any(target):
                 continue
             steps = moves_to_see(target, v)
@@ -112,8 +120,8 @@ class Oracle(nn.Module):
         return out
 
 
-def mover(policy: str, agent) -> TensorDictModule:
-    """The move rule for `policy` (one of POLICIES)."""
+def mover(policy: str, agent, seen: float = SEEN) -> TensorDictModule:
+    """The move rule for `policy` (one of POLICIES); `seen` sets what the oracle counts as seen."""
     if policy not in POLICIES:
         raise ValueError(f"unknown policy {policy!r}; valid policies: {', '.join(POLICIES)}")
     if policy == "learned":
@@ -124,5 +132,5 @@ def mover(policy: str, agent) -> TensorDictModule:
         return TensorDictModule(RandomMoves(), in_keys=["action_mask"], out_keys=["move"])
     if policy == "exhaustive":
         return TensorDictModule(Exhaustive(), in_keys=["moves"], out_keys=["move"])
-    return TensorDictModule(Oracle(), out_keys=["move"], in_keys=[
+    return TensorDictModule(Oracle(seen), out_keys=["move"], in_keys=[
         "query", "moves", ("info", "view"), ("info", "objects"), ("info", "poses")])
