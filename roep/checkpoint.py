@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from roep.errors import CheckpointError, ConfigError
+from roep.errors import CheckpointError, ConfigError, first_line
 from roep.io import atomic_path
 from roep.scenes import LEVELS
 from roep.scenes.testsets import holdout_pairs
@@ -59,11 +59,6 @@ def set_rng_state(scene_rng: np.random.Generator, state: dict) -> None:
 def save_checkpoint(path: str | Path, **content) -> None:
     with atomic_path(path) as tmp:
         torch.save({"version": CHECKPOINT_VERSION, **content}, tmp)
-
-
-def _first_line(exc: Exception) -> str:
-    text = str(exc).strip()
-    return text.splitlines()[0] if text else "no detail"
 
 
 ADVICE = ("Weights only load failed", "Please file an issue", "Check the documentation", "(1)", "(2)")
@@ -163,13 +158,14 @@ def upgrade(path: Path) -> str:
         state = torch.load(path, map_location="cpu", weights_only=False)
     except Exception as exc:
         raise CheckpointError(f"checkpoint {path} is truncated or corrupted ({type(exc).__name__}: "
-                              f"{_first_line(exc)})") from None
+                              f"{first_line(exc)})") from None
     if not isinstance(state, dict) or state.get("version") != 2:
         found = state.get("version") if isinstance(state, dict) else type(state).__name__
         raise CheckpointError(f"checkpoint {path} is not a version-2 ROEP checkpoint (version {found!r})")
     state["rng"]["numpy"] = plain_numpy_state(state["rng"]["numpy"])
-    progress = state.get("progress") or {}
-    progress["window"] = [w.to_dict() if hasattr(w, "to_dict") else w for w in progress.get("window", [])]
+    if state.get("progress"):  # version 2 kept the logging window as TensorDicts
+        state["progress"]["window"] = [w.to_dict() if hasattr(w, "to_dict") else w
+                                       for w in state["progress"].get("window", [])]
     state.pop("version")
     save_checkpoint(path, **state)
     read_checkpoint(path)  # it now loads safely

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Callable
 
 from roep.config import HOLDOUT_CHOICES, check_seed
-from roep.errors import ConfigError, UsageError
+from roep.errors import ConfigError, UsageError, first_line
 
 CONF = Path(__file__).resolve().parents[1] / "conf"
 GROUPS = ("profile", "policy", "logger", "stage")
@@ -56,11 +56,6 @@ def check_overrides(argv, schema, groups=GROUPS, choices=None) -> None:
                 check_seed(value)
 
 
-def _first_line(exc: BaseException) -> str:
-    lines = str(exc).strip().splitlines()
-    return lines[0].strip() if lines else type(exc).__name__
-
-
 def composition_error(exc: Exception, base=None) -> ConfigError:
     """Hydra's and OmegaConf's many-line composition errors as one line naming the value; `base`, the
     config without overrides, names the valid keys where a key is unknown."""
@@ -72,8 +67,8 @@ def composition_error(exc: Exception, base=None) -> ConfigError:
         chain.append(cause)
         cause = cause.__cause__
     omega = next((e for e in chain if isinstance(e, OmegaConfBaseException)), None)
-    override = next((_first_line(e).split("override ", 1)[1] for e in chain
-                     if _first_line(e).startswith("Error merging override ")), None)
+    override = next((first_line(e).split("override ", 1)[1] for e in chain
+                     if first_line(e).startswith("Error merging override ")), None)
     if isinstance(omega, (ConfigKeyError, ConfigAttributeError)) and omega.full_key:
         parent = omega.full_key.rpartition(".")[0]
         node = OmegaConf.select(base, parent) if base is not None and parent else None
@@ -84,10 +79,10 @@ def composition_error(exc: Exception, base=None) -> ConfigError:
             valid = ", ".join(f.name for f in fields(omega.object_type))
             return ConfigError(f"unknown setting {omega.full_key!r}; valid keys there: {valid}")
     if omega is not None and override is not None:
-        return ConfigError(f"{override} is not valid: {_first_line(omega)}")
+        return ConfigError(f"{override} is not valid: {first_line(omega)}")
     if omega is not None and getattr(omega, "full_key", None):
-        return ConfigError(f"{omega.full_key}: {_first_line(omega)}")
-    message = "; ".join(dict.fromkeys(_first_line(e) for e in chain))
+        return ConfigError(f"{omega.full_key}: {first_line(omega)}")
+    message = "; ".join(dict.fromkeys(first_line(e) for e in chain))
     if message.startswith("Ambiguous value for argument"):
         message += ": add -m to sweep over its values, or write a list as key=[a,b]"
     return ConfigError(message)

@@ -14,3 +14,9 @@ class ConfigError(UsageError, ValueError):
 
 class CheckpointError(UsageError, RuntimeError):
     """A checkpoint that cannot be read safely, is damaged, or belongs to another configuration."""
+
+
+def first_line(exc: BaseException) -> str:
+    """An exception's message cut to its first line (the name of its type when it has none)."""
+    lines = str(exc).strip().splitlines()
+    return lines[0].strip() if lines else type(exc).__name__
