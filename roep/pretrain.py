@@ -28,37 +28,118 @@ from tqdm import tqdm
 
 from roep.io import atomic_path, atomic_write_text
 from roep.modules.perception import FEATURE_CHANNELS, IMAGENET_MEAN, IMAGENET_STD, RANDOM_SEED
-from roep.objects import NAMES
+from roep.objects import CATALOG, CATEGORIES, NAMES
+from roep.objects.primitives import box, upright_cylinder
 from roep.scenes import SceneSampler
-from roep.scenes.geometry import NUM_VIEWS
+from roep.scenes.geometry import NUM_VIEWS, TABLE_RADIUS, camera_pose
+from roep.scenes.holdout import CROSS_PAIRS
+from roep.scenes.sampler import GAP
 
 BACKBONE_PARTS = ("conv1", "bn1", "layer1", "layer2")
 STRIDE = 8  # layer2 downsamples by 8
 PRETRAIN_SEED = 424242  # far from the training and test seeds
 
 
-def render_frames(n: int, resolution: int, seed: int, progress: bool = True):
-    """n frames of single-object scenes from random views, with per-cell object labels (0 = none)."""
+SCENE_MIXES = ("one", "mixed")
+# mixed: a third each of single objects, same-category pairs and an object behind a prop
+MIXED_KINDS = ("one", "same_category_pair", "behind_prop")
+# Plain occluders that are no catalogue object: (name, parts). Cross-category pairs, from which the
+# holdout pairs are drawn, never appear together in pretraining frames; a prop hides objects instead.
+PROPS = (
+    ("prop_tall_box", (box(0.12, 0.08, 0.27, (0.55, 0.55, 0.58)),)),
+    ("prop_wide_box", (box(0.24, 0.10, 0.17, (0.62, 0.42, 0.25)),)),
+    ("prop_low_box", (box(0.18, 0.14, 0.09, (0.20, 0.35, 0.55)),)),
+    ("prop_column", (upright_cylinder(0.045, 0.26, (0.85, 0.85, 0.82)),)),
+    ("prop_drum", (upright_cylinder(0.07, 0.15, (0.25, 0.45, 0.25)),)),
+    ("prop_tower", (box(0.09, 0.09, 0.22, (0.70, 0.20, 0.20)), upright_cylinder(0.03, 0.06, (0.9, 0.8, 0.2), bottom=0.22))),
+)
+PROP_RADIUS = {name: float(np.linalg.norm(np.concatenate([p.points() for p in parts])[:, :2], axis=1).max())
+               for name, parts in PROPS}
+
+
+SCENE_DESCRIPTIONS = {
+    "one": "L1 (single objects), random views",
+    "mixed": "random views; a third each: L1 single objects, two objects of the same category (no "
+             "cross-category pair, so no holdout pair), one object behind a non-catalogue prop",
+}
+
+
+class PretrainScenes:
+    """Scenes and views of the pretraining frames: single objects (`one`), or the `mixed` kinds."""
+
+    def __init__(self, scenes: str, seed: int):
+        if scenes not in SCENE_MIXES:
+            raise ValueError(f"unknown scene mix {scenes!r}; valid: {', '.join(SCENE_MIXES)}")
+        self.scenes = scenes
+        # One stream per choice, so that `one` draws the very frames it drew before the mix existed.
+        self.views, self.single = np.random.default_rng(seed), SceneSampler("L1", seed=seed)
+        self.kinds, self.rng = np.random.default_rng(seed + 1), np.random.default_rng(seed + 3)
+        every_cross_pair = [p for pairs in CROSS_PAIRS.values() for p in pairs]
+        # L2's two-visible scenes with every cross-category pair held out: same-category pairs only
+        self.pairs = SceneSampler("L2", seed=seed + 2, holdout_pairs=every_cross_pair)
+
+    def draw(self):
+        """(kind, scene, view, prop) where prop is None or (name, x, y, yaw) in the table frame."""
+        view = int(self.views.integers(NUM_VIEWS))
+        kind = "one" if self.scenes == "one" else MIXED_KINDS[int(self.kinds.integers(len(MIXED_KINDS)))]
+        if kind == "same_category_pair":
+            return kind, self.pairs.sample(), view, None
+        scene = self.single.sample()
+        if kind == "one":
+            return kind, scene, view, None
+        for _ in range(50):
+            prop = self._prop_in_front(scene.objects[0], view)
+            if prop is not None:
+                return kind, scene, view, prop
+        return "one", scene, view, None
+
+    def _prop_in_front(self, obj, view: int):
+        """A prop between the camera of `view` and `obj`, shifted sideways so that it hides some of it."""
+        name = PROPS[int(self.rng.integers(len(PROPS)))][0]
+        r_prop, r_obj = PROP_RADIUS[name], CATALOG[obj[0]].footprint_radius
+        at = np.array(obj[1:3])
+        ray = camera_pose(view)[0][:2] - at
+        ray /= np.linalg.norm(ray)
+        side = np.array([-ray[1], ray[0]])
+        xy = at + self.rng.uniform(r_obj + r_prop + GAP, r_obj + r_prop + 0.15) * ray \
+            + self.rng.uniform(-1.2, 1.2) * r_prop * side
+        if np.hypot(*xy) > TABLE_RADIUS - r_prop or np.hypot(*(xy - at)) <= r_obj + r_prop + GAP:
+            return None
+        return name, float(xy[0]), float(xy[1]), float(self.rng.uniform(-np.pi, np.pi))
+
+
+def render_frames(n: int, resolution: int, seed: int, scenes: str = "one", progress: bool = True):
+    """n frames from random views with per-cell object labels (0 = none), and each frame's kind."""
     from roep.env import TabletopRenderer
 
     renderer = TabletopRenderer(resolution)
-    sampler = SceneSampler("L1", seed=seed)
-    rng = np.random.default_rng(seed)
+    for name, parts in PROPS:
+        renderer.add_prop(name, parts)
+    draws = PretrainScenes(scenes, seed)
     ids = {renderer.actor_id(name): i + 1 for i, name in enumerate(NAMES)}
-    lookup = np.zeros(max(ids) + 1, dtype=np.int64)
+    lookup = np.zeros(max(ids) + 1, dtype=np.int64)  # props and the table: no label
     for actor, label in ids.items():
         lookup[actor] = label
     cells = resolution // STRIDE
     frames = torch.empty(n, 3, resolution, resolution, dtype=torch.uint8)
     labels = torch.empty(n, cells, cells, dtype=torch.int64)
-    for i in tqdm(range(n), desc="render", disable=not progress):
-        rgb, _ = renderer.render(sampler.sample(), int(rng.integers(NUM_VIEWS)))
+    kinds = []
+    placed_prop = None
+    for i in tqdm(range(n), desc=f"render ({scenes})", disable=not progress):
+        kind, scene, view, prop = draws.draw()
+        if placed_prop is not None:
+            renderer.place_prop(placed_prop, None)
+        if prop is not None:
+            renderer.place_prop(prop[0], prop[1:])
+        placed_prop = None if prop is None else prop[0]
+        rgb, _ = renderer.render(scene, view, visible=False)
         seg = renderer.segmentation()
         obj = lookup[np.clip(seg, 0, len(lookup) - 1)] * (seg < len(lookup))
         frames[i] = torch.from_numpy(rgb).permute(2, 0, 1)
         # A cell belongs to the object that covers any of its pixels: small objects must count.
         labels[i] = torch.from_numpy(obj[: cells * STRIDE, : cells * STRIDE].reshape(cells, STRIDE, cells, STRIDE).max(axis=(1, 3)))
-    return frames, labels
+        kinds.append(kind)
+    return frames, labels, kinds
 
 
 class SegmentationNet(nn.Module):
@@ -84,9 +165,16 @@ class SegmentationNet(nn.Module):
         return {k: v for k, v in self.resnet.state_dict().items() if k.split(".")[0] in BACKBONE_PARTS}
 
 
-def evaluate(net, frames, labels, batch: int = 64) -> dict:
+CATEGORY_OF_LABEL = torch.tensor([-1] + [CATEGORIES.index(CATALOG[n].category) for n in NAMES])
+
+
+def evaluate(net, frames, labels, kinds, batch: int = 64) -> dict:
+    """Cell accuracy, feature activity, and per frame: the single object named right (`one` frames),
+    each present object named in some cell (recall, by category) and objects named that are absent."""
     net.eval()
-    hits, total, obj_hits, obj_total, frame_hits, bg_activity, obj_activity = 0, 0, 0, 0, 0, 0.0, 0.0
+    hits = total = obj_hits = obj_total = single_hits = singles = phantoms = 0
+    bg_activity = obj_activity = 0.0
+    found, present = torch.zeros(len(CATEGORIES)), torch.zeros(len(CATEGORIES))
     with torch.no_grad():
         for i in range(0, len(frames), batch):
             logits, features = net(frames[i:i + batch])
@@ -96,14 +184,27 @@ def evaluate(net, frames, labels, batch: int = 64) -> dict:
             on = y > 0
             obj_hits += (pred[on] == y[on]).sum().item()
             obj_total += on.sum().item()
-            # frame level: the object with the highest cell score names the frame's object
-            scores = logits[:, 1:].flatten(2).amax(-1)
-            frame_hits += (scores.argmax(1) + 1 == y.flatten(1).amax(1)).sum().item()
             activity = features.mean(1)
             bg_activity += activity[~on].sum().item()
             obj_activity += activity[on].sum().item()
+            classes = len(NAMES) + 1
+            is_there = F.one_hot(y.flatten(1), classes).amax(1).bool()[:, 1:]  # frame x object
+            is_named = F.one_hot(pred.flatten(1), classes).amax(1).bool()[:, 1:]
+            category = CATEGORY_OF_LABEL[1:].expand_as(is_there)
+            for c in range(len(CATEGORIES)):
+                present[c] += (is_there & (category == c)).sum()
+                found[c] += (is_there & is_named & (category == c)).sum()
+            phantoms += (is_named & ~is_there).any(1).sum().item()
+            single = torch.tensor([k == "one" for k in kinds[i:i + batch]])
+            # a single object's frame: the object with the highest cell score names it
+            scores = logits[:, 1:].flatten(2).amax(-1)
+            single_hits += ((scores.argmax(1) + 1 == y.flatten(1).amax(1)) & single).sum().item()
+            singles += single.sum().item()
     return {"cell_accuracy": hits / total, "object_cell_accuracy": obj_hits / max(obj_total, 1),
-            "frame_object_accuracy": frame_hits / len(frames),
+            "frame_object_accuracy": single_hits / max(singles, 1),
+            "object_recall": (found.sum() / present.sum().clamp(min=1)).item(),
+            "object_recall_by_category": {c: (found[j] / present[j].clamp(min=1)).item() for j, c in enumerate(CATEGORIES)},
+            "phantom_frames": phantoms / len(frames),
             "background_activity": bg_activity / max(total - obj_total, 1), "object_activity": obj_activity / max(obj_total, 1)}
 
 
@@ -118,20 +219,25 @@ def main(argv=None) -> int:
     parser.add_argument("--object-weight", type=float, default=10.0, help="loss weight of object cells vs none")
     parser.add_argument("--background-weight", type=float, default=1.0,
                         help="weight of the penalty on feature activity in cells without an object")
+    parser.add_argument("--scenes", default="one",
+                        help="one: single objects; mixed: also same-category pairs and objects behind props")
     parser.add_argument("--out", type=Path, default=Path("weights/backbone_seg128.pt"))
     args = parser.parse_args(argv)
     for name in ("frames", "val_frames", "epochs", "batch"):
         if getattr(args, name) < 1:
             print(f"error: --{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}", file=sys.stderr)
             return 2
+    if args.scenes not in SCENE_MIXES:
+        print(f"error: --scenes {args.scenes!r} is not valid; valid choices: {', '.join(SCENE_MIXES)}", file=sys.stderr)
+        return 2
     if args.resolution < 16 or args.resolution % STRIDE:
         print(f"error: --resolution must be a multiple of {STRIDE} and >= 16, got {args.resolution}", file=sys.stderr)
         return 2
     start = time.time()
     torch.manual_seed(PRETRAIN_SEED)
-    frames, labels = render_frames(args.frames + args.val_frames, args.resolution, PRETRAIN_SEED)
+    frames, labels, kinds = render_frames(args.frames + args.val_frames, args.resolution, PRETRAIN_SEED, args.scenes)
     train_x, train_y = frames[: args.frames], labels[: args.frames]
-    val_x, val_y = frames[args.frames:], labels[args.frames:]
+    val_x, val_y, val_kinds = frames[args.frames:], labels[args.frames:], kinds[args.frames:]
     net = SegmentationNet()
     opt = torch.optim.Adam(net.parameters(), lr=args.lr)
     weight = torch.full((len(NAMES) + 1,), args.object_weight)
@@ -153,7 +259,7 @@ def main(argv=None) -> int:
             loss.backward()
             opt.step()
             bar.set_postfix(loss=f"{loss.item():.3f}")
-        history.append({"epoch": epoch + 1, **evaluate(net, val_x, val_y)})
+        history.append({"epoch": epoch + 1, **evaluate(net, val_x, val_y, val_kinds)})
         print(json.dumps(history[-1]), flush=True)
     with atomic_path(args.out) as tmp:
         torch.save({"backbone": net.backbone_state()}, tmp)
@@ -163,7 +269,7 @@ def main(argv=None) -> int:
         commit = ""
     provenance = {
         "command": "python -m roep.pretrain " + " ".join(argv if argv is not None else sys.argv[1:]),
-        "git_commit": commit, "seed": PRETRAIN_SEED, "scenes": "L1 (single objects), random views",
+        "git_commit": commit, "seed": PRETRAIN_SEED, "scenes": SCENE_DESCRIPTIONS[args.scenes],
         "frames": args.frames, "val_frames": args.val_frames, "epochs": args.epochs, "resolution": args.resolution,
         "lr": args.lr, "batch": args.batch, "object_weight": args.object_weight,
         "background_weight": args.background_weight,

@@ -66,6 +66,7 @@ class TabletopRenderer:
         self._actors = {name: self._build_object(name) for name in NAMES}
         self._ids = {actor.per_scene_id: name for name, actor in self._actors.items()}
         self._placed: set[str] = set()
+        self._props: dict = {}
         self._camera = self._scene.add_camera("robot_eye", self.resolution, self.resolution, float(CAMERA_FOVY), 0.05, 20.0)
 
     # ---- building ---------------------------------------------------------------------------
@@ -91,18 +92,43 @@ class TabletopRenderer:
         sapien = self._sapien
         builder = self._scene.create_actor_builder()
         for part in CATALOG[name].parts:
-            pose, material = sapien.Pose(list(part.pos), list(part.quat)), self._material(part.color)
-            if part.kind == "box":
-                builder.add_box_visual(pose, list(part.dims), material)
-            elif part.kind == "cylinder":
-                builder.add_cylinder_visual(pose, *part.dims, material)
-            elif part.kind == "sphere":
-                builder.add_sphere_visual(pose, part.dims[0], material)
-            else:
-                builder.add_capsule_visual(pose, *part.dims, material)
+            self._add_part(builder, part)
         actor = builder.build_kinematic(name=name)
         actor.set_pose(sapien.Pose(PARKED))
         return actor
+
+    def _add_part(self, builder, part) -> None:
+        pose, material = self._sapien.Pose(list(part.pos), list(part.quat)), self._material(part.color)
+        if part.kind == "box":
+            builder.add_box_visual(pose, list(part.dims), material)
+        elif part.kind == "cylinder":
+            builder.add_cylinder_visual(pose, *part.dims, material)
+        elif part.kind == "sphere":
+            builder.add_sphere_visual(pose, part.dims[0], material)
+        else:
+            builder.add_capsule_visual(pose, *part.dims, material)
+
+    def add_prop(self, name: str, parts) -> None:
+        """Add a non-catalogue object (Parts, as in roep.objects), parked until `place_prop` puts it on
+        the table. Props are never queried and belong to no segmentation label of the catalogue: the
+        backbone's pretraining uses them as occluders that no holdout pair can contain."""
+        if name in self._actors or name in self._props:
+            raise ValueError(f"an object or prop named {name!r} exists already")
+        builder = self._scene.create_actor_builder()
+        for part in parts:
+            self._add_part(builder, part)
+        self._props[name] = builder.build_kinematic(name=name)
+        self._props[name].set_pose(self._sapien.Pose(PARKED))
+
+    def place_prop(self, name: str, pose: tuple[float, float, float] | None) -> None:
+        """Put prop `name` on the table at (x, y, yaw) in the table frame, or park it (pose None)."""
+        if name not in self._props:
+            raise ValueError(f"unknown prop {name!r}; props: {', '.join(self._props) or 'none'}")
+        if pose is None:
+            self._props[name].set_pose(self._sapien.Pose(PARKED))
+        else:
+            x, y, yaw = pose
+            self._props[name].set_pose(self._sapien.Pose([x, y, TABLE_HEIGHT], list(quat_axis_angle((0, 0, 1), yaw))))
 
     # ---- rendering --------------------------------------------------------------------------
     def place(self, scene: Scene) -> None:

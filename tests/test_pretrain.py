@@ -1,0 +1,85 @@
+"""The backbone's pretraining frames (roep.pretrain): the scene mixes, props, and the command."""
+import json
+
+import numpy as np
+import pytest
+
+from roep.objects import CATALOG
+from roep.pretrain import MIXED_KINDS, PROP_RADIUS, PROPS, PretrainScenes, render_frames
+from roep.scenes import SceneSampler
+from roep.scenes.geometry import NUM_VIEWS, TABLE_RADIUS
+from tests.conftest import run_cli
+
+
+def test_single_objects_draw_the_frames_they_drew_before_the_mix():
+    # the shipped backbone's provenance command must still reproduce its frames
+    draws, sampler, views = PretrainScenes("one", 7), SceneSampler("L1", seed=7), np.random.default_rng(7)
+    for _ in range(30):
+        kind, scene, view, prop = draws.draw()
+        assert (kind, scene, view, prop) == ("one", sampler.sample(), int(views.integers(NUM_VIEWS)), None)
+
+
+def test_mixed_scenes_never_hold_a_cross_category_pair():
+    draws, kinds = PretrainScenes("mixed", 3), []
+    for _ in range(300):
+        kind, scene, view, prop = draws.draw()
+        kinds.append(kind)
+        assert len({CATALOG[n].category for n in scene.names}) == 1, scene  # so no holdout pair, ever
+        assert len(scene.names) == (2 if kind == "same_category_pair" else 1)
+        assert (prop is not None) == (kind == "behind_prop")
+        if prop is not None:
+            name, x, y, _ = prop
+            assert np.hypot(x, y) <= TABLE_RADIUS - PROP_RADIUS[name]
+            obj = scene.objects[0]
+            assert np.hypot(x - obj[1], y - obj[2]) > PROP_RADIUS[name] + CATALOG[obj[0]].footprint_radius
+    assert set(kinds) == set(MIXED_KINDS) and kinds.count("behind_prop") > 60
+
+
+def test_props_change_the_frame_but_never_its_labels():
+    from roep.env import TabletopRenderer
+    from roep.pretrain import STRIDE
+
+    renderer = TabletopRenderer(32)  # its own: the props stay out of the shared renderers
+
+    draws = PretrainScenes("mixed", 11)
+    while True:
+        kind, scene, view, prop = draws.draw()
+        if kind == "behind_prop":
+            break
+    renderer.add_prop("prop_column", dict(PROPS)["prop_column"])
+    with pytest.raises(ValueError, match="exists already"):
+        renderer.add_prop("prop_column", dict(PROPS)["prop_column"])
+    with pytest.raises(ValueError, match="unknown prop 'chair'; props: prop_column"):
+        renderer.place_prop("chair", None)
+    bare, _ = renderer.render(scene, view, visible=False)
+    bare_ids = set(np.unique(renderer.segmentation()))
+    renderer.place_prop("prop_column", prop[1:])
+    with_prop, _ = renderer.render(scene, view, visible=False)
+    prop_ids = set(np.unique(renderer.segmentation())) - bare_ids
+    renderer.place_prop("prop_column", None)
+    again, _ = renderer.render(scene, view, visible=False)
+    assert not np.array_equal(bare, with_prop) and np.array_equal(bare, again)
+    catalogue = {renderer.actor_id(n) for n in CATALOG}
+    assert prop_ids and not prop_ids & catalogue  # the prop is no catalogue object: labelled "none"
+    frames, labels, kinds = render_frames(40, 32, 5, "mixed", progress=False)
+    assert frames.shape == (40, 3, 32, 32) and labels.shape == (40, 32 // STRIDE, 32 // STRIDE)
+    assert int(labels.max()) <= len(CATALOG) and set(kinds) <= set(MIXED_KINDS)
+
+
+def test_the_command_records_its_scenes_and_recall(tmp_path):
+    out = tmp_path / "backbone.pt"
+    proc = run_cli("-m", "roep.pretrain", "--frames", "24", "--val-frames", "12", "--epochs", "1", "--batch", "8",
+                   "--resolution", "32", "--scenes", "mixed", "--out", str(out), timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    provenance = json.loads(out.with_suffix(".json").read_text())
+    assert "same category" in provenance["scenes"] and "--scenes mixed" in provenance["command"]
+    last = provenance["validation"][-1]
+    assert set(last["object_recall_by_category"]) == {"large", "medium", "small"}
+    assert all(0.0 <= v <= 1.0 for v in [last["object_recall"], last["phantom_frames"], *last["object_recall_by_category"].values()])
+
+
+def test_an_unknown_scene_mix_is_refused_in_one_line(tmp_path):
+    proc = run_cli("-m", "roep.pretrain", "--scenes", "kitchen", "--out", str(tmp_path / "x.pt"))
+    assert proc.returncode == 2
+    assert proc.stderr.strip() == "error: --scenes 'kitchen' is not valid; valid choices: one, mixed"
+    assert not (tmp_path / "x.pt").exists()
