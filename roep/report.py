@@ -74,6 +74,22 @@ def single_model_table(evals: dict[str, dict | None], paper: dict, sets, row_tit
     return pd.DataFrame(rows)
 
 
+def breakdown_table(evals: dict[str, dict | None], sets) -> pd.DataFrame:
+    """Where each model fails: one row per (model, test set), accuracy % by the query's category x
+    label and, for present queries, by the most pixels of it seen in one view (eval.json's breakdown)."""
+    rows = []
+    for row, report in evals.items():
+        for name in sets:
+            found = (report or {}).get("test_sets", {}).get(name, {}).get("breakdown")
+            if found is None:
+                continue
+            cells = {**found["by_category_label"],
+                     **{f"seen {k} px": v for k, v in (found["by_seen_pixels"] or {}).items()}}
+            rows.append({"model": row, "test set": test_set_title(name),
+                         **{k: None if c["accuracy"] is None else 100 * c["accuracy"] for k, c in cells.items()}})
+    return pd.DataFrame(rows)
+
+
 def generalization_table(evals: dict[str, list[dict]]) -> pd.DataFrame:
     """Per holdout size and test set: mean and spread (sd) over the seeds' models."""
     rows = []

@@ -31,6 +31,7 @@ from roep.report import (
     generalization_table,
     pick_episodes,
     read_eval,
+    breakdown_table,
     single_model_table,
     summary_entry,
     training_curves,
@@ -206,6 +207,10 @@ def report(layout: Layout, started: float, report_only: bool = False) -> dict:
                 "Table II: baselines against our final model",
                 header + [f"baselines: the same network, trained on L4 from our Model_L1 ({baseline_runs}); "
                           "oracle: our final predictor with ground-truth moves (not in the paper)"])
+    write_table(breakdown_table({**stage_evals, **{b: e for b, e in baseline_evals.items() if b != "ours"}}, STAGE_SETS),
+                out, "table_breakdown", "Where the models fail: accuracy % by the query's category x label, and "
+                "for present queries by the most pixels of it seen in one view",
+                header[:2] + ["cells with no episode are empty; eval.json gives each cell's episodes"])
     write_table(generalization_table(holdout_evals), out, "table_generalization",
                 "Table IV: generalisation to held-out object pairs",
                 header + ["mean and sd over the seeds' models (each seed has its own holdout draw)"])

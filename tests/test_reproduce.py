@@ -33,7 +33,14 @@ def test_tables_have_their_rows_and_columns(reproduced):
     assert list(general.columns[:5]) == ["holdout", "test set", "seeds", "accuracy %", "accuracy sd"]
     assert sorted(general["holdout"].unique()) == [21, 42] and (general["seeds"] == 3).all()
     assert "L3-2-occ (holdout)" in set(general["test set"])
-    for name in ("table_stages", "table_baselines", "table_generalization"):
+    breakdown = pd.read_csv(out / "table_breakdown.csv")
+    assert list(breakdown.columns[:8]) == ["model", "test set", "large/yes", "large/no", "medium/yes", "medium/no",
+                                           "small/yes", "small/no"]
+    assert "seen 100+ px" in breakdown.columns
+    assert list(breakdown["model"].unique()) == ["Model_L1", "Model_L2", "Model_L3", "Final",
+                                                 "passive", "random", "exhaustive", "oracle"]
+    assert breakdown.drop(columns=["model", "test set"]).stack().between(0, 100).all()
+    for name in ("table_stages", "table_baselines", "table_generalization", "table_breakdown"):
         markdown = (out / f"{name}.md").read_text()
         assert "profile `smoke`" in markdown and "backbone weights `random`" in markdown
         assert "\\begin{tabular}" in (out / f"{name}.tex").read_text()
