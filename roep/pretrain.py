@@ -13,6 +13,7 @@ backbone is saved with its provenance beside it (FILE.json) and used by `percept
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import platform
 import subprocess
@@ -242,7 +243,7 @@ def main(argv=None) -> int:
     opt = torch.optim.Adam(net.parameters(), lr=args.lr)
     weight = torch.full((len(NAMES) + 1,), args.object_weight)
     weight[0] = 1.0
-    history = []
+    history, best = [], None
     for epoch in range(args.epochs):
         net.train()
         perm = torch.randperm(args.frames)
@@ -260,9 +261,13 @@ def main(argv=None) -> int:
             opt.step()
             bar.set_postfix(loss=f"{loss.item():.3f}")
         history.append({"epoch": epoch + 1, **evaluate(net, val_x, val_y, val_kinds)})
+        # Adam at a constant rate can leave a bad last epoch (seen once: phantom objects everywhere);
+        # the epoch kept is the best on the validation frames' object cells
+        if best is None or history[-1]["object_cell_accuracy"] > best[0]:
+            best = (history[-1]["object_cell_accuracy"], epoch + 1, copy.deepcopy(net.backbone_state()))
         print(json.dumps(history[-1]), flush=True)
     with atomic_path(args.out) as tmp:
-        torch.save({"backbone": net.backbone_state()}, tmp)
+        torch.save({"backbone": best[2]}, tmp)
     try:
         commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True).stdout.strip()
     except OSError:
@@ -274,7 +279,7 @@ def main(argv=None) -> int:
         "lr": args.lr, "batch": args.batch, "object_weight": args.object_weight,
         "background_weight": args.background_weight,
         "seconds": round(time.time() - start, 1), "torch": torch.__version__, "machine": platform.machine(),
-        "validation": history,
+        "validation": history, "kept_epoch": best[1],
     }
     atomic_write_text(args.out.with_suffix(".json"), json.dumps(provenance, indent=2) + "\n")
     print(f"wrote {args.out} and {args.out.with_suffix('.json')} in {provenance['seconds']} s")
