@@ -74,13 +74,80 @@ def single_model_table(evals: dict[str, dict | None], paper: dict, sets, row_tit
     return pd.DataFrame(rows)
 
 
-def breakdown_table(evals: dict[str, dict | None], sets) -> pd.DataFrame:
-    """Where each model fails: one row per (model, test set), accuracy % by the query's category x
-    label and, for present queries, by the most pixels of it seen in one view (eval.json's breakdown)."""
-    rows = []
-    for row, report in evals.items():
+REASONING_KEYS = ("table_agreement", "moves_no_move_needed", "best_side_share")
+
+
+def _mean(values) -> float | None:
+    found = [v for v in values if v is not None]
+    return sum(found) / len(found) if found else None
+
+
+def _sd(values) -> float | None:
+    found = [v for v in values if v is not None]
+    return float(pd.Series(found).std(ddof=1)) if len(found) > 1 else None
+
+
+def mean_breakdown(breakdowns: list[dict]) -> dict:
+    """The cell-by-cell mean of several models' breakdowns of one test set (the same episodes, so
+    the same cells; a pixel bin's episodes can differ with the moves, so each cell's are summed)."""
+    def merge(cells: list[dict]) -> dict:
+        return {"accuracy": _mean(c["accuracy"] for c in cells), "episodes": sum(c["episodes"] for c in cells)}
+
+    first = breakdowns[0]
+    out = {"by_category_label": {k: merge([b["by_category_label"][k] for b in breakdowns])
+                                 for k in first["by_category_label"]}}
+    pixels = [b["by_seen_pixels"] for b in breakdowns]
+    out["by_seen_pixels"] = None if any(p is None for p in pixels) else {k: merge([p[k] for p in pixels]) for k in pixels[0]}
+    return out
+
+
+def seeds_entry(reports: dict[int, dict], sets) -> dict:
+    """A stage model's row of summary.json over its seeds' models (seed -> eval.json): per test set
+    the mean accuracy and moves, their sd, each seed's figures, the reasoning metrics and the
+    breakdown as means over the seeds."""
+    out = {}
+    for name in sets:
+        found = {seed: r["test_sets"][name] for seed, r in reports.items() if name in r["test_sets"]}
+        if not found:
+            continue
+        cells = list(found.values())
+        out[name] = {"accuracy": _mean(c["accuracy"] for c in cells), "moves": _mean(c["moves"] for c in cells),
+                     "accuracy_sd": _sd([c["accuracy"] for c in cells]), "moves_sd": _sd([c["moves"] for c in cells]),
+                     "seeds": {str(s): {"accuracy": c["accuracy"], "moves": c["moves"]} for s, c in found.items()},
+                     **{k: _mean(c.get(k) for c in cells) for k in REASONING_KEYS}}
+        if all("breakdown" in c for c in cells):
+            out[name]["breakdown"] = mean_breakdown([c["breakdown"] for c in cells])
+    return out
+
+
+def seeds_table(rows: dict[str, dict], paper: dict, sets) -> pd.DataFrame:
+    """Table III over seeds: per (model, test set) the mean and sd over the seeds' models, with the
+    reasoning metrics (means), beside the paper's figures; rows from seeds_entry."""
+    table = []
+    for row, cells in rows.items():
         for name in sets:
-            found = (report or {}).get("test_sets", {}).get(name, {}).get("breakdown")
+            c = cells.get(name)
+            if c is None:
+                continue
+            paper_acc, paper_moves = _paper(paper, row, name)
+            pct = lambda v: None if v is None else 100 * v
+            table.append({"model": row, "test set": test_set_title(name), "seeds": len(c["seeds"]),
+                          "accuracy %": pct(c["accuracy"]), "accuracy sd": pct(c["accuracy_sd"]),
+                          "moves": c["moves"], "moves sd": c["moves_sd"],
+                          "table agreement": c["table_agreement"], "moves where none needed": c["moves_no_move_needed"],
+                          "best side share": c["best_side_share"],
+                          "paper accuracy %": paper_acc, "paper moves": paper_moves})
+    return pd.DataFrame(table)
+
+
+def breakdown_table(rows_of_cells: dict[str, dict], sets) -> pd.DataFrame:
+    """Where each model fails: one row per (model, test set), accuracy % by the query's category x
+    label and, for present queries, by the most pixels of it seen in one view (summary.json's rows,
+    whose `breakdown` is eval.json's, or the mean over seeds)."""
+    rows = []
+    for row, cells_of_sets in rows_of_cells.items():
+        for name in sets:
+            found = cells_of_sets.get(name, {}).get("breakdown")
             if found is None:
                 continue
             cells = {**found["by_category_label"],
@@ -114,7 +181,7 @@ def write_table(table: pd.DataFrame, out_dir: Path, name: str, title: str, heade
     formatted = table.copy()
     for column in formatted.columns:
         if formatted[column].dtype.kind == "f":
-            digits = 3 if "moves" in column else 1
+            digits = 3 if any(word in column for word in ("moves", "agreement", "share")) else 1
             formatted[column] = formatted[column].map(lambda v, d=digits: "" if pd.isna(v) else f"{v:.{d}f}")
     markdown = f"# {title}\n\n" + "".join(f"- {line}\n" for line in header) + "\n"
     markdown += formatted.to_markdown(index=False) + "\n"
@@ -125,8 +192,9 @@ def write_table(table: pd.DataFrame, out_dir: Path, name: str, title: str, heade
 
 
 def summary_entry(report: dict, sets) -> dict:
-    """A model's row of summary.json: per test set its accuracy, moves and failure breakdown."""
-    return {name: {key: report["test_sets"][name][key] for key in ("accuracy", "moves", "breakdown")
+    """A model's row of summary.json: per test set its accuracy, moves, reasoning metrics and failure
+    breakdown."""
+    return {name: {key: report["test_sets"][name][key] for key in ("accuracy", "moves", *REASONING_KEYS, "breakdown")
                    if key in report["test_sets"][name]}
             for name in sets if name in report["test_sets"]}
 
@@ -149,27 +217,33 @@ def read_scalar(stage_dir: Path, key: str) -> pd.DataFrame:
     return pd.read_csv(path, header=None, names=["episodes", key])
 
 
-def training_curves(run_dir: Path, out: Path, stages=STAGE_SETS) -> Path:
-    """Accuracy and mean moves against training episodes, one colour per stage (the paper's Fig. 3)."""
+def training_curves(runs: dict[str, Path], out: Path, stages=STAGE_SETS) -> Path:
+    """Accuracy and mean moves against training episodes (the paper's Fig. 3): one colour per stage,
+    one line style per run (label -> run folder, e.g. each seed's curriculum)."""
     plt = pyplot()
     fig, (acc_ax, moves_ax) = plt.subplots(1, 2, figsize=(11, 3.8))
-    offset = 0
-    for stage in stages:
-        acc, moves = read_scalar(run_dir / stage, "accuracy"), read_scalar(run_dir / stage, "moves")
-        if acc.empty:
-            continue
-        acc_ax.plot(offset + acc["episodes"], 100 * acc["accuracy"], label=f"{stage} ({LEVEL_NAMES[stage]})")
-        moves_ax.plot(offset + moves["episodes"], moves["moves"], label=stage)
-        offset += int(acc["episodes"].max())
-        for ax in (acc_ax, moves_ax):
-            ax.axvline(offset, color="0.85", lw=0.8)
+    colours = {stage: f"C{k}" for k, stage in enumerate(stages)}
+    for (label, run_dir), style in zip(runs.items(), ("-", "--", ":", "-.")):
+        offset = 0
+        for stage in stages:
+            acc, moves = read_scalar(run_dir / stage, "accuracy"), read_scalar(run_dir / stage, "moves")
+            if acc.empty:
+                continue
+            name = f"{stage} ({LEVEL_NAMES[stage]})" + (f", {label}" if len(runs) > 1 else "")
+            acc_ax.plot(offset + acc["episodes"], 100 * acc["accuracy"], style, color=colours[stage], label=name)
+            moves_ax.plot(offset + moves["episodes"], moves["moves"], style, color=colours[stage])
+            offset += int(acc["episodes"].max())
+            if style == "-":
+                for ax in (acc_ax, moves_ax):
+                    ax.axvline(offset, color="0.85", lw=0.8)
     low = min([40.0] + [min(line.get_ydata()) - 5 for line in acc_ax.get_lines()])
     acc_ax.set(xlabel="training episodes (curriculum)", ylabel="training accuracy %", ylim=(max(low, 0), 100))
     moves_ax.set(xlabel="training episodes (curriculum)", ylabel="mean moves per episode")
-    acc_ax.legend(fontsize=8)
+    acc_ax.legend(fontsize=7 if len(runs) > 1 else 8, ncol=2 if len(runs) > 1 else 1)
     acc_ax.grid(alpha=0.3)
     moves_ax.grid(alpha=0.3)
-    fig.suptitle(f"Training curves of {run_dir.name}: sampled moves, averaged per logging window")
+    names = ", ".join(runs) if len(runs) > 1 else next(iter(runs.values())).name
+    fig.suptitle(f"Training curves ({names}): sampled moves, averaged per logging window")
     return save_figure(fig, out, dpi=100)
 
 
@@ -239,7 +313,8 @@ def glance(summary: dict) -> str:
     def cell(ours: dict | None, paper: tuple) -> str:
         if not ours:
             return "-"
-        text = f"{100 * ours['accuracy']:.1f} / {ours['moves']:.2f}"
+        sd = ours.get("accuracy_sd")
+        text = f"{100 * ours['accuracy']:.1f}" + (f" ± {100 * sd:.1f}" if sd is not None else "") + f" / {ours['moves']:.2f}"
         return text + (f" ({paper[0]:g} / {paper[1]:g})" if paper[0] is not None else "")
 
     def block(title: str, rows: dict, paper: dict, sets) -> list[str]:

@@ -28,10 +28,12 @@ from roep.report import (
     episode_gif,
     episode_strips,
     generalization_summary,
+    breakdown_table,
     generalization_table,
     pick_episodes,
     read_eval,
-    breakdown_table,
+    seeds_entry,
+    seeds_table,
     single_model_table,
     summary_entry,
     training_curves,
@@ -41,7 +43,7 @@ from roep.report import (
 ROOT = Path(__file__).resolve().parents[1]
 PROFILES = ("smoke", "quick", "paper")
 BASELINES = ("passive", "random", "exhaustive")
-HOLDOUTS, SEEDS = ("21", "42"), (0, 1, 2)
+HOLDOUTS, SEEDS = ("21", "42"), (0, 1, 2)  # the holdout sweep's seeds, and our curriculum's (Table III)
 STAGE_ROWS = {"Model_L1": "L1", "Model_L2": "L2", "Model_L3": "L3", "Final": "L4"}
 
 
@@ -74,18 +76,20 @@ class Layout:
 def plan(layout: Layout) -> list[Step]:
     from roep.evaluation import EvalJob, eval_path  # torch and the renderer: not before arguments are checked
 
-    main = layout.run_dir()
+    mains = [layout.run_dir(seed=s) for s in SEEDS]
+    main = mains[0]  # seed 0: the baselines start from its Model_L1; the oracle, figures and GIF are its
     # prune_checkpoints: a finished stage's checkpoints (0.5 GB each in quick) are never needed again here
     common = [f"profile={layout.profile}", f"outputs={layout.outputs}", "resume=true", "prune_checkpoints=true",
               "evaluate=false", f"device={layout.device}", f"env.workers={layout.workers}"]
     baselines = [layout.run_dir(b) for b in BASELINES]
     holdouts = [layout.run_dir("learned", h, s) for h in HOLDOUTS for s in SEEDS]
-    evaluations = [EvalJob(main / stage / "final.pt", list(STAGE_SETS)) for stage in STAGE_ROWS.values()]
+    evaluations = [EvalJob(run / stage / "final.pt", list(STAGE_SETS)) for run in mains for stage in STAGE_ROWS.values()]
     evaluations.append(EvalJob(main / "L4" / "final.pt", list(STAGE_SETS), "oracle"))
     evaluations += [EvalJob(run / "L4" / "final.pt", list(STAGE_SETS)) for run in baselines]
     evaluations += [EvalJob(run / "L4" / "final.pt", list(GENERALIZATION_SETS)) for run in holdouts]
     return [
-        Step("curriculum L1 -> L4 (ours)", [main / "L4" / "results.json"], ["train.py", *common]),
+        Step(f"curriculum L1 -> L4 (ours), seed={','.join(map(str, SEEDS))}", [run / "L4" / "results.json" for run in mains],
+             ["train.py", "-m", *common, f"seed={','.join(map(str, SEEDS))}"]),
         Step(f"baselines {', '.join(BASELINES)} (the L4 stage from our Model_L1)",
              [run / "L4" / "results.json" for run in baselines],
              ["train.py", "-m", *common, f"policy={','.join(BASELINES)}", "+stage=L4",
@@ -162,18 +166,22 @@ def report(layout: Layout, started: float, report_only: bool = False) -> dict:
     """The three tables and summary.json. With report_only, meta keeps the seconds of the invocation
     that reproduced the runs, not those of the report."""
     profile, out, run_dir = layout.profile, layout.results, layout.run_dir
-    main = run_dir()
-    stage_evals = {row: read_eval(main / stage / "eval.json") for row, stage in STAGE_ROWS.items()}
+    mains = {s: run_dir(seed=s) for s in SEEDS}
+    main = mains[0]
+    stage_evals = {row: {s: e for s, run in mains.items() if (e := read_eval(run / stage / "eval.json"))}
+                   for row, stage in STAGE_ROWS.items()}
+    stage_rows = {row: seeds_entry(found, STAGE_SETS) for row, found in stage_evals.items() if found}
     baseline_evals = {b: read_eval(run_dir(b) / "L4" / "eval.json") for b in BASELINES}
-    baseline_evals["ours"] = stage_evals["Final"]
+    baseline_evals["ours"] = stage_evals["Final"].get(0)  # seed 0's, from the Model_L1 the baselines start from
     baseline_evals["oracle"] = read_eval(main / "L4" / "eval_oracle.json")
     holdout_evals = {h: [e for s in SEEDS if (e := read_eval(run_dir("learned", h, s) / "L4" / "eval.json"))]
                      for h in HOLDOUTS}
 
-    runs = {d.name: d for d in [main, *(run_dir(b) for b in BASELINES),
+    runs = {d.name: d for d in [*mains.values(), *(run_dir(b) for b in BASELINES),
                                 *(run_dir("learned", h, s) for h in HOLDOUTS for s in SEEDS)]}
     per_run = {name: run_seconds(d) for name, d in runs.items()}
-    any_eval = next((e for e in [*stage_evals.values(), *baseline_evals.values()] if e), None)
+    any_eval = next((e for e in [*(f for found in stage_evals.values() for f in found.values()),
+                                 *baseline_evals.values()] if e), None)
     meta = {
         "profile": profile,
         "backbone_weights": any_eval["backbone_weights"] if any_eval else None,
@@ -196,27 +204,34 @@ def report(layout: Layout, started: float, report_only: bool = False) -> dict:
               f"test episodes per test set: {meta['test_episodes']} (fixed test seeds, the same for every model)",
               "accuracy in %, 95% CI is the Wilson interval; moves: mean moves per episode; "
               "paper: the published figure"]
-    main_run = per_run[main.name]
-    write_table(single_model_table(stage_evals, PAPER_STAGES, STAGE_SETS, "model"), out, "table_stages",
-                "Table III: the curriculum's stage models on every test set",
-                header + [f"our curriculum: {main_run['training_episodes']} training episodes, "
-                          f"{main_run['seconds'] / 60:.1f} min (training + evaluation)"])
+    main_runs = [per_run[run.name] for run in mains.values()]
+    write_table(seeds_table(stage_rows, PAPER_STAGES, STAGE_SETS), out, "table_stages",
+                "Table III: the curriculum's stage models on every test set, over seeds",
+                header[:2] + [f"mean and sd over the seeds' models (seed={','.join(map(str, SEEDS))}); moves: mean "
+                              "moves per episode; table agreement, moves where none needed, best side share: "
+                              "the reasoning metrics (docs/evaluation.md), means; paper: the published figure",
+                              f"our curriculum, per seed: {main_runs[0]['training_episodes']} training episodes, "
+                              f"{sum(r['seconds'] for r in main_runs) / len(main_runs) / 60:.1f} min on average "
+                              "(training + evaluation)"])
     baseline_runs = ", ".join(f"{b} {per_run[run_dir(b).name]['training_episodes']} episodes"
                               for b in BASELINES)
     write_table(single_model_table(baseline_evals, PAPER_BASELINES, STAGE_SETS, "model"), out, "table_baselines",
                 "Table II: baselines against our final model",
-                header + [f"baselines: the same network, trained on L4 from our Model_L1 ({baseline_runs}); "
-                          "oracle: our final predictor with ground-truth moves (not in the paper)"])
-    write_table(breakdown_table({**stage_evals, **{b: e for b, e in baseline_evals.items() if b != "ours"}}, STAGE_SETS),
+                header + [f"baselines: the same network, trained on L4 from our seed 0 Model_L1 ({baseline_runs}); "
+                          "ours: that seed's final model (Table III gives the mean over seeds); "
+                          "oracle: its predictor with ground-truth moves (not in the paper)"])
+    baseline_rows = {row: summary_entry(e, STAGE_SETS) for row, e in baseline_evals.items() if e}
+    write_table(breakdown_table({**stage_rows, **{b: c for b, c in baseline_rows.items() if b != "ours"}}, STAGE_SETS),
                 out, "table_breakdown", "Where the models fail: accuracy % by the query's category x label, and "
                 "for present queries by the most pixels of it seen in one view",
-                header[:2] + ["cells with no episode are empty; eval.json gives each cell's episodes"])
+                header[:2] + ["stage models: the mean over seeds; cells with no episode are empty; eval.json gives "
+                              "each cell's episodes"])
     write_table(generalization_table(holdout_evals), out, "table_generalization",
                 "Table IV: generalisation to held-out object pairs",
                 header + ["mean and sd over the seeds' models (each seed has its own holdout draw)"])
     summary = {
-        "stages": {row: summary_entry(e, STAGE_SETS) for row, e in stage_evals.items() if e},
-        "baselines": {row: summary_entry(e, STAGE_SETS) for row, e in baseline_evals.items() if e},
+        "stages": stage_rows,
+        "baselines": baseline_rows,
         "generalization": {h: generalization_summary(e) for h, e in holdout_evals.items() if e},
         "meta": meta,
     }
@@ -234,7 +249,7 @@ def figures(layout: Layout, episodes: int = 48) -> None:
     from roep.scenes.testsets import TEST_SETS, seed_of_test_set
 
     main, out = layout.run_dir(), layout.results
-    training_curves(main, out / "training_curves.png")
+    training_curves({f"seed {s}": layout.run_dir(seed=s) for s in SEEDS}, out / "training_curves.png")
     agent, state = load_agent(main / "L4" / "final.pt")
     env = ROEPEnv(TEST_SETS["L4"][0], batch_size=episodes, resolution=state["config"]["profile"]["resolution"],
                   seed=seed_of_test_set("L4"))
@@ -277,7 +292,7 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     print(f"[reproduce {_clock(time.time() - start)}] tables -> {out}", flush=True)
     summary = report(layout, start, args.report_only)
-    if (layout.run_dir() / "L4" / "final.pt").is_file():
+    if (layout.run_dir() / "L4" / "final.pt").is_file():  # seed 0's
         figures(layout)
     for name in ("table_stages", "table_baselines", "table_generalization"):
         print((out / f"{name}.md").read_text())

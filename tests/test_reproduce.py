@@ -11,7 +11,8 @@ from PIL import Image
 
 from conftest import ROOT
 
-STAGE_COLUMNS = ["model", "test set", "accuracy %", "95% CI", "moves", "paper accuracy %", "paper moves", "episodes"]
+STAGE_COLUMNS = ["model", "test set", "seeds", "accuracy %", "accuracy sd", "moves", "moves sd", "table agreement",
+                 "moves where none needed", "best side share", "paper accuracy %", "paper moves"]
 TEST_SETS = ["L1-1-vis", "L2-2-vis", "L3-2-occ", "L4-overall"]
 
 
@@ -22,13 +23,15 @@ def test_tables_have_their_rows_and_columns(reproduced):
     assert list(stages["model"].unique()) == ["Model_L1", "Model_L2", "Model_L3", "Final"]
     assert list(stages["test set"][:4]) == TEST_SETS
     assert stages.loc[(stages.model == "Final") & (stages["test set"] == "L4-overall"), "paper accuracy %"].item() == 97.2
+    assert (stages["seeds"] == 3).all() and stages["accuracy sd"].notna().all()  # Table III over seeds 0, 1, 2
     baselines = pd.read_csv(out / "table_baselines.csv")
     assert list(baselines["model"].unique()) == ["passive", "random", "exhaustive", "ours", "oracle"]
     assert (baselines.loc[baselines.model == "exhaustive", "moves"] == 6.0).all()
     assert (baselines.loc[baselines.model == "passive", "moves"] == 0.0).all()
     ours = baselines.loc[baselines.model == "ours"].reset_index(drop=True)
-    final = stages.loc[stages.model == "Final"].reset_index(drop=True)
-    assert ours["accuracy %"].equals(final["accuracy %"])  # the same model on the same episodes
+    final_seed0 = json.loads((reproduced[0] / "smoke" / "learned-holdout_none-seed0" / "L4" / "eval.json").read_text())
+    assert list(ours["accuracy %"]) == pytest.approx(  # seed 0's final model, from the baselines' Model_L1
+        [100 * final_seed0["test_sets"][s]["accuracy"] for s in ("L1", "L2", "L3", "L4")])
     general = pd.read_csv(out / "table_generalization.csv")
     assert list(general.columns[:5]) == ["holdout", "test set", "seeds", "accuracy %", "accuracy sd"]
     assert sorted(general["holdout"].unique()) == [21, 42] and (general["seeds"] == 3).all()
@@ -55,11 +58,19 @@ def test_summary_nests_table_row_test_set(reproduced):
     assert set(summary["generalization"]["42"]) == {"L1", "L2-training", "L3-training", "L2-holdout", "L3-holdout"}
     cell = summary["stages"]["Final"]["L4"]
     assert 0.0 <= cell["accuracy"] <= 1.0 and cell["moves"] >= 0.0
+    assert set(cell["seeds"]) == {"0", "1", "2"} and cell["accuracy_sd"] is not None and cell["moves_sd"] is not None
+    assert cell["accuracy"] == pytest.approx(sum(s["accuracy"] for s in cell["seeds"].values()) / 3)
+    for seed, figures in cell["seeds"].items():  # each seed's own model, as its eval.json says
+        own = json.loads((reproduced[0] / "smoke" / f"learned-holdout_none-seed{seed}" / "L4" / "eval.json").read_text())
+        assert figures == {k: own["test_sets"]["L4"][k] for k in ("accuracy", "moves")}
+    for row in (*summary["stages"].values(), *summary["baselines"].values()):
+        assert {"table_agreement", "moves_no_move_needed", "best_side_share"} <= set(row["L4"])
     assert set(cell["breakdown"]) == {"by_category_label", "by_seen_pixels"}  # where it fails, for every row
     assert all("breakdown" in cells["L3"] for cells in summary["baselines"].values())
     meta = summary["meta"]
     assert meta["profile"] == "smoke" and meta["backbone_weights"] == "random" and meta["test_episodes"] == 16
-    assert meta["runs"]["learned-holdout_none-seed0"]["training_episodes"] == 4 * 32
+    for seed in (0, 1, 2):
+        assert meta["runs"][f"learned-holdout_none-seed{seed}"]["training_episodes"] == 4 * 32
     assert meta["runs"]["passive-holdout_none-seed0"]["training_episodes"] == 32
     for run in meta["runs"].values():
         assert run["training_seconds"] > 0 and run["evaluation_seconds"] > 0
@@ -94,7 +105,7 @@ def test_finished_runs_keep_final_models_but_no_checkpoints(reproduced):
     """reproduce passes prune_checkpoints=true: a finished stage keeps final.pt, not its checkpoints."""
     outputs, _, _ = reproduced
     finals = sorted((outputs / "smoke").glob("*/L*/final.pt"))
-    assert len(finals) == 4 + 3 + 6 * 4  # our curriculum, the three baselines' L4, six holdout curricula
+    assert len(finals) == 3 * 4 + 3 + 6 * 4  # our curriculum's three seeds, the baselines' L4, six holdout curricula
     assert not list((outputs / "smoke").glob("*/L*/checkpoints/*.pt"))
 
 
@@ -172,7 +183,8 @@ def test_tables_at_a_glance(reproduced, tmp_path):
     summary = json.loads((reproduced[1] / "smoke" / "summary.json").read_text())
     text = glance(summary)
     final = summary["stages"]["Final"]["L4"]
-    assert f"{100 * final['accuracy']:.1f} / {final['moves']:.2f} (97.2 / 0.71)" in text  # ours, then the paper's
+    mean, sd = 100 * final["accuracy"], 100 * final["accuracy_sd"]  # over the seeds, then the paper's
+    assert f"{mean:.1f} ± {sd:.1f} / {final['moves']:.2f} (97.2 / 0.71)" in text
     assert "| oracle |" in text and "| holdout 42 |" in text and "L3-2-occ (holdout)" in text
     proc = subprocess.run([sys.executable, "-m", "roep.report", str(tmp_path)], cwd=ROOT, capture_output=True,
                           text=True, timeout=60)
