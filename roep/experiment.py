@@ -41,7 +41,7 @@ from roep.devices import resolve_device, resolve_workers, where_it_runs
 from roep.env import ROEPEnv
 from roep.env.workers import make_renderer
 from roep.errors import CheckpointError, ConfigError
-from roep.evaluation import episode_metrics
+from roep.evaluation import episode_metrics, first_move_agreement
 from roep.io import atomic_write_text
 from roep.learner import LEARNERS, Learner
 from roep.modules import Agent
@@ -222,6 +222,9 @@ class Experiment:
             set_rng_state(env.sampler.rng, resumed["rng"])
             progress.update(resumed["progress"])
             progress["window"] = [TensorDict(w, batch_size=[len(w["label"])]) for w in progress["window"]]
+            for w in progress["window"]:  # a window saved before first moves were kept: not counted
+                if "first_move" not in w.keys():
+                    w.set("first_move", torch.full_like(w["moves"], -1))
             truncate_scalars(out / "logs", progress["episodes"])
         elif init is not None:
             agent.load_state_dict(read_checkpoint(init)["model"])
@@ -238,13 +241,19 @@ class Experiment:
             progress["episodes"] += len(step.episodes)
             progress["updates"] += int(step.updated)
             if step.on_policy:
-                progress["window"].append(step.episodes.exclude("steps").cpu())  # as checkpoints load it
+                kept = step.episodes.exclude("steps").cpu()  # as checkpoints load it
+                kept.set("first_move", step.episodes["steps", "move"][:, 0].cpu())  # for the table agreement
+                progress["window"].append(kept)
             else:
                 progress["explored"] += len(step.episodes)
             episodes = progress["episodes"]
             bar.update(len(step.episodes))
             if progress["window"] and (episodes >= progress["next_log"] or episodes >= stage.episodes):
-                metrics = episode_metrics(torch.cat(progress["window"]))
+                window = torch.cat(progress["window"])
+                metrics = episode_metrics(window)
+                agreement = first_move_agreement(window) if stage.level in ("L3", "L4") else None
+                if agreement is not None:  # L3 and L4, where a move can be needed
+                    metrics["table_agreement"] = agreement
                 metrics.update({k: v.item() for k, v in learner.losses.items()},
                                episodes_per_second=episodes / (time.time() - start))
                 for key, value in metrics.items():

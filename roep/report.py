@@ -221,27 +221,32 @@ def training_curves(runs: dict[str, Path], out: Path, stages=STAGE_SETS) -> Path
     """Accuracy and mean moves against training episodes (the paper's Fig. 3): one colour per stage,
     one line style per run (label -> run folder, e.g. each seed's curriculum)."""
     plt = pyplot()
-    fig, (acc_ax, moves_ax) = plt.subplots(1, 2, figsize=(11, 3.8))
+    fig, (acc_ax, moves_ax, agree_ax) = plt.subplots(1, 3, figsize=(15, 3.8))
     colours = {stage: f"C{k}" for k, stage in enumerate(stages)}
     for (label, run_dir), style in zip(runs.items(), ("-", "--", ":", "-.")):
         offset = 0
         for stage in stages:
             acc, moves = read_scalar(run_dir / stage, "accuracy"), read_scalar(run_dir / stage, "moves")
+            agree = read_scalar(run_dir / stage, "table_agreement")
             if acc.empty:
                 continue
+            if not agree.empty:
+                agree_ax.plot(offset + agree["episodes"], agree["table_agreement"], style, color=colours[stage])
             name = f"{stage} ({LEVEL_NAMES[stage]})" + (f", {label}" if len(runs) > 1 else "")
             acc_ax.plot(offset + acc["episodes"], 100 * acc["accuracy"], style, color=colours[stage], label=name)
             moves_ax.plot(offset + moves["episodes"], moves["moves"], style, color=colours[stage])
             offset += int(acc["episodes"].max())
             if style == "-":
-                for ax in (acc_ax, moves_ax):
+                for ax in (acc_ax, moves_ax, agree_ax):
                     ax.axvline(offset, color="0.85", lw=0.8)
     low = min([40.0] + [min(line.get_ydata()) - 5 for line in acc_ax.get_lines()])
     acc_ax.set(xlabel="training episodes (curriculum)", ylabel="training accuracy %", ylim=(max(low, 0), 100))
     moves_ax.set(xlabel="training episodes (curriculum)", ylabel="mean moves per episode")
+    agree_ax.set(xlabel="training episodes (curriculum)", ylabel="first action agrees with the table", ylim=(0, 1.02))
     acc_ax.legend(fontsize=7 if len(runs) > 1 else 8, ncol=2 if len(runs) > 1 else 1)
     acc_ax.grid(alpha=0.3)
     moves_ax.grid(alpha=0.3)
+    agree_ax.grid(alpha=0.3)
     names = ", ".join(runs) if len(runs) > 1 else next(iter(runs.values())).name
     fig.suptitle(f"Training curves ({names}): sampled moves, averaged per logging window")
     return save_figure(fig, out, dpi=100)

@@ -193,3 +193,25 @@ def test_seen_share_decides_what_counts_as_seen():
     assert oracle_target(scene.query, scene.objects, 0, 0.05) is None  # enough of it shows: answer now
     assert oracle_target(scene.query, scene.objects, 0, 0.5) is not None  # too little: go and look
     assert table_says_move(scene.query, scene.objects, 0.5) and not table_says_move(scene.query, scene.objects, 0.05)
+
+
+def test_first_move_agreement_counts_recorded_first_actions():
+    from tensordict import TensorDict
+
+    from roep.env.roep_env import CIRCLE_LEFT, STOP
+    from roep.evaluation import first_move_agreement, table_says_move
+    from roep.objects import word_index
+    from roep.scenes import SceneSampler
+
+    scenes = [SceneSampler(level, seed=4).sample() for level in ("L3", "L3", "L1", "L1")]
+    needed = [table_says_move(s.query, s.objects) for s in scenes]
+    objects, poses = torch.full((4, 2), -1), torch.zeros(4, 2, 3)
+    for i, s in enumerate(scenes):
+        for j, (name, x, y, yaw) in enumerate(s.objects):
+            objects[i, j], poses[i, j] = word_index(name), torch.tensor([x, y, yaw])
+    first = torch.tensor([CIRCLE_LEFT if needed[0] else STOP, STOP if needed[1] else CIRCLE_LEFT, STOP, -1])
+    episodes = TensorDict(query=torch.tensor([word_index(s.query) for s in scenes]), objects=objects, poses=poses,
+                          first_move=first, batch_size=[4])
+    assert needed[2] is False  # one object: nothing to look behind
+    assert first_move_agreement(episodes) == pytest.approx(2 / 3)  # right, wrong, right; the -1 is not counted
+    assert first_move_agreement(episodes[3:]) is None

@@ -86,6 +86,10 @@ def test_figures_and_world_evidence(reproduced):
             assert image.size[0] > 400
     with Image.open(out / "episode.gif") as gif:
         assert gif.n_frames >= 2
+    run = reproduced[0] / "smoke" / "learned-holdout_none-seed1"
+    agreement = pd.read_csv(run / "L4" / "logs" / "scalars" / "table_agreement.csv", header=None)[1]
+    assert len(agreement) >= 1 and agreement.between(0, 1).all()  # the move policy's first actions vs the table
+    assert not (run / "L2" / "logs" / "scalars" / "table_agreement.csv").exists()  # no move is ever needed there
     world = json.loads((out / "world" / "verification.json").read_text())
     assert set(world) == {"L1", "L2", "L3", "L4"} and world["L3"]["scenes"] == 50  # checked against the renderer
 
