@@ -59,8 +59,8 @@ def bench_env(renderer, batch: int, steps: int = 40) -> float:
 
     from roep.env import ROEPEnv
 
-    env = ROEPEnv("L4", batch_size=batch, resolution=renderer.resolution, seed=2, renderer=renderer,
-                  query_pixels=False)  # as in training
+    env = ROEPEnv("L4", batch_size=batch, resolution=renderer.resolution, framing=renderer.framing, seed=2,
+                  renderer=renderer, query_pixels=False)  # as in training
     generator = torch.Generator().manual_seed(0)
     td = env.reset()
     start = time.perf_counter()
@@ -133,14 +133,14 @@ def worker_counts(cores: int) -> list[int]:
     return counts
 
 
-def bench_workers(profile: str, train_episodes: int, resolution: int, batch: int, serial: dict) -> tuple[dict, dict]:
+def bench_workers(profile: str, train_episodes: int, camera: dict, batch: int, serial: dict) -> tuple[dict, dict]:
     """env_fps and train_eps for each worker count (1: the serial renderer's, `serial`, measured already)."""
     from roep.devices import usable_cores
     from roep.env.workers import RenderPool
 
     env_fps, train_eps = {"1": serial["env_fps"]}, {"1": serial["train_eps"]}
     for count in worker_counts(usable_cores())[1:]:
-        pool = RenderPool(resolution, count)
+        pool = RenderPool(camera["resolution"], count, framing=camera["framing"])
         try:
             env_fps[str(count)] = bench_env(pool, batch)
             train_eps[str(count)] = bench_training(profile, train_episodes, pool)
@@ -164,10 +164,11 @@ def run(profile: str = "quick", train_episodes: int = 256) -> dict:
     register()
     with initialize_config_dir(str(ROOT / "conf"), version_base="1.3"):
         cfg = compose("config", [f"profile={profile}"])
-    from roep.env import TabletopRenderer
+    from roep.env import TabletopRenderer, camera_settings
 
     p = cfg.profile
-    renderer = TabletopRenderer(p.resolution)
+    camera = camera_settings(p)
+    renderer = TabletopRenderer(p.resolution, framing=camera["framing"])
     render_fps = bench_render(renderer)
     render_segmentation_fps = bench_render(renderer, visible=True)
     env_fps = bench_env(renderer, p.parallel_episodes)
@@ -179,9 +180,10 @@ def run(profile: str = "quick", train_episodes: int = 256) -> dict:
     default = str(resolve_device("auto"))
     by_device = {device: bench_training(profile, train_episodes, renderer, device) for device in available_devices()}
     train_eps = by_device[default]
-    env_by_workers, train_by_workers = bench_workers(profile, train_episodes, p.resolution, p.parallel_episodes,
+    env_by_workers, train_by_workers = bench_workers(profile, train_episodes, camera, p.parallel_episodes,
                                                      {"env_fps": env_fps, "train_eps": train_eps})
-    return {"profile": profile, "resolution": int(p.resolution), "input_size": int(cfg.perception.input_size),
+    return {"profile": profile, "resolution": int(p.resolution), "framing": camera["framing"],
+            "frame": f"{renderer.width}x{renderer.height}", "input_size": int(cfg.perception.input_size),
             "batch": int(p.parallel_episodes), "threads": torch.get_num_threads(),
             "render_fps": round(render_fps, 1), "render_segmentation_fps": round(render_segmentation_fps, 1),
             "env_fps": round(env_fps, 1),

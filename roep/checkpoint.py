@@ -31,7 +31,8 @@ REQUIRED = ("version", "model", "config", "meta", "episodes")
 # Settings a checkpoint must share with the run that loads it: the model's shapes and the holdout draw
 # (a model that saw held-out pairs must not be tested on them); resuming also needs the rest of the run.
 MODEL_KEYS = ("perception.input_size", "perception.fusion", "holdout_draw")
-RESUME_KEYS = MODEL_KEYS + ("seed", "holdout", "policy.name", "profile.name", "profile.resolution")
+RESUME_KEYS = MODEL_KEYS + ("seed", "holdout", "policy.name", "profile.name", "profile.resolution", "profile.framing")
+SETTING_DEFAULTS = {"profile.framing": "square"}  # what checkpoints written before the setting used
 
 
 def plain_numpy_state(state: tuple) -> dict:
@@ -122,8 +123,13 @@ def _setting(config: dict, key: str):
     if key == "holdout_draw":
         return sorted(map(sorted, holdout_pairs(config["holdout"], config["seed"])))
     value = config
-    for part in key.split("."):
-        value = value[part]
+    try:
+        for part in key.split("."):
+            value = value[part]
+    except KeyError:
+        if key in SETTING_DEFAULTS:
+            return SETTING_DEFAULTS[key]
+        raise
     return value
 
 

@@ -34,7 +34,8 @@ class StageConfig:
 @dataclass
 class ProfileConfig:
     name: str = MISSING
-    resolution: int = MISSING
+    resolution: int = MISSING  # frame width in pixels
+    framing: str = "square"  # roep.scenes.geometry: square (the whole view) | table (the band holding the table)
     input_size: int = MISSING
     perception_weights: str = "auto"
     fusion: str = "concat"  # the perception head (roep.modules.perception.FUSIONS); concat = the paper's
@@ -175,7 +176,8 @@ def _positive(name: str, value: Any) -> None:
 def validate(cfg) -> None:
     """Check every value that would fail later, cheaply: no rendering, no model building."""
     # no torch here (roep.choices): a bad value is answered before torch's import, about 3 s
-    from roep.choices import ADVANTAGES, BUILTIN_LEARNERS, FUSIONS, POLICIES, PREDICTION_LOSSES, REWARDS, check_weights
+    from roep.choices import (ADVANTAGES, BUILTIN_LEARNERS, FRAMINGS, FUSIONS, POLICIES, PREDICTION_LOSSES, REWARDS,
+                              check_weights)
     from roep.devices import check_device, check_workers
 
     check_device(cfg.device)
@@ -205,6 +207,7 @@ def validate(cfg) -> None:
         raise ConfigError(f"profile.replay_updates={p.replay_updates!r} is not valid; it must be an integer >= 0")
     if p.resolution < 16:
         raise ConfigError(f"profile.resolution={p.resolution} is not valid; it must be >= 16")
+    _choice("profile.framing", p.framing, FRAMINGS)
     _choice("profile.advantage", p.advantage, ADVANTAGES)
     _choice("profile.reward", p.reward, REWARDS)
     _choice("profile.prediction_loss", p.prediction_loss, PREDICTION_LOSSES)

@@ -23,7 +23,7 @@ from tensordict.nn import InteractionType, set_interaction_type
 from tqdm import tqdm
 
 from roep.checkpoint import load_agent, resolve_checkpoint
-from roep.env import ROEPEnv
+from roep.env import ROEPEnv, camera_settings
 from roep.env.roep_env import STOP
 from roep.io import atomic_write_text
 from roep.modules.perception import FeatureMemo
@@ -103,7 +103,7 @@ class SharedViews:
     (scene, view) is rendered once, and each frame goes once through each distinct backbone."""
 
     def __init__(self, renderer):
-        self.renderer, self.resolution = renderer, renderer.resolution
+        self.renderer, self.resolution, self.framing = renderer, renderer.resolution, renderer.framing
         self.frames: dict[tuple, tuple] = {}
         self.memo = FeatureMemo()
 
@@ -301,22 +301,22 @@ def evaluate_checkpoints(jobs: list[EvalJob], episodes: int | None = None, batch
         prepared.append(dict(checkpoint=checkpoint, agent=agent, state=state, cfg=cfg, trained=trained, policy=policy,
                              names=names, episodes=episodes or cfg["profile"]["test_episodes"],
                              held=holdout_pairs(cfg["holdout"], cfg["seed"]),
-                             resolution=cfg["profile"]["resolution"], acting=agent.policy(mover(policy, agent, seen))))
+                             camera=tuple(camera_settings(cfg["profile"]).items()), acting=agent.policy(mover(policy, agent, seen))))
     groups: dict[tuple, list[int]] = {}  # one test set's very episodes -> the jobs that play them
     for j, p in enumerate(prepared):
         for name in p["names"]:
             held = frozenset(p["held"]) if TEST_SETS[name][1] else frozenset()
-            groups.setdefault((name, p["resolution"], p["episodes"], held), []).append(j)
-    renderers = {r: make_renderer(r, workers) for r in sorted({p["resolution"] for p in prepared})}
+            groups.setdefault((name, p["camera"], p["episodes"], held), []).append(j)
+    renderers = {c: make_renderer(workers=workers, **dict(c)) for c in sorted({p["camera"] for p in prepared})}
     results, seconds = [dict() for _ in prepared], [0.0] * len(prepared)
     written: list[tuple[dict, Path] | None] = [None] * len(prepared)
-    for (name, resolution, n, held), members in groups.items():
+    for (name, camera, n, held), members in groups.items():
         level, pairs = TEST_SETS[name]
-        shared = SharedViews(renderers[resolution]) if len(members) > 1 else None
+        shared = SharedViews(renderers[camera]) if len(members) > 1 else None
         players = [Player(prepared[j]["agent"], prepared[j]["acting"],
-                          ROEPEnv(level, batch_size=min(batch, n), resolution=resolution, seed=seed_of_test_set(name),
-                                  holdout_pairs=held, pairs=pairs or "train", renderer=shared or renderers[resolution],
-                                  query_pixels=True)) for j in members]
+                          ROEPEnv(level, batch_size=min(batch, n), seed=seed_of_test_set(name), holdout_pairs=held,
+                                  pairs=pairs or "train", renderer=shared or renderers[camera], query_pixels=True,
+                                  **dict(camera))) for j in members]
         desc = (name if len(members) == 1 else f"{name} ({len(members)} models)") if progress else None
         together = run_together(players, n, desc, keep=(SEEN_PIXELS[1:],), shared=shared, seed=seed_of_test_set(name))
         for j, (played, spent) in zip(members, together):
@@ -366,8 +366,7 @@ def main(argv=None) -> int:
     except UsageError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    env = ROEPEnv(args.level, batch_size=args.batch, resolution=state["config"]["profile"]["resolution"],
-                  seed=args.seed)
+    env = ROEPEnv(args.level, batch_size=args.batch, seed=args.seed, **camera_settings(state["config"]["profile"]))
     metrics = evaluate_policy(agent, agent.policy(), env, args.episodes)
     print(json.dumps({"checkpoint": args.checkpoint, "level": args.level, "seed": args.seed,
                       "backbone_weights": state["meta"]["backbone_weights"], **metrics}))

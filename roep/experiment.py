@@ -38,7 +38,7 @@ from roep.checkpoint import (
 )
 from roep.config import STAGE_ORDER, validate
 from roep.devices import resolve_device, resolve_workers, where_it_runs
-from roep.env import ROEPEnv
+from roep.env import ROEPEnv, camera_settings
 from roep.env.workers import make_renderer
 from roep.errors import CheckpointError, ConfigError
 from roep.evaluation import episode_metrics
@@ -130,7 +130,7 @@ class Experiment:
     def renderer(self):
         """One renderer for every stage: a TabletopRenderer, or a RenderPool with env.workers > 1."""
         if self._renderer is None:
-            self._renderer = make_renderer(self.cfg.profile.resolution, self.workers)
+            self._renderer = make_renderer(workers=self.workers, **camera_settings(self.cfg.profile))
         return self._renderer
 
     def build_agent(self) -> Agent:
@@ -208,8 +208,8 @@ class Experiment:
         torch.manual_seed(seed)
         np.random.seed(seed)
         random.seed(seed)
-        env = ROEPEnv(stage.level, batch_size=profile.parallel_episodes, resolution=profile.resolution, seed=seed,
-                      holdout_pairs=self.holdout, renderer=self.renderer, query_pixels=False)
+        env = ROEPEnv(stage.level, batch_size=profile.parallel_episodes, seed=seed, holdout_pairs=self.holdout,
+                      renderer=self.renderer, query_pixels=False, **camera_settings(profile))
         agent = self.build_agent()
         meta = self._meta(name, stage, agent, init)
         learner = self.build_learner(agent, stage, meta)
@@ -282,7 +282,8 @@ class Experiment:
         return {
             "stage": name, "level": stage.level, "seed": int(cfg.seed), "policy": cfg.policy.name,
             "holdout": str(cfg.holdout), "backbone_weights": agent.weights_used, "profile": profile.name,
-            "resolution": int(profile.resolution), "input_size": int(cfg.perception.input_size),
+            "resolution": int(profile.resolution), "framing": str(profile.framing),
+            "input_size": int(cfg.perception.input_size),
             "fusion": cfg.perception.fusion, "learner": str(profile.learner), "lr": float(cfg.optim.lr),
             "actor_lr": float(cfg.optim.actor_lr or cfg.optim.lr), "alpha": float(stage.alpha),
             "beta": float(stage.beta), "entropy": float(stage.entropy), "parallel_episodes": int(profile.parallel_episodes),

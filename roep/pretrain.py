@@ -26,6 +26,7 @@ import torch.nn.functional as F
 from torch import nn
 from tqdm import tqdm
 
+from roep.choices import FRAMINGS
 from roep.io import atomic_path, atomic_write_text
 from roep.modules.perception import FEATURE_CHANNELS, IMAGENET_MEAN, IMAGENET_STD, RANDOM_SEED
 from roep.objects import CATALOG, CATEGORIES, NAMES
@@ -108,11 +109,12 @@ class PretrainScenes:
         return name, float(xy[0]), float(xy[1]), float(self.rng.uniform(-np.pi, np.pi))
 
 
-def render_frames(n: int, resolution: int, seed: int, scenes: str = "one", progress: bool = True):
+def render_frames(n: int, resolution: int, seed: int, scenes: str = "one", progress: bool = True,
+                  framing: str = "square"):
     """n frames from random views with per-cell object labels (0 = none), and each frame's kind."""
     from roep.env import TabletopRenderer
 
-    renderer = TabletopRenderer(resolution)
+    renderer = TabletopRenderer(resolution, framing=framing)
     for name, parts in PROPS:
         renderer.add_prop(name, parts)
     draws = PretrainScenes(scenes, seed)
@@ -120,9 +122,10 @@ def render_frames(n: int, resolution: int, seed: int, scenes: str = "one", progr
     lookup = np.zeros(max(ids) + 1, dtype=np.int64)  # props and the table: no label
     for actor, label in ids.items():
         lookup[actor] = label
-    cells = resolution // STRIDE
-    frames = torch.empty(n, 3, resolution, resolution, dtype=torch.uint8)
-    labels = torch.empty(n, cells, cells, dtype=torch.int64)
+    height, width = renderer.height, renderer.width
+    rows, cols = -(-height // STRIDE), -(-width // STRIDE)  # layer2's grid: ceil(size / 8)
+    frames = torch.empty(n, 3, height, width, dtype=torch.uint8)
+    labels = torch.empty(n, rows, cols, dtype=torch.int64)
     kinds = []
     placed_prop = None
     for i in tqdm(range(n), desc=f"render ({scenes})", disable=not progress):
@@ -134,10 +137,11 @@ def render_frames(n: int, resolution: int, seed: int, scenes: str = "one", progr
         placed_prop = None if prop is None else prop[0]
         rgb, _ = renderer.render(scene, view, visible=False)
         seg = renderer.segmentation()
-        obj = lookup[np.clip(seg, 0, len(lookup) - 1)] * (seg < len(lookup))
+        obj = np.zeros((rows * STRIDE, cols * STRIDE), dtype=np.int64)
+        obj[:height, :width] = lookup[np.clip(seg, 0, len(lookup) - 1)] * (seg < len(lookup))
         frames[i] = torch.from_numpy(rgb).permute(2, 0, 1)
         # A cell belongs to the object that covers any of its pixels: small objects must count.
-        labels[i] = torch.from_numpy(obj[: cells * STRIDE, : cells * STRIDE].reshape(cells, STRIDE, cells, STRIDE).max(axis=(1, 3)))
+        labels[i] = torch.from_numpy(obj.reshape(rows, STRIDE, cols, STRIDE).max(axis=(1, 3)))
         kinds.append(kind)
     return frames, labels, kinds
 
@@ -221,6 +225,7 @@ def main(argv=None) -> int:
                         help="weight of the penalty on feature activity in cells without an object")
     parser.add_argument("--scenes", default="one",
                         help="one: single objects; mixed: also same-category pairs and objects behind props")
+    parser.add_argument("--framing", default="square", help="the frames' framing (profile.framing): square | table")
     parser.add_argument("--out", type=Path, default=Path("weights/backbone_seg128.pt"))
     args = parser.parse_args(argv)
     for name in ("frames", "val_frames", "epochs", "batch"):
@@ -230,12 +235,16 @@ def main(argv=None) -> int:
     if args.scenes not in SCENE_MIXES:
         print(f"error: --scenes {args.scenes!r} is not valid; valid choices: {', '.join(SCENE_MIXES)}", file=sys.stderr)
         return 2
+    if args.framing not in FRAMINGS:
+        print(f"error: --framing {args.framing!r} is not valid; valid choices: {', '.join(FRAMINGS)}", file=sys.stderr)
+        return 2
     if args.resolution < 16 or args.resolution % STRIDE:
         print(f"error: --resolution must be a multiple of {STRIDE} and >= 16, got {args.resolution}", file=sys.stderr)
         return 2
     start = time.time()
     torch.manual_seed(PRETRAIN_SEED)
-    frames, labels, kinds = render_frames(args.frames + args.val_frames, args.resolution, PRETRAIN_SEED, args.scenes)
+    frames, labels, kinds = render_frames(args.frames + args.val_frames, args.resolution, PRETRAIN_SEED, args.scenes,
+                                          framing=args.framing)
     train_x, train_y = frames[: args.frames], labels[: args.frames]
     val_x, val_y, val_kinds = frames[args.frames:], labels[args.frames:], kinds[args.frames:]
     net = SegmentationNet()
@@ -270,7 +279,8 @@ def main(argv=None) -> int:
     provenance = {
         "command": "python -m roep.pretrain " + " ".join(argv if argv is not None else sys.argv[1:]),
         "git_commit": commit, "seed": PRETRAIN_SEED, "scenes": SCENE_DESCRIPTIONS[args.scenes],
-        "frames": args.frames, "val_frames": args.val_frames, "epochs": args.epochs, "resolution": args.resolution,
+        "frames": args.frames, "val_frames": args.val_frames, "epochs": args.epochs,
+        "resolution": args.resolution, "framing": args.framing,
         "lr": args.lr, "batch": args.batch, "object_weight": args.object_weight,
         "background_weight": args.background_weight,
         "seconds": round(time.time() - start, 1), "torch": torch.__version__, "machine": platform.machine(),

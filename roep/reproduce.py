@@ -229,15 +229,15 @@ def figures(layout: Layout, episodes: int = 48) -> None:
     import torch
 
     from roep.checkpoint import load_agent
-    from roep.env import ROEPEnv
+    from roep.env import ROEPEnv, camera_settings
     from roep.evaluation import run_episodes
     from roep.scenes.testsets import TEST_SETS, seed_of_test_set
 
     main, out = layout.run_dir(), layout.results
     training_curves(main, out / "training_curves.png")
     agent, state = load_agent(main / "L4" / "final.pt")
-    env = ROEPEnv(TEST_SETS["L4"][0], batch_size=episodes, resolution=state["config"]["profile"]["resolution"],
-                  seed=seed_of_test_set("L4"))
+    env = ROEPEnv(TEST_SETS["L4"][0], batch_size=episodes, seed=seed_of_test_set("L4"),
+                  **camera_settings(state["config"]["profile"]))
     with torch.inference_mode():
         played = run_episodes(agent, agent.policy(), env, episodes, keep=("pixels",))
     chosen = pick_episodes(played)

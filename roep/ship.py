@@ -30,17 +30,17 @@ def check_figures(checkpoint: str | Path, test_sets=CHECK_SETS, episodes: int = 
     """The model's figures on the first `episodes` episodes of each test set, played as evaluate.py
     plays them (same seeds, batch size and greedy policy), without writing anything."""
     from roep.checkpoint import load_agent
-    from roep.env import ROEPEnv
+    from roep.env import ROEPEnv, camera_settings
     from roep.evaluation import run_episodes, summarize
     from roep.scenes.testsets import TEST_SETS, seed_of_test_set
 
     agent, state = load_agent(checkpoint)
-    resolution = state["config"]["profile"]["resolution"]
+    camera = camera_settings(state["config"]["profile"])
     figures = {}
     for name in test_sets:
         level, _ = TEST_SETS[name]
-        env = ROEPEnv(level, batch_size=min(batch, episodes), resolution=resolution, seed=seed_of_test_set(name),
-                      query_pixels=False)
+        env = ROEPEnv(level, batch_size=min(batch, episodes), seed=seed_of_test_set(name), query_pixels=False,
+                      **camera)
         played = run_episodes(agent, agent.policy(), env, episodes)
         summary = summarize(played)
         figures[name] = {key: summary[key] for key in CHECK_KEYS}

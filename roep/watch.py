@@ -77,12 +77,12 @@ class FixedScene:
         pass
 
 
-def play(agent, resolution: int, scene: Scene):
+def play(agent, camera: dict, scene: Scene):
     """One greedy episode of `scene`; returns the episode with per-step pixels and answer logits."""
     from roep.env import ROEPEnv
     from roep.evaluation import run_episodes
 
-    env = ROEPEnv("L4", batch_size=1, resolution=resolution, seed=0, query_pixels=False)
+    env = ROEPEnv("L4", batch_size=1, seed=0, query_pixels=False, **camera)
     env.sampler = FixedScene(scene)
     return run_episodes(agent, agent.policy(), env, 1, keep=("pixels", "answer_logits"))
 
@@ -158,9 +158,9 @@ def main(argv=None) -> int:
     except (ValueError, UsageError) as exc:  # our checks; a bad or unsafe checkpoint
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    from roep.env import ANSWERS
+    from roep.env import ANSWERS, camera_settings
 
-    episode = play(agent, state["config"]["profile"]["resolution"], scene)
+    episode = play(agent, camera_settings(state["config"]["profile"]), scene)
     steps = steps_of(episode)
     answer = ANSWERS[int(episode["answer"][0])]
     for step in steps:

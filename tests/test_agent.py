@@ -49,6 +49,12 @@ def test_shapes_and_frozen_backbone(agent, env):
 def test_backbone_resizes_to_input_size():
     pixels = torch.randint(0, 255, (2, 3, 40, 40), dtype=torch.uint8)
     assert Backbone("random", input_size=64)(pixels).shape == (2, 128, 8, 8)
+    # a table frame (profile.framing=table) keeps its aspect: input_size is the width
+    wide = torch.randint(0, 255, (2, 3, 24, 40), dtype=torch.uint8)
+    backbone = Backbone("random", input_size=80)
+    assert backbone(wide).shape == (2, 128, 6, 10)
+    resized = torch.nn.functional.interpolate(wide.float(), size=(48, 80), mode="bilinear", antialias=True)
+    assert torch.allclose(backbone(wide), backbone(resized.round().clamp(0, 255).to(torch.uint8)), atol=0.5)
 
 
 def test_memory_cell_formula():

@@ -28,12 +28,21 @@ def act(env, move, answer):
 def test_check_env_specs(make_env):
     env = make_env()
     check_env_specs(env)
+
     obs = env.reset()
     assert obs["pixels"].shape == (4, 3, RES, RES) and obs["pixels"].dtype == torch.uint8
     assert obs["query"].max() < len(NAMES) and (obs["moves"] == 0).all()
     assert obs["action_mask"].all()
     assert set(obs["info"].keys()) == {"label", "kind", "view", "objects", "poses", "query_pixels"}
     assert "label" not in obs.keys()  # ground truth only under info
+
+
+def test_table_frames_flow_through_the_env():
+    env = ROEPEnv("L4", batch_size=3, resolution=40, framing="table", seed=0)
+    check_env_specs(env)
+    assert env.reset()["pixels"].shape == (3, 3, 24, 40)
+    with pytest.raises(ValueError, match="framing 'table' differ from resolution=40, framing='square'"):
+        ROEPEnv("L4", batch_size=3, resolution=40, renderer=env.renderer)
 
 
 @pytest.mark.parametrize("moves,correct,reward", [(0, True, 1.5), (0, False, -0.5), (2, True, 1.25), (2, False, -0.75)])

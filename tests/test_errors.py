@@ -21,6 +21,7 @@ CASES = [
     (["train.py", "+stage=L1", "stage.episodes=0"], "stage.episodes=0 is not valid; it must be an integer >= 1"),
     (["train.py", "policy=foo"], "policy='foo' is not valid; valid choices: exhaustive, learned, oracle, passive"),
     (["train.py", "profile=fast"], "profile='fast' is not valid; valid choices: paper, quick, smoke"),
+    (["train.py", "profile.framing=wide"], "profile.framing='wide' is not valid; valid choices: square, table"),
     (["train.py", "-m", "seed=0,-1"], "seed='-1' is not valid; it must be an integer in [0, 1000000)"),
     (["train.py", "frobnicate=1"], "unknown setting 'frobnicate'; valid settings: "),
     (["train.py", "init_from=/no/such.pt"], "init_from='/no/such.pt': no such checkpoint file"),

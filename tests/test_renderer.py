@@ -6,7 +6,8 @@ from roep.env import TabletopRenderer
 from roep.env.verify import verify
 from roep.objects import BY_CATEGORY
 from roep.scenes import Scene
-from roep.scenes.geometry import NUM_VIEWS, PLACEMENT_RADIUS, TABLE_RADIUS, project
+from roep.scenes import SceneSampler
+from roep.scenes.geometry import NUM_VIEWS, PLACEMENT_RADIUS, TABLE_BAND, TABLE_RADIUS, frame_shape, project
 
 
 def one(name, x=0.0, y=0.0, yaw=0.0):
@@ -95,3 +96,30 @@ def test_no_device_says_run_setup():
     proc = run_cli("-c", code, env={"VK_ICD_FILENAMES": "/nonexistent/icd.json"})
     assert proc.returncode != 0
     assert "RenderDeviceError" in proc.stderr and "scripts/setup.sh" in proc.stderr
+
+
+def test_the_table_framing_cuts_only_empty_rows():
+    # 160 px: the band starts at exactly 16 px, so the table frame is the square frame's rows 16..111
+    square, table = TabletopRenderer(160), TabletopRenderer(160, framing="table")
+    assert (table.height, table.width) == frame_shape(160, "table") == (96, 160)
+    top = int(TABLE_BAND[0] * 160)
+    sampler = SceneSampler("L4", seed=21)
+    for i in range(24):
+        scene, view = sampler.sample(), (5 * i) % NUM_VIEWS
+        whole, seen_whole = square.render(scene, view)
+        band, seen_band = table.render(scene, view)
+        assert band.shape == (96, 160, 3)
+        assert seen_band == seen_whole  # every pixel of every object lies in the band
+        assert np.abs(band.astype(int) - whole[top:top + 96].astype(int)).max() <= 1
+    with pytest.raises(ValueError, match="unknown framing 'wide'; valid framings: square, table"):
+        TabletopRenderer(32, framing="wide")
+
+
+def test_the_table_camera_matches_geometry():
+    table = TabletopRenderer(128, framing="table")
+    for view in (0, 5):
+        for x, y in ((0.0, 0.0), (0.3, -0.2), (-0.3, 0.25)):
+            table.render(one("rubiks_cube", x, y), view)
+            v, u = np.nonzero(table.segmentation() == table.actor_id("rubiks_cube"))
+            pu, pv = project(np.array([[x, y, 0.0285]]), view, 128, "table")[0][0]
+            assert abs(u.mean() - pu) < 2 and abs(v.mean() - pv) < 2

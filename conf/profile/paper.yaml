@@ -2,6 +2,7 @@
 # 900k / 900k / 400k / 400k training episodes and 10k test episodes per test set.
 name: paper
 resolution: 256
+framing: square  # the whole 58-degree view (the paper does not record its camera)
 input_size: 224
 perception_weights: auto
 fusion: concat  # the paper's head: two 3x3 convs, average pool, query joined in the memory

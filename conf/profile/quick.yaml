@@ -2,7 +2,8 @@
 # pretrained backbone (weights/*.json says how it was made) and our query-conditioned detector head;
 # every change of the paper's protocol is a value here and is written to each results.json.
 name: quick
-resolution: 128
+resolution: 128  # frame width in pixels
+framing: square  # square: the whole view | table: only the band of rows that holds the table (roep.scenes.geometry)
 input_size: 128
 perception_weights: weights/backbone_seg128.pt
 fusion: detect  # ours: query-conditioned linear detectors, max-pooled (roep.modules.perception)

@@ -1,6 +1,7 @@
 # Seconds per stage: for tests and for trying the pipeline.
 name: smoke
 resolution: 32
+framing: square
 input_size: 32
 perception_weights: random
 fusion: detect

@@ -16,7 +16,10 @@ from roep.scenes.geometry import (
     TABLE_RADIUS,
     camera_pose,
     camera_quat,
+    check_framing,
     check_view,
+    frame_shape,
+    intrinsics,
 )
 from roep.objects.primitives import quat_axis_angle
 
@@ -45,9 +48,10 @@ class TabletopRenderer:
     each object name in the scene to its number of pixels in the image.
     """
 
-    def __init__(self, resolution: int = 256, shader: str = "minimal"):
+    def __init__(self, resolution: int = 256, shader: str = "minimal", framing: str = "square"):
         if not isinstance(resolution, (int, np.integer)) or resolution < 16:
             raise ValueError(f"resolution must be an integer >= 16, got {resolution!r}")
+        self.framing = check_framing(framing)
         if shader not in SHADERS:
             raise ValueError(f"unknown shader {shader!r}; valid shaders: {', '.join(SHADERS)}")
         self.resolution = int(resolution)
@@ -67,7 +71,12 @@ class TabletopRenderer:
         self._ids = {actor.per_scene_id: name for name, actor in self._actors.items()}
         self._placed: set[str] = set()
         self._props: dict = {}
-        self._camera = self._scene.add_camera("robot_eye", self.resolution, self.resolution, float(CAMERA_FOVY), 0.05, 20.0)
+        self.height, self.width = frame_shape(self.resolution, framing)
+        self._camera = self._scene.add_camera("robot_eye", self.width, self.height, float(CAMERA_FOVY), 0.05, 20.0)
+        if framing != "square":  # the square camera as it always was, to the last bit
+            focal, cx, cy = intrinsics(self.resolution, framing)
+            self._camera.set_focal_lengths(focal, focal)
+            self._camera.set_principal_point(cx, cy)
 
     # ---- building ---------------------------------------------------------------------------
     def _material(self, rgb):

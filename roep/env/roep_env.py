@@ -19,7 +19,7 @@ from torchrl.envs import EnvBase
 
 from roep.objects import NAMES, word_index
 from roep.scenes import KINDS, SceneSampler
-from roep.scenes.geometry import NUM_VIEWS
+from roep.scenes.geometry import NUM_VIEWS, frame_shape
 
 from .renderer import TabletopRenderer
 
@@ -36,6 +36,12 @@ def episode_reward(correct: torch.Tensor, moves: torch.Tensor) -> torch.Tensor:
     return torch.where(correct, 1.0, -1.0) + 1.0 / (moves.to(torch.float32) + 2.0)
 
 
+def camera_settings(profile) -> dict:
+    """The frames a run's profile asks for, as ROEPEnv / make_renderer keywords: `resolution` and
+    `framing` (square where a checkpoint predates the setting)."""
+    return {"resolution": int(profile["resolution"]), "framing": str(profile.get("framing", "square"))}
+
+
 class ROEPEnv(EnvBase):
     """Batched robotic object existence prediction.
 
@@ -49,20 +55,22 @@ class ROEPEnv(EnvBase):
 
     def __init__(self, level: str = "L4", batch_size: int = 8, resolution: int = 256, seed: int | None = 0,
                  holdout_pairs: Iterable = (), pairs: str = "train", renderer: TabletopRenderer | None = None,
-                 device: str | torch.device = "cpu", query_pixels: bool = True):
+                 device: str | torch.device = "cpu", query_pixels: bool = True, framing: str = "square"):
         if not isinstance(batch_size, (int, np.integer)) or isinstance(batch_size, bool) or batch_size < 1:
             raise ValueError(f"batch_size must be an integer >= 1, got {batch_size!r}")
-        if renderer is not None and renderer.resolution != resolution:
-            raise ValueError(f"renderer resolution {renderer.resolution} differs from resolution={resolution}")
+        if renderer is not None and (renderer.resolution, renderer.framing) != (resolution, framing):
+            raise ValueError(f"renderer resolution {renderer.resolution}, framing {renderer.framing!r} differ from "
+                             f"resolution={resolution}, framing={framing!r}")
         self.sampler = SceneSampler(level, seed=seed, holdout_pairs=holdout_pairs, pairs=pairs)
-        self.renderer = renderer or TabletopRenderer(resolution)
+        self.renderer = renderer or TabletopRenderer(resolution, framing=framing)
         super().__init__(batch_size=torch.Size([int(batch_size)]), device=device)
-        self.level, self.resolution = level, int(resolution)
+        self.level, self.resolution, self.framing = level, int(resolution), framing
+        self.height, self.width = frame_shape(self.resolution, framing)
         self.measure_query_pixels = bool(query_pixels)  # False: info.query_pixels is -1, frames are faster
         n = int(batch_size)
         self.scenes = [None] * n
         self._frames: list[dict[int, tuple[torch.Tensor, dict]]] = [dict() for _ in range(n)]
-        self._pixels = torch.zeros(n, resolution, resolution, 3, dtype=torch.uint8)  # HWC, as rendered
+        self._pixels = torch.zeros(n, self.height, self.width, 3, dtype=torch.uint8)  # HWC, as rendered
         self._view = torch.zeros(n, dtype=torch.int64)
         self._moves = torch.zeros(n, dtype=torch.int64)
         self._query = torch.zeros(n, dtype=torch.int64)
@@ -74,9 +82,9 @@ class ROEPEnv(EnvBase):
         self._make_specs()
 
     def _make_specs(self) -> None:
-        shape, res = self.batch_size, self.resolution
+        shape, height, width = self.batch_size, self.height, self.width
         self.observation_spec = Composite(
-            pixels=Bounded(0, 255, shape=(*shape, 3, res, res), dtype=torch.uint8),
+            pixels=Bounded(0, 255, shape=(*shape, 3, height, width), dtype=torch.uint8),
             query=Categorical(len(NAMES), shape=shape),
             moves=Bounded(0, MAX_MOVES, shape=shape, dtype=torch.int64),
             action_mask=Binary(n=len(MOVES), shape=(*shape, len(MOVES)), dtype=torch.bool),
@@ -86,7 +94,7 @@ class ROEPEnv(EnvBase):
                 view=Categorical(NUM_VIEWS, shape=shape),
                 objects=Bounded(-1, len(NAMES) - 1, shape=(*shape, MAX_OBJECTS), dtype=torch.int64),
                 poses=Unbounded(shape=(*shape, MAX_OBJECTS, 3)),
-                query_pixels=Bounded(-1, res * res, shape=shape, dtype=torch.int64),  # -1: not measured
+                query_pixels=Bounded(-1, height * width, shape=shape, dtype=torch.int64),  # -1: not measured
                 shape=shape,
             ),
             shape=shape,

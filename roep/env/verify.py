@@ -49,7 +49,8 @@ def verify(level: str, scenes: int, seed: int, renderer: TabletopRenderer, progr
             ratios.append(occlusion_ratio(renderer, scene))
         else:
             visible.append(all_visible(renderer, scene))
-    out = {"level": level, "scenes": scenes, "seed": seed, "resolution": renderer.resolution}
+    out = {"level": level, "scenes": scenes, "seed": seed, "resolution": renderer.resolution,
+           "framing": renderer.framing}
     if ratios:
         r = np.asarray(ratios)
         out.update(occluded_scenes=len(r), occluded_rate=float((r <= MAX_VISIBLE_RATIO).mean()),
@@ -65,6 +66,7 @@ def main(argv=None) -> int:
     parser.add_argument("--scenes", type=int, default=500)
     parser.add_argument("--seed", type=int, default=12345)
     parser.add_argument("--resolution", type=int, default=256)
+    parser.add_argument("--framing", default="square", help="square | table (profile.framing)")
     parser.add_argument("--out", type=Path, help="also write the rates, per level, to this JSON file")
     args = parser.parse_args(argv)
     levels = args.level or ["L2", "L3"]
@@ -78,7 +80,7 @@ def main(argv=None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     try:
-        renderer = TabletopRenderer(args.resolution)
+        renderer = TabletopRenderer(args.resolution, framing=args.framing)
     except (ValueError, RuntimeError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -14,27 +14,28 @@ import os
 
 from roep.devices import resolve_workers, usable_cores
 from roep.scenes import SceneSampler
+from roep.scenes.geometry import check_framing, frame_shape
 
 from .renderer import RenderDeviceError, TabletopRenderer
 
 log = logging.getLogger(__name__)
 
 
-def make_renderer(resolution: int, workers=1, shader: str = "minimal"):
+def make_renderer(resolution: int, workers=1, shader: str = "minimal", framing: str = "square"):
     """A TabletopRenderer (workers=1) or a RenderPool of that many processes; both have `render`,
-    `render_many` and `resolution`."""
+    `render_many`, `resolution`, `framing`, `height` and `width`."""
     count = resolve_workers(workers)
     if count == 1:
-        return TabletopRenderer(resolution, shader)
+        return TabletopRenderer(resolution, shader, framing)
     log.info("starting %d render worker processes (%d px); each compiles its shaders first", count, resolution)
-    return RenderPool(resolution, count, shader)
+    return RenderPool(resolution, count, shader, framing)
 
 
-def _serve(conn, resolution: int, shader: str, threads: int) -> None:
+def _serve(conn, resolution: int, shader: str, threads: int, framing: str) -> None:
     """A worker: build a renderer, then render each list of (scene, view, visible) it is sent."""
     os.environ.setdefault("LP_NUM_THREADS", str(threads))  # before the Vulkan driver starts
     try:
-        renderer = TabletopRenderer(resolution, shader)
+        renderer = TabletopRenderer(resolution, shader, framing)
         renderer.render(SceneSampler("L1", seed=0).sample(), 0)  # compiles the shaders now, not in the first step
     except Exception as exc:  # no Vulkan device in the worker: say so in the main process
         conn.send(("error", f"{type(exc).__name__}: {exc}"))
@@ -53,16 +54,18 @@ def _serve(conn, resolution: int, shader: str, threads: int) -> None:
 class RenderPool:
     """`workers` renderer processes behind the TabletopRenderer interface."""
 
-    def __init__(self, resolution: int = 256, workers: int = 2, shader: str = "minimal"):
+    def __init__(self, resolution: int = 256, workers: int = 2, shader: str = "minimal", framing: str = "square"):
         if not isinstance(workers, int) or workers < 1:
             raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
         self.resolution, self.shader, self.workers = int(resolution), shader, workers
+        self.framing = check_framing(framing)
+        self.height, self.width = frame_shape(self.resolution, framing)
         context = multiprocessing.get_context("spawn")
         threads = max(1, usable_cores() // workers)
         self._conns, self._procs = [], []
         for _ in range(workers):
             parent, child = context.Pipe()
-            proc = context.Process(target=_serve, args=(child, self.resolution, shader, threads), daemon=True)
+            proc = context.Process(target=_serve, args=(child, self.resolution, shader, threads, framing), daemon=True)
             proc.start()
             child.close()
             self._conns.append(parent)

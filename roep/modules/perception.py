@@ -60,7 +60,8 @@ def describe_file(path) -> str:
 
 
 class Backbone(nn.Module):
-    """ResNet18 stem + layer1 + layer2, frozen and always in eval mode: pixels -> 128 x s/8 x s/8."""
+    """ResNet18 stem + layer1 + layer2, frozen and always in eval mode: pixels -> 128 x h/8 x s/8 (s the
+    input size, h = s for square frames, s x its aspect for table frames)."""
 
     def __init__(self, weights: str = "auto", input_size: int = 224, autocast: bool = False):
         super().__init__()
@@ -125,9 +126,11 @@ class Backbone(nn.Module):
     @torch.no_grad()
     def features(self, pixels: torch.Tensor) -> torch.Tensor:
         x = pixels.to(torch.float32).contiguous(memory_format=torch.channels_last) / 255.0
-        if x.shape[-1] != self.input_size or x.shape[-2] != self.input_size:
-            x = F.interpolate(x, size=(self.input_size, self.input_size), mode="bilinear", antialias=True,
-                              align_corners=False)
+        height, width = x.shape[-2:]
+        # input_size is the width; a table frame (profile.framing) keeps its aspect
+        size = (self.input_size if height == width else round(height * self.input_size / width), self.input_size)
+        if (height, width) != size:
+            x = F.interpolate(x, size=size, mode="bilinear", antialias=True, align_corners=False)
         x = (x - self.mean) / self.std
         if not self.autocast:
             return self.body(x)

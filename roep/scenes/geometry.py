@@ -10,6 +10,7 @@ from functools import lru_cache
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
+from roep.choices import FRAMINGS
 from roep.objects import CATALOG
 from roep.objects.primitives import quat_axis_angle, quat_matrix, quat_mul
 
@@ -24,6 +25,34 @@ VIEW_STEP = 2 * np.pi / NUM_VIEWS  # 30 degrees; view k sits at angle k * VIEW_S
 # top of a 0.30 m bottle at the far edge stays inside the image (see tests/test_renderer.py).
 CAMERA_FOVY = np.deg2rad(58.0)
 CAMERA_PITCH = np.deg2rad(25.0)  # downwards
+# How a frame of `resolution` px width is cut from the camera's view. square: the whole 58 degree
+# view, resolution x resolution. table: the same width and horizontal view, only the rows of the
+# square frame from TABLE_BAND[0] to TABLE_BAND[1] of its height: the table top spans 0.32-0.67 of
+# the square frame's height and a 0.30 m object's top stays below 0.13 (tests/test_renderer.py), the
+# rest is black sky, the table's pedestal and the floor. So at 0.6 of the pixels a table frame shows
+# the objects as large as the square frame; at the same pixel count, 1.29 times as large.
+TABLE_BAND = (0.10, 0.70)
+
+
+def check_framing(framing) -> str:
+    if framing not in FRAMINGS:
+        raise ValueError(f"unknown framing {framing!r}; valid framings: {', '.join(FRAMINGS)}")
+    return framing
+
+
+def frame_shape(resolution: int, framing: str = "square") -> tuple[int, int]:
+    """(height, width) in pixels of a frame `resolution` px wide."""
+    if check_framing(framing) == "square":
+        return resolution, resolution
+    return int(round(resolution * (TABLE_BAND[1] - TABLE_BAND[0]))), resolution
+
+
+def intrinsics(resolution: int, framing: str = "square") -> tuple[float, float, float]:
+    """Focal length and principal point (cx, cy) in pixels: the same focal length in both framings
+    (the width and the horizontal view are the same), the table frame's rows shifted up."""
+    focal = (resolution / 2) / np.tan(CAMERA_FOVY / 2)
+    shift = 0.0 if check_framing(framing) == "square" else TABLE_BAND[0] * resolution
+    return focal, resolution / 2, resolution / 2 - shift
 
 
 def check_view(view) -> int:
@@ -55,13 +84,13 @@ def camera_quat(view: int) -> tuple[float, float, float, float]:
     return quat_mul(yaw, pitch)
 
 
-def project(points: np.ndarray, view: int, resolution: int) -> tuple[np.ndarray, np.ndarray]:
+def project(points: np.ndarray, view: int, resolution: int, framing: str = "square") -> tuple[np.ndarray, np.ndarray]:
     """Pixel coordinates (u right, v down, N x 2) and depth along the optical axis of table-frame points."""
     position, rot = camera_pose(view)
     cam = (np.asarray(points) - position) @ rot  # columns: forward, left, up
     depth = cam[:, 0]
-    focal = (resolution / 2) / np.tan(CAMERA_FOVY / 2)
-    uv = np.stack([resolution / 2 - focal * cam[:, 1] / depth, resolution / 2 - focal * cam[:, 2] / depth], axis=1)
+    focal, cx, cy = intrinsics(resolution, framing)
+    uv = np.stack([cx - focal * cam[:, 1] / depth, cy - focal * cam[:, 2] / depth], axis=1)
     return uv, depth
 
 
@@ -84,10 +113,11 @@ def placed_part_points(name: str, x: float, y: float, yaw: float) -> list[np.nda
 class Silhouette:
     """The image region an object covers from one view: a union of convex polygons, one per part."""
 
-    def __init__(self, name: str, x: float, y: float, yaw: float, view: int = 0, resolution: int = 256):
+    def __init__(self, name: str, x: float, y: float, yaw: float, view: int = 0, resolution: int = 256,
+                 framing: str = "square"):
         self.polygons = []
         parts = placed_part_points(name, x, y, yaw)
-        all_uv, _ = project(np.concatenate(parts), view, resolution)  # one projection for every part
+        all_uv, _ = project(np.concatenate(parts), view, resolution, framing)  # one projection for every part
         start = 0
         for pts in parts:
             uv, start = all_uv[start:start + len(pts)], start + len(pts)
