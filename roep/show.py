@@ -3,6 +3,8 @@
     python -m roep.show --level L3 --seed 0 --out scene.png
     python -m roep.show --object marble --out marble.png   (the object alone at the table's centre)
     python -m roep.show --catalog --out objects.png
+    python -m roep.show --framings --level L2 --out framing.png   (square 128 px against table 160 px frames)
+    python -m roep.show --framing table --resolution 160 --out scene.png
 """
 from __future__ import annotations
 
@@ -95,6 +97,30 @@ def draw_catalog(renderer, out: Path, yaw: float = 0.6) -> Path:
     return save_figure(fig, out)
 
 
+def draw_framings(sampler, out: Path, count: int = 4, framings=(("square", 128), ("table", 160))) -> Path:
+    """The same scenes and views in each (framing, width) of `framings`, at their true pixel sizes:
+    where the pixels go, and how many fall on each object."""
+    import numpy as np
+
+    from roep.env.renderer import TabletopRenderer
+
+    renderers = [TabletopRenderer(width, framing=framing) for framing, width in framings]
+    fig, axes = pyplot().subplots(count, len(framings), figsize=(4.2 * len(framings), 3.3 * count), squeeze=False)
+    for row in range(count):
+        scene, view = sampler.sample(), (row * 5) % 12
+        for ax, renderer in zip(axes[row], renderers):
+            rgb, visible = renderer.render(scene, view)
+            canvas = np.full((max(r.height for r in renderers), max(r.width for r in renderers), 3), 255, np.uint8)
+            canvas[:renderer.height, :renderer.width] = rgb  # true size: the white is pixels not rendered
+            ax.imshow(canvas, interpolation="nearest")
+            ax.set_axis_off()
+            pixels = ", ".join(f"{n} {p} px" for n, p in visible.items())
+            ax.set_title(f"{renderer.framing} {renderer.width}x{renderer.height} ({renderer.width * renderer.height} px), "
+                         f"view {view}\n{pixels}", fontsize=8)
+    fig.suptitle("Where the pixels go: the same scenes framed square and to the table (roep.scenes.geometry)")
+    return save_figure(fig, out, top=0.97)
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--level", default="L3", help=f"one of {', '.join(LEVELS)}")
@@ -103,6 +129,9 @@ def main(argv=None) -> int:
     parser.add_argument("--out", type=Path, default=Path("outputs/show.png"))
     parser.add_argument("--object", help="draw this object alone instead of a sampled scene")
     parser.add_argument("--catalog", action="store_true", help="draw the 21 objects instead of a scene")
+    parser.add_argument("--framing", default="square", help="square | table (profile.framing)")
+    parser.add_argument("--framings", action="store_true",
+                        help="draw four scenes square at 128 px and framed to the table at 160 px, side by side")
     args = parser.parse_args(argv)
     try:
         sampler = SceneSampler(args.level, seed=args.seed)
@@ -112,10 +141,13 @@ def main(argv=None) -> int:
             alone = Scene(((get_object(args.object).name, 0.0, 0.0, 0.6),), args.object, True, "one")
         from roep.env.renderer import TabletopRenderer
 
-        renderer = TabletopRenderer(args.resolution)
+        renderer = TabletopRenderer(args.resolution, framing=args.framing)
     except (ValueError, RuntimeError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    if args.framings:
+        print(f"framings: wrote {draw_framings(sampler, args.out)}")
+        return 0
     if args.catalog:
         print(f"catalogue: wrote {draw_catalog(renderer, args.out)}")
         return 0

@@ -24,8 +24,17 @@ def test_show_catalog(tmp_path):
     assert Image.open(out).size[0] > 1000
 
 
+def test_show_framings_side_by_side(tmp_path):
+    out = tmp_path / "framing.png"
+    proc = run_cli("-m", "roep.show", "--framings", "--level", "L2", "--out", str(out))
+    assert proc.returncode == 0, proc.stderr
+    assert Image.open(out).size[1] > Image.open(out).size[0]  # four rows of two frames
+
+
 @pytest.mark.parametrize("args,message", [
     (["-m", "roep.show", "--level", "L7"], "error: unknown level 'L7'; valid levels: L1, L2, L3, L4"),
+    (["-m", "roep.show", "--framing", "wide"], "error: unknown framing 'wide'; valid framings: square, table"),
+    (["-m", "roep.env.verify", "--framing", "wide"], "error: unknown framing 'wide'; valid framings: square, table"),
     (["-m", "roep.env.verify", "--level", "X"], "error: unknown level 'X'; valid levels: L1, L2, L3, L4"),
     (["-m", "roep.env.verify", "--scenes", "0"], "error: --scenes must be >= 1, got 0"),
 ])
