@@ -1,9 +1,11 @@
 """Does the paper's agent learn at all? A short L1 training run, evaluated on fresh episodes."""
-from roep.env import ROEPEnv
+from omegaconf import OmegaConf
+
+from roep.env import ROEPEnv, camera_settings
 from roep.evaluation import evaluate_policy
 from roep.checkpoint import load_agent
 
-from conftest import run_cli
+from conftest import ROOT, run_cli
 
 EPISODES = 1536  # about 30 seconds of training here (2 cores)
 TEST_SEED = 987_654  # far from the training seeds (1000 * seed + stage)
@@ -19,8 +21,9 @@ def test_l1_accuracy_rises_above_chance(tmp_path):
                    timeout=400)
     assert proc.returncode == 0, proc.stderr[-3000:]
     agent, state = load_agent(tmp_path / "L1" / "final.pt")
-    assert state["meta"]["backbone_weights"].startswith("file:weights/backbone_seg128.pt (sha256 ")
-    env = ROEPEnv("L1", batch_size=50, resolution=128, seed=TEST_SEED)
+    quick = OmegaConf.load(ROOT / "conf" / "profile" / "quick.yaml")
+    assert state["meta"]["backbone_weights"].startswith(f"file:{quick.perception_weights} (sha256 ")
+    env = ROEPEnv("L1", batch_size=50, seed=TEST_SEED, **camera_settings(state["config"]["profile"]))
     metrics = evaluate_policy(agent, agent.policy(), env, TEST_EPISODES)
     assert metrics["episodes"] == TEST_EPISODES
     assert metrics["accuracy"] >= MIN_ACCURACY, metrics
