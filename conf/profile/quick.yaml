@@ -1,11 +1,15 @@
-# The CPU reproduction (about 10 minutes per curriculum here): 128 px frames, the project's own
-# pretrained backbone (weights/*.json says how it was made) and our query-conditioned detector head;
-# every change of the paper's protocol is a value here and is written to each results.json.
+# The CPU reproduction (about 10 minutes per curriculum here): 160 x 96 frames framed to the table,
+# the project's own pretrained backbone (weights/*.json says how it was made) and our query-conditioned
+# detector head; every change of the paper's protocol is a value here and is written to each results.json.
 name: quick
-resolution: 128  # frame width in pixels
-framing: square  # square: the whole view | table: only the band of rows that holds the table (roep.scenes.geometry)
-input_size: 128
-perception_weights: weights/backbone_seg128.pt
+resolution: 160  # frame width in pixels
+# ours: only the band of rows that holds the table (roep.scenes.geometry): 160 x 96 px, 0.94 of a square
+# 128 px frame's pixels, each object 1.25 times as large (square: the whole view, the paper's kind of frame)
+framing: table
+input_size: 160
+# pretrained on table frames of single objects, same-category pairs and objects behind props
+# (python -m roep.pretrain ... --framing table --scenes mixed; BENCHMARKS.md, session 9)
+perception_weights: weights/backbone_mixed_table160.pt
 fusion: detect  # ours: query-conditioned linear detectors, max-pooled (roep.modules.perception)
 lr: 1.0e-3
 episodes: {L1: 4096, L2: 4096, L3: 6144, L4: 6144}
