@@ -1,14 +1,16 @@
 """Pretrain the perception backbone on the project's own rendered frames.
 
-    python -m roep.pretrain --frames 6000 --epochs 4 --resolution 128 --out weights/backbone_seg128.pt
+    python -m roep.pretrain --frames 8000 --epochs 6 --resolution 160 --framing table --scenes mixed \
+        --out weights/backbone_mixed_table160.pt        (the quick profile's, docs/training.md)
 
 ImageNet weights cannot be had on every machine, and a frozen random ResNet18 learns the task very
 slowly (REFERENCE.md section 10). The renderer gives free labels instead: its segmentation says
 which object covers every pixel. ResNet18 up to layer2 plus a 1x1 classifier is trained to name
 the object (or "none") in every cell of the layer2 feature grid, with its features kept quiet in
-cells without an object, on single-object scenes (no object pairs, so no holdout pair is ever
-seen) from random viewpoints. The classifier is then dropped; the
-backbone is saved with its provenance beside it (FILE.json) and used by `perception.weights=FILE`.
+cells without an object, from random viewpoints, on single objects (`--scenes one`) or also on
+same-category pairs and objects behind non-catalogue props (`--scenes mixed`); never on a
+cross-category pair, so no holdout pair is ever seen. The classifier is then dropped; the best
+epoch's backbone is saved with its provenance beside it (FILE.json) and used by `perception.weights=FILE`.
 """
 from __future__ import annotations
 

@@ -42,7 +42,8 @@ def test_tables_have_their_rows_and_columns(reproduced):
     assert "seen 100+ px" in breakdown.columns
     assert list(breakdown["model"].unique()) == ["Model_L1", "Model_L2", "Model_L3", "Final",
                                                  "passive", "random", "exhaustive", "oracle"]
-    assert breakdown.drop(columns=["model", "test set"]).stack().between(0, 100).all()
+    cells = breakdown.drop(columns=["model", "test set"]).stack().dropna()  # empty cells (no episode) are NaN
+    assert len(cells) > 0 and cells.between(0, 100).all()
     for name in ("table_stages", "table_baselines", "table_generalization", "table_breakdown"):
         markdown = (out / f"{name}.md").read_text()
         assert "profile `smoke`" in markdown and "backbone weights `random`" in markdown
