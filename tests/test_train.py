@@ -62,8 +62,16 @@ def test_single_stage_after_the_curriculum(curriculum, tmp_path):
         result = json.loads((run_dir / "L3" / "results.json").read_text())
         assert result["episodes"] == 16 and result["init_from"] == str(run_dir / "L2" / "final.pt")
         assert result["device"] == "cpu" and result["render_workers"] == workers and result["device_name"]
+        assert result["framing"] == "square"
         finals.append(torch.load(run_dir / "L3" / "final.pt", weights_only=True)["model"])
     assert all(torch.equal(finals[0][k], finals[1][k]) for k in finals[0])
+    # the same stage on table frames (profile.framing), rendered by the two worker processes
+    run_dir = tmp_path / "table"
+    shutil.copytree(curriculum[0] / "L2", run_dir / "L2")
+    proc = run_cli(*SMOKE, "+stage=L3", "stage.episodes=16", f"run_dir={run_dir}", "env.workers=2",
+                   "profile.framing=table", timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert json.loads((run_dir / "L3" / "results.json").read_text())["framing"] == "table"
 
 
 def test_exploration_episodes_train_only_the_prediction(curriculum, tmp_path):
