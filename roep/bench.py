@@ -71,16 +71,17 @@ def bench_env(renderer, batch: int, steps: int = 40) -> float:
     return steps * batch / (time.perf_counter() - start)
 
 
-def bench_networks(input_size: int, weights: str, batch: int = 32, height: int | None = None) -> dict:
+def bench_networks(input_size: int, weights: str, batch: int = 32, frame: tuple[int, int] | None = None) -> dict:
     """Milliseconds per image of the frozen backbone (channels-last, and contiguous as before), of the
     same backbone's forward + backward if it were trained, and of each head option's forward + backward,
-    on input_size-wide images `height` high (None: square; a table frame's, profile.framing)."""
+    on the backbone's input for frames of `frame` = (height, width) (None: square)."""
     from roep.modules.agent import WORD_DIM
     from roep.modules.perception import FUSIONS, Backbone, perception_head
 
     backbone = Backbone(weights, input_size)
     contiguous = copy.deepcopy(backbone).to(memory_format=torch.contiguous_format)
-    pixels = torch.randint(0, 256, (batch, 3, height or input_size, input_size), dtype=torch.uint8)
+    shape = backbone.input_shape(*frame) if frame else (input_size, input_size)
+    pixels = torch.randint(0, 256, (batch, 3, *shape), dtype=torch.uint8)
     with torch.inference_mode():
         backbone_s = _timed(lambda: backbone(pixels), 5)
         contiguous_s = _timed(lambda: contiguous.body((pixels / 255.0 - contiguous.mean) / contiguous.std), 5)
@@ -174,8 +175,7 @@ def run(profile: str = "quick", train_episodes: int = 256) -> dict:
     render_segmentation_fps = bench_render(renderer, visible=True)
     env_fps = bench_env(renderer, p.parallel_episodes)
     weights = cfg.perception.weights if Path(cfg.perception.weights).is_file() else "random"
-    width = cfg.perception.input_size  # the backbone's input: the frame scaled to this width
-    networks = bench_networks(width, weights, height=round(renderer.height * width / renderer.width))
+    networks = bench_networks(cfg.perception.input_size, weights, frame=(renderer.height, renderer.width))
     heads = networks.pop("heads")
     from roep.devices import available_devices, device_name, resolve_device
 

@@ -70,15 +70,20 @@ def best_first_moves(query: str, scene: tuple, seen: float | None = None) -> set
     return {move for move, k in steps.items() if k == min(steps.values())}
 
 
+def query_and_scene(episodes: TensorDict, i: int) -> tuple[str, tuple]:
+    """Episode i's query word and its scene's (name, x, y, yaw) objects."""
+    from roep.modules.policies import scene_objects
+
+    return NAMES[int(episodes["query"][i])], scene_objects(episodes["objects"][i], episodes["poses"][i])
+
+
 def first_move_agreement(episodes: TensorDict, seen: float | None = None) -> float | None:
     """The share of episodes (with a known `first_move`; -1: not recorded) whose first action
     agrees with the reasoning table: a move where it says move, stop where it says stop (the
     training curves' version of `table_agreement`, from the episodes without their steps)."""
-    from roep.modules.policies import scene_objects
-
     agree = known = 0
     for i in (episodes["first_move"] >= 0).nonzero().flatten().tolist():
-        query, scene = NAMES[int(episodes["query"][i])], scene_objects(episodes["objects"][i], episodes["poses"][i])
+        query, scene = query_and_scene(episodes, i)
         agree += table_says_move(query, scene, seen) == (int(episodes["first_move"][i]) != STOP)
         known += 1
     return agree / known if known else None
@@ -87,11 +92,9 @@ def first_move_agreement(episodes: TensorDict, seen: float | None = None) -> flo
 def reasoning_metrics(episodes: TensorDict, seen: float | None = None) -> dict[str, float | int | None]:
     """Beyond the paper: agreement of the first move with the reasoning table, moves where none is
     needed, and whether a first move goes to the side that shows the hidden place soonest."""
-    from roep.modules.policies import scene_objects
-
     agree, idle_moves, best, first_moves = 0, [], 0, 0
     for i in range(len(episodes)):
-        query, scene = NAMES[int(episodes["query"][i])], scene_objects(episodes["objects"][i], episodes["poses"][i])
+        query, scene = query_and_scene(episodes, i)
         first = int(episodes["steps", "move"][i, 0])
         needed = table_says_move(query, scene, seen)
         agree += needed == (first != STOP)

@@ -235,12 +235,11 @@ def main(argv=None) -> int:
         if getattr(args, name) < 1:
             print(f"error: --{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}", file=sys.stderr)
             return 2
-    if args.scenes not in SCENE_MIXES:
-        print(f"error: --scenes {args.scenes!r} is not valid; valid choices: {', '.join(SCENE_MIXES)}", file=sys.stderr)
-        return 2
-    if args.framing not in FRAMINGS:
-        print(f"error: --framing {args.framing!r} is not valid; valid choices: {', '.join(FRAMINGS)}", file=sys.stderr)
-        return 2
+    for name, choices in (("scenes", SCENE_MIXES), ("framing", FRAMINGS)):
+        if getattr(args, name) not in choices:
+            print(f"error: --{name} {getattr(args, name)!r} is not valid; valid choices: {', '.join(choices)}",
+                  file=sys.stderr)
+            return 2
     if args.resolution < 16 or args.resolution % STRIDE:
         print(f"error: --resolution must be a multiple of {STRIDE} and >= 16, got {args.resolution}", file=sys.stderr)
         return 2

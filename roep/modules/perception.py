@@ -123,12 +123,16 @@ class Backbone(nn.Module):
             return self.memo.features(self, pixels)
         return self.features(pixels)
 
+    def input_shape(self, height: int, width: int) -> tuple[int, int]:
+        """(height, width) that frames of this shape are resized to: input_size is the width, and a
+        table frame (profile.framing) keeps its aspect."""
+        return (self.input_size if height == width else round(height * self.input_size / width), self.input_size)
+
     @torch.no_grad()
     def features(self, pixels: torch.Tensor) -> torch.Tensor:
         x = pixels.to(torch.float32).contiguous(memory_format=torch.channels_last) / 255.0
         height, width = x.shape[-2:]
-        # input_size is the width; a table frame (profile.framing) keeps its aspect
-        size = (self.input_size if height == width else round(height * self.input_size / width), self.input_size)
+        size = self.input_shape(height, width)
         if (height, width) != size:
             x = F.interpolate(x, size=size, mode="bilinear", antialias=True, align_corners=False)
         x = (x - self.mean) / self.std

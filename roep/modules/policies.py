@@ -44,10 +44,17 @@ class Exhaustive(nn.Module):
         return torch.where(moves < MAX_MOVES, CIRCLE_LEFT, STOP)
 
 
+@lru_cache(maxsize=4096)
+def silhouette(obj: tuple, view: int) -> Silhouette:
+    """The silhouette of a placed (name, x, y, yaw) object from `view`: each object of a scene is the
+    target of one test and the occluder in the others, so it is projected once (read-only)."""
+    return Silhouette(*obj, view=view)
+
+
 def seen_from(target, others, view: int, seen: float = SEEN) -> bool:
     """Whether at least `seen` of `target`'s silhouette is unoccluded by `others` from `view`."""
-    sil = Silhouette(*target, view=view)
-    return all(visible_fraction(sil, Silhouette(*o, view=view)) >= seen for o in others)
+    sil = silhouette(tuple(target), view)
+    return all(visible_fraction(sil, silhouette(tuple(o), view)) >= seen for o in others)
 
 
 @lru_cache(maxsize=4096)
