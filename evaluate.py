@@ -22,12 +22,13 @@ register()
 @hydra.main(config_path="conf", config_name="evaluate", version_base="1.3")
 def main(cfg: DictConfig) -> None:
     from roep.evaluation import evaluate_checkpoint, worst_cells
+    from roep.modules.policies import Seen
 
     test_sets = OmegaConf.to_container(cfg.test_sets) if cfg.test_sets is not None else None
     try:  # every check runs before the first frame is rendered
         checkpoint = validate_evaluation(cfg)
         report, out = evaluate_checkpoint(checkpoint, test_sets, cfg.episodes, cfg.mover, cfg.batch,
-                                          seen=cfg.seen_share, device=cfg.device, workers=cfg.workers,
+                                          seen=Seen(cfg.seen_share, cfg.seen_pixels), device=cfg.device, workers=cfg.workers,
                                           autocast=cfg.autocast)
     except UsageError as exc:  # a bad value, or a checkpoint that is damaged, unsafe or foreign
         print(f"error: {exc}", file=sys.stderr)

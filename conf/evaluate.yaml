@@ -9,7 +9,9 @@ test_sets: null  # null: L1..L4, plus L2/L3-training and L2/L3-holdout for a mod
 episodes: null  # null: the checkpoint's profile.test_episodes
 mover: null  # null: the policy it was trained with; or learned | passive | random | exhaustive | oracle
 batch: 50
-seen_share: 0.05  # share of an object's silhouette that counts as seen: the oracle's stop rule and table_agreement, best_side_share
+# what counts as seen, for the oracle's stop rule and table_agreement, best_side_share:
+seen_share: 0.5  # this share of an object's silhouette unoccluded
+seen_pixels: 20  # and this many of its pixels in the checkpoint's frames (all of it, if it is smaller)
 device: auto  # auto (CUDA when present) | cpu | cuda | cuda:N
 workers: 1  # renderer processes: N | auto
 autocast: null  # null: the backbone's precision as trained; true | false

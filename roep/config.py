@@ -134,9 +134,11 @@ class EvaluateConfig:
     episodes: Optional[int] = None
     mover: Optional[str] = None
     batch: int = 50
-    # the share of an object's silhouette that counts as seen, for the oracle's moves and the reasoning
-    # metrics alike (roep.modules.policies.SEEN)
-    seen_share: float = 0.05
+    # what counts as seeing an object, for the oracle's moves and the reasoning metrics alike
+    # (roep.modules.policies.Seen): this share of its silhouette unoccluded, and this many of its pixels
+    # in the checkpoint's frames (all of it, for an object smaller than that)
+    seen_share: float = 0.5
+    seen_pixels: int = 20
     device: str = "auto"  # where the models run: auto | cpu | cuda | cuda:N
     workers: Any = 1  # renderer processes: an integer >= 1, or auto
     autocast: Optional[bool] = None  # the backbone in half precision; null: as the checkpoint was trained
@@ -258,4 +260,6 @@ def validate_evaluation(cfg) -> "Path":
     _positive("batch", cfg.batch)
     if not 0 < cfg.seen_share <= 1:
         raise ConfigError(f"seen_share={cfg.seen_share!r} is not valid; it must be in (0, 1]")
+    if not isinstance(cfg.seen_pixels, int) or isinstance(cfg.seen_pixels, bool) or cfg.seen_pixels < 0:
+        raise ConfigError(f"seen_pixels={cfg.seen_pixels!r} is not valid; it must be an integer >= 0")
     return resolve_checkpoint(cfg.checkpoint)

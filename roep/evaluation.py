@@ -27,6 +27,7 @@ from roep.env import ROEPEnv, camera_settings
 from roep.env.roep_env import STOP
 from roep.io import atomic_write_text
 from roep.modules.perception import FeatureMemo
+from roep.modules.policies import SEEN, Seen, moves_to_see, oracle_target, scene_objects, seen_from
 from roep.objects import CATALOG, NAMES, size_rank
 from roep.rollout import collect_episodes
 from roep.errors import UsageError
@@ -49,21 +50,17 @@ def episode_metrics(episodes: TensorDict) -> dict[str, float]:
             "return": episodes["reward"].mean().item(), "episodes": len(correct)}
 
 
-def table_says_move(query: str, scene: tuple, seen: float | None = None) -> bool:
+def table_says_move(query: str, scene: tuple, seen: Seen = SEEN) -> bool:
     """The reasoning table: move iff exactly one object is seen from the start and it is larger than
     the query (with two objects seen there is nothing left to hide behind)."""
-    from roep.modules.policies import SEEN, seen_from
-
-    shown = [o for o in scene if seen_from(o, [p for p in scene if p is not o], 0, SEEN if seen is None else seen)]
+    shown = [o for o in scene if seen_from(o, [p for p in scene if p is not o], 0, seen)]
     return len(shown) == 1 and size_rank(shown[0][0]) < size_rank(query)
 
 
-def best_first_moves(query: str, scene: tuple, seen: float | None = None) -> set[int] | None:
+def best_first_moves(query: str, scene: tuple, seen: Seen = SEEN) -> set[int] | None:
     """The first moves that show what is hidden from the start in the fewest moves, or None when
     nothing needs to be seen (the oracle's target, roep.modules.policies)."""
-    from roep.modules.policies import SEEN, moves_to_see, oracle_target
-
-    target = oracle_target(query, scene, 0, SEEN if seen is None else seen)
+    target = oracle_target(query, scene, 0, seen)
     if target is None or not any(target):
         return None
     steps = moves_to_see(target, 0)
@@ -72,12 +69,10 @@ def best_first_moves(query: str, scene: tuple, seen: float | None = None) -> set
 
 def query_and_scene(episodes: TensorDict, i: int) -> tuple[str, tuple]:
     """Episode i's query word and its scene's (name, x, y, yaw) objects."""
-    from roep.modules.policies import scene_objects
-
     return NAMES[int(episodes["query"][i])], scene_objects(episodes["objects"][i], episodes["poses"][i])
 
 
-def first_move_agreement(episodes: TensorDict, seen: float | None = None) -> float | None:
+def first_move_agreement(episodes: TensorDict, seen: Seen = SEEN) -> float | None:
     """The share of episodes (with a known `first_move`; -1: not recorded) whose first action
     agrees with the reasoning table: a move where it says move, stop where it says stop (the
     training curves' version of `table_agreement`, from the episodes without their steps)."""
@@ -89,7 +84,7 @@ def first_move_agreement(episodes: TensorDict, seen: float | None = None) -> flo
     return agree / known if known else None
 
 
-def reasoning_metrics(episodes: TensorDict, seen: float | None = None) -> dict[str, float | int | None]:
+def reasoning_metrics(episodes: TensorDict, seen: Seen = SEEN) -> dict[str, float | int | None]:
     """Beyond the paper: agreement of the first move with the reasoning table, moves where none is
     needed, and whether a first move goes to the side that shows the hidden place soonest."""
     agree, idle_moves, best, first_moves = 0, [], 0, 0
@@ -245,9 +240,9 @@ def worst_cells(breakdown_of_set: dict, count: int = 3, min_episodes: int = 20) 
     return [f"{k} {100 * a:.1f}% ({n})" for a, k, n in cells[:count]]
 
 
-def summarize(episodes: TensorDict, seen: float | None = None) -> dict:
-    """A test set's figures; `seen` (None: the default share) decides what the reasoning metrics
-    count as seen, as it does for the oracle."""
+def summarize(episodes: TensorDict, seen: Seen = SEEN) -> dict:
+    """A test set's figures; `seen` decides what the reasoning metrics count as seen, as it does
+    for the oracle."""
     metrics = episode_metrics(episodes)
     correct = int((episodes["answer"] == episodes["label"].long()).sum())
     metrics["accuracy_ci95"] = list(wilson_interval(correct, len(episodes)))
@@ -280,7 +275,7 @@ class EvalJob:
 
 def evaluate_checkpoint(checkpoint: str | Path, test_sets=None, episodes: int | None = None,
                         policy: str | None = None, batch: int = 50, progress: bool = True,
-                        seen: float | None = None, **where) -> tuple[dict, Path]:
+                        seen: Seen = SEEN, **where) -> tuple[dict, Path]:
     """Evaluate a checkpoint on its test sets; writes and returns eval.json (atomically). `where`:
     evaluate_checkpoints' device, workers and autocast."""
     return evaluate_checkpoints([EvalJob(checkpoint, test_sets, policy)], episodes, batch, progress, seen,
@@ -288,21 +283,19 @@ def evaluate_checkpoint(checkpoint: str | Path, test_sets=None, episodes: int | 
 
 
 def evaluate_checkpoints(jobs: list[EvalJob], episodes: int | None = None, batch: int = 50,
-                         progress: bool = True, seen: float | None = None, device="auto", workers=1,
+                         progress: bool = True, seen: Seen = SEEN, device="auto", workers=1,
                          autocast: bool | None = None) -> list[tuple[dict, Path]]:
     """Evaluate several checkpoints, each as evaluate_checkpoint would; those that meet the same test
     set play it together and share its frames and features (the numbers are those of separate runs,
-    the time is not). Each eval.json records the seconds its own episodes took. `seen` (None: the
-    default, roep.modules.policies.SEEN) is the share of a silhouette that counts as seen, for the
-    oracle and the reasoning metrics alike; eval.json records it as seen_share. The models run on
+    the time is not). Each eval.json records the seconds its own episodes took. `seen` (its share and
+    pixel floor; the pixels are counted at each checkpoint's own resolution) is what counts as seen,
+    for the oracle and the reasoning metrics alike; eval.json records it. The models run on
     `device` (roep.devices), `workers` processes render (roep.env.workers), and autocast (None: as
     each checkpoint was trained) sets the backbone's precision; eval.json records all three."""
     from roep.devices import resolve_device, resolve_workers, where_it_runs
     from roep.env.workers import make_renderer
     from roep.modules import mover
-    from roep.modules.policies import SEEN
 
-    seen = SEEN if seen is None else float(seen)
     device, workers = resolve_device(device), resolve_workers(workers)
     where = where_it_runs(device, workers)
 
@@ -315,10 +308,12 @@ def evaluate_checkpoints(jobs: list[EvalJob], episodes: int | None = None, batch
         trained = cfg["policy"]["name"]
         policy = job.policy or trained
         names = check_test_sets(job.test_sets or default_test_sets(cfg["holdout"]), cfg["holdout"])
+        seen_here = seen.at(cfg["profile"]["resolution"])
         prepared.append(dict(checkpoint=checkpoint, agent=agent, state=state, cfg=cfg, trained=trained, policy=policy,
                              names=names, episodes=episodes or cfg["profile"]["test_episodes"],
                              held=holdout_pairs(cfg["holdout"], cfg["seed"]),
-                             camera=tuple(camera_settings(cfg["profile"]).items()), acting=agent.policy(mover(policy, agent, seen))))
+                             camera=tuple(camera_settings(cfg["profile"]).items()), seen=seen_here,
+                             acting=agent.policy(mover(policy, agent, seen_here))))
     groups: dict[tuple, list[int]] = {}  # one test set's very episodes -> the jobs that play them
     for j, p in enumerate(prepared):
         for name in p["names"]:
@@ -338,19 +333,20 @@ def evaluate_checkpoints(jobs: list[EvalJob], episodes: int | None = None, batch
         together = run_together(players, n, desc, keep=(SEEN_PIXELS[1:],), shared=shared, seed=seed_of_test_set(name))
         for j, (played, spent) in zip(members, together):
             results[j][name] = {"level": level, "pairs": pairs or "all", "seed": seed_of_test_set(name),
-                                **summarize(played, seen)}
+                                **summarize(played, prepared[j]["seen"])}
             seconds[j] += spent
             if len(results[j]) == len(prepared[j]["names"]):  # written as soon as it is complete
-                written[j] = write_eval(prepared[j], results[j], seconds[j], seen, where)
+                written[j] = write_eval(prepared[j], results[j], seconds[j], where)
     return written
 
 
-def write_eval(p: dict, results: dict, seconds: float, seen: float, where: dict) -> tuple[dict, Path]:
+def write_eval(p: dict, results: dict, seconds: float, where: dict) -> tuple[dict, Path]:
     state, cfg = p["state"], p["cfg"]
     report = {"checkpoint": str(p["checkpoint"]), "policy": p["policy"], "trained_policy": p["trained"],
               "stage": state["meta"]["stage"], "holdout": str(cfg["holdout"]), "seed": int(cfg["seed"]),
               "profile": cfg["profile"]["name"], "backbone_weights": state["meta"]["backbone_weights"],
-              "stage_episodes": int(state["episodes"]), "test_episodes": p["episodes"], "seen_share": seen,
+              "stage_episodes": int(state["episodes"]), "test_episodes": p["episodes"],
+              "seen_share": p["seen"].share, "seen_pixels": p["seen"].pixels,
               **where, "autocast": p["agent"].backbone.module.autocast, "seconds": round(seconds, 1),
               "test_sets": {name: results[name] for name in p["names"]}}
     out = eval_path(p["checkpoint"], p["policy"], p["trained"])

@@ -45,6 +45,7 @@ from roep.evaluation import episode_metrics, first_move_agreement
 from roep.io import atomic_write_text
 from roep.learner import LEARNERS, Learner
 from roep.modules import Agent
+from roep.modules.policies import SEEN
 from roep.scenes.testsets import holdout_pairs
 
 log = logging.getLogger(__name__)
@@ -251,7 +252,7 @@ class Experiment:
             if progress["window"] and (episodes >= progress["next_log"] or episodes >= stage.episodes):
                 window = torch.cat(progress["window"])
                 metrics = episode_metrics(window)
-                agreement = first_move_agreement(window) if stage.level in ("L3", "L4") else None
+                agreement = first_move_agreement(window, SEEN.at(cfg.profile.resolution)) if stage.level in ("L3", "L4") else None
                 if agreement is not None:  # L3 and L4, where a move can be needed
                     metrics["table_agreement"] = agreement
                 metrics.update({k: v.item() for k, v in learner.losses.items()},

@@ -17,6 +17,7 @@ from roep.evaluation import (
     wilson_interval,
 )
 from roep.experiment import stage_seed
+from roep.modules.policies import SEEN, Seen
 from roep.scenes import SceneSampler
 
 
@@ -71,7 +72,7 @@ def test_holdout_sets_need_a_holdout_model():
 def test_eval_json_of_the_curriculum(smoke_run):
     report = json.loads((smoke_run / "L4" / "eval.json").read_text())
     assert list(report["test_sets"]) == ["L1", "L2", "L3", "L4"] and report["test_episodes"] == 16
-    assert report["seen_share"] == 0.05
+    assert (report["seen_share"], report["seen_pixels"]) == (SEEN.share, SEEN.pixels)
     for name, r in report["test_sets"].items():
         lo, hi = r["accuracy_ci95"]
         assert lo <= r["accuracy"] <= hi and r["episodes"] == 16 and r["seed"] == seed_of_test_set(name)
@@ -190,9 +191,41 @@ def test_seen_share_decides_what_counts_as_seen():
             break
     else:
         pytest.fail("no L3 scene with a partly hidden queried object")
-    assert oracle_target(scene.query, scene.objects, 0, 0.05) is None  # enough of it shows: answer now
-    assert oracle_target(scene.query, scene.objects, 0, 0.5) is not None  # too little: go and look
-    assert table_says_move(scene.query, scene.objects, 0.5) and not table_says_move(scene.query, scene.objects, 0.05)
+    little, much = Seen(0.05, 0), Seen(0.5, 0)
+    assert oracle_target(scene.query, scene.objects, 0, little) is None  # enough of it shows: answer now
+    assert oracle_target(scene.query, scene.objects, 0, much) is not None  # too little: go and look
+    assert table_says_move(scene.query, scene.objects, much) and not table_says_move(scene.query, scene.objects, little)
+
+
+def test_seen_pixels_is_a_floor_counted_in_the_models_frames():
+    """seen_pixels=P: a partly hidden object counts as seen only once P of its pixels show at the
+    checkpoint's resolution; an object smaller than P counts once all of it shows."""
+    from roep.modules.policies import seen_from, silhouette
+    from roep.scenes.geometry import visible_fraction
+
+    sampler = SceneSampler("L3", seed=5)
+    for _ in range(2000):
+        scene = sampler.sample()
+        occluder, hidden = scene.objects
+        sil = silhouette(tuple(hidden), 0)
+        share = visible_fraction(sil, silhouette(tuple(occluder), 0))
+        if 0.2 < share < 0.8 and sil.pixels(160) * share > 20:
+            break
+    else:
+        pytest.fail("no L3 scene with a partly hidden object of more than 20 visible pixels")
+    showing = share * sil.pixels(160)
+    assert seen_from(hidden, [occluder], 0, Seen(0.05, int(showing) - 1, 160))
+    assert not seen_from(hidden, [occluder], 0, Seen(0.05, int(showing) + 1, 160))
+    assert seen_from(hidden, [occluder], 0, Seen(0.05, int(showing) + 1, 320))  # 4x the pixels at 320 px
+    assert sil.pixels(320) == pytest.approx(4 * sil.pixels(160))
+    alone = silhouette(tuple(occluder), 0)
+    assert seen_from(occluder, [], 0, Seen(1.0, int(alone.pixels(160)) + 100, 160))  # smaller than the floor
+
+
+def test_seen_defaults_are_the_evaluate_configs():
+    from roep.config import EvaluateConfig
+
+    assert (EvaluateConfig.seen_share, EvaluateConfig.seen_pixels) == (SEEN.share, SEEN.pixels)
 
 
 def test_first_move_agreement_counts_recorded_first_actions():

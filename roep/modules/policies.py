@@ -5,6 +5,7 @@ network for prediction, so only the prediction path is trained with them.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass, replace
 from functools import lru_cache
 
 import numpy as np
@@ -17,9 +18,22 @@ from roep.env.roep_env import CIRCLE_LEFT, CIRCLE_RIGHT, MAX_MOVES, STOP, VIEW_D
 from roep.objects import CATALOG, NAMES, size_rank
 from roep.scenes.geometry import NUM_VIEWS, Silhouette, camera_pose, visible_fraction
 
-# the oracle and the reasoning metrics count an object as seen once this share of its silhouette is
-# unoccluded (the default of evaluate.py's seen_share)
-SEEN = 0.05
+@dataclass(frozen=True)
+class Seen:
+    """What the oracle and the reasoning metrics count as seeing an object from a view: at least
+    `share` of its silhouette unoccluded, and at least `pixels` of it showing in a frame `resolution`
+    pixels wide (all of it, for an object smaller than that; 0 turns the pixel floor off)."""
+
+    share: float = 0.5
+    pixels: int = 20
+    resolution: int = 256  # the model's frames (profile.resolution): pixels scale with its square
+
+    def at(self, resolution: int) -> "Seen":
+        """The same rule for frames `resolution` pixels wide."""
+        return replace(self, resolution=int(resolution))
+
+
+SEEN = Seen()  # evaluate.py's seen_share / seen_pixels defaults, at the checkpoint's resolution
 
 
 class Passive(nn.Module):
@@ -51,14 +65,16 @@ def silhouette(obj: tuple, view: int) -> Silhouette:
     return Silhouette(*obj, view=view)
 
 
-def seen_from(target, others, view: int, seen: float = SEEN) -> bool:
-    """Whether at least `seen` of `target`'s silhouette is unoccluded by `others` from `view`."""
+def seen_from(target, others, view: int, seen: Seen = SEEN) -> bool:
+    """Whether `others` leave enough of `target` showing from `view` for it to count as `seen`."""
     sil = silhouette(tuple(target), view)
-    return all(visible_fraction(sil, silhouette(tuple(o), view)) >= seen for o in others)
+    share = min((visible_fraction(sil, silhouette(tuple(o), view)) for o in others), default=1.0)
+    whole = sil.pixels(seen.resolution)
+    return share >= seen.share and share * whole >= min(seen.pixels, whole)
 
 
 @lru_cache(maxsize=4096)
-def visibility(query: str, objects: tuple, seen: float = SEEN) -> tuple[tuple[bool, ...], ...]:
+def visibility(query: str, objects: tuple, seen: Seen = SEEN) -> tuple[tuple[bool, ...], ...]:
     """For each object of the scene, and then for a probe of the query's size hidden just behind the
     largest object that is larger than the query (if any), whether each of the 12 views shows it."""
     rows = [tuple(seen_from(o, [p for p in objects if p is not o], v, seen) for v in range(NUM_VIEWS))
@@ -85,7 +101,7 @@ def moves_to_see(target: tuple[bool, ...], view: int) -> dict[int, int]:
             for move, delta in VIEW_DELTA.items()}
 
 
-def oracle_target(query: str, objects: tuple, view: int, seen: float = SEEN) -> tuple[bool, ...] | None:
+def oracle_target(query: str, objects: tuple, view: int, seen: Seen = SEEN) -> tuple[bool, ...] | None:
     """The views that show what must still be seen before answering, or None to answer now.
 
     The reasoning table with perfect perception: the queried object, while it is on the table and
@@ -97,8 +113,8 @@ def oracle_target(query: str, objects: tuple, view: int, seen: float = SEEN) -> 
     if query in names:
         target = rows[names.index(query)]
         return None if target[view] else target
-    seen = [o for o, row in zip(objects, rows) if row[view]]
-    if len(seen) != 1 or size_rank(seen[0][0]) >= size_rank(query):
+    shown = [o for o, row in zip(objects, rows) if row[view]]
+    if len(shown) != 1 or size_rank(shown[0][0]) >= size_rank(query):
         return None  # two objects seen (there are at most two), or nothing the query could hide behind
     hidden = [row for o, row in zip(objects, rows) if not row[view]]
     target = hidden[0] if hidden else rows[len(objects)]
@@ -107,12 +123,12 @@ def oracle_target(query: str, objects: tuple, view: int, seen: float = SEEN) -> 
 
 class Oracle(nn.Module):
     """Ground truth from `info`: moves only while the queried object could be hidden from the current
-    view, towards the side that shows the hiding place in fewer moves; evaluation only. `seen`: the
-    share of a silhouette that must show for the object to count as seen."""
+    view, towards the side that shows the hiding place in fewer moves; evaluation only. `seen`: how
+    much of an object must show for it to count as seen."""
 
-    def __init__(self, seen: float = SEEN):
+    def __init__(self, seen: Seen = SEEN):
         super().__init__()
-        self.seen = float(seen)
+        self.seen = seen
 
     def forward(self, query, moves, view, objects, poses):
         out = torch.full_like(moves, STOP)
@@ -128,7 +144,7 @@ class Oracle(nn.Module):
         return out
 
 
-def mover(policy: str, agent, seen: float = SEEN) -> TensorDictModule:
+def mover(policy: str, agent, seen: Seen = SEEN) -> TensorDictModule:
     """The move rule for `policy` (one of POLICIES); `seen` sets what the oracle counts as seen."""
     if policy not in POLICIES:
         raise ValueError(f"unknown policy {policy!r}; valid policies: {', '.join(POLICIES)}")

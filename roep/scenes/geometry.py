@@ -110,6 +110,9 @@ def placed_part_points(name: str, x: float, y: float, yaw: float) -> list[np.nda
     return [points @ rot.T + offset for points in _part_points(name)]
 
 
+SAMPLE_GRID = 32  # a silhouette's bounding box is sampled on this n x n grid (shares, areas)
+
+
 class Silhouette:
     """The image region an object covers from one view: a union of convex polygons, one per part."""
 
@@ -129,6 +132,7 @@ class Silhouette:
         position, _ = camera_pose(view)
         self.distance = float(np.hypot(x - position[0], y - position[1]))
         self.lo, self.hi = all_uv.min(axis=0), all_uv.max(axis=0)
+        self.resolution, self.area = resolution, None  # area: in pixels at `resolution`, on first use
 
     def contains(self, uv: np.ndarray) -> np.ndarray:
         inside = np.zeros(len(uv), dtype=bool)
@@ -136,7 +140,14 @@ class Silhouette:
             inside |= np.all(uv @ eq[:, :2].T + eq[:, 2] <= 1e-9, axis=1)
         return inside
 
-    def samples(self, n: int = 32) -> np.ndarray:
+    def pixels(self, resolution: int) -> float:
+        """The silhouette's area in pixels of a frame `resolution` pixels wide (either framing: the
+        table frame keeps the square one's focal length), from the grid of `samples`."""
+        if self.area is None:
+            self.area = float(np.prod(self.hi - self.lo)) * len(self.samples(SAMPLE_GRID)) / SAMPLE_GRID ** 2
+        return self.area * (resolution / self.resolution) ** 2
+
+    def samples(self, n: int = SAMPLE_GRID) -> np.ndarray:
         """Points of an n x n grid over the bounding box that fall inside the silhouette."""
         us = np.linspace(self.lo[0], self.hi[0], n)
         vs = np.linspace(self.lo[1], self.hi[1], n)
