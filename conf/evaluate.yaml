@@ -11,7 +11,8 @@ mover: null  # null: the policy it was trained with; or learned | passive | rand
 batch: 50
 # what counts as seen, for the oracle's stop rule and table_agreement, best_side_share:
 seen_share: 0.5  # this share of an object's silhouette unoccluded
-seen_pixels: 20  # and this many of its pixels in the checkpoint's frames (all of it, if it is smaller)
+seen_pixels: 40  # and this many of its pixels in the checkpoint's frames,
+seen_of_largest: 0.8  # or, for an object that never shows that many, this share of the most it shows from any view
 device: auto  # auto (CUDA when present) | cpu | cuda | cuda:N
 workers: 1  # renderer processes: N | auto
 autocast: null  # null: the backbone's precision as trained; true | false

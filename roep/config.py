@@ -69,6 +69,10 @@ class ProfileConfig:
     # stage -> share of its episodes acted with random moves, which train only the prediction (via the
     # replay) so that it learns to read the views after moves; none in the paper
     explore: dict[str, float] = field(default_factory=dict)
+    # stage -> episodes at its start acted by the oracle (ground truth, in training only), whose moves
+    # the learned move policy imitates (cross-entropy) while the prediction learns from the views
+    # they reach; none in the paper
+    teacher: dict[str, int] = field(default_factory=dict)
 
 
 @dataclass
@@ -136,9 +140,11 @@ class EvaluateConfig:
     batch: int = 50
     # what counts as seeing an object, for the oracle's moves and the reasoning metrics alike
     # (roep.modules.policies.Seen): this share of its silhouette unoccluded, and this many of its pixels
-    # in the checkpoint's frames (all of it, for an object smaller than that)
+    # in the checkpoint's frames, or for an object that never shows that many, seen_of_largest of the
+    # most it shows from any view
     seen_share: float = 0.5
-    seen_pixels: int = 20
+    seen_pixels: int = 40
+    seen_of_largest: float = 0.8
     device: str = "auto"  # where the models run: auto | cpu | cuda | cuda:N
     workers: Any = 1  # renderer processes: an integer >= 1, or auto
     autocast: Optional[bool] = None  # the backbone in half precision; null: as the checkpoint was trained
@@ -226,6 +232,10 @@ def validate(cfg) -> None:
         if share > 0 and p.replay_updates == 0:
             raise ConfigError(f"profile.explore.{name}={share!r} needs profile.replay_updates >= 1 "
                               "(exploration episodes train the prediction through the replay)")
+    for name, episodes in cfg.profile.teacher.items():
+        _choice("profile.teacher", name, STAGE_ORDER)
+        if not isinstance(episodes, int) or isinstance(episodes, bool) or episodes < 0:
+            raise ConfigError(f"profile.teacher.{name}={episodes!r} is not valid; it must be an integer >= 0")
     _choice("perception.fusion", cfg.perception.fusion, FUSIONS)
     try:
         check_weights(cfg.perception.weights)
@@ -262,4 +272,6 @@ def validate_evaluation(cfg) -> "Path":
         raise ConfigError(f"seen_share={cfg.seen_share!r} is not valid; it must be in (0, 1]")
     if not isinstance(cfg.seen_pixels, int) or isinstance(cfg.seen_pixels, bool) or cfg.seen_pixels < 0:
         raise ConfigError(f"seen_pixels={cfg.seen_pixels!r} is not valid; it must be an integer >= 0")
+    if not 0 <= cfg.seen_of_largest <= 1:
+        raise ConfigError(f"seen_of_largest={cfg.seen_of_largest!r} is not valid; it must be in [0, 1]")
     return resolve_checkpoint(cfg.checkpoint)

@@ -347,6 +347,7 @@ def write_eval(p: dict, results: dict, seconds: float, where: dict) -> tuple[dic
               "profile": cfg["profile"]["name"], "backbone_weights": state["meta"]["backbone_weights"],
               "stage_episodes": int(state["episodes"]), "test_episodes": p["episodes"],
               "seen_share": p["seen"].share, "seen_pixels": p["seen"].pixels,
+              "seen_of_largest": p["seen"].of_largest,
               **where, "autocast": p["agent"].backbone.module.autocast, "seconds": round(seconds, 1),
               "test_sets": {name: results[name] for name in p["names"]}}
     out = eval_path(p["checkpoint"], p["policy"], p["trained"])

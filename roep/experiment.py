@@ -214,7 +214,7 @@ class Experiment:
         agent = self.build_agent()
         meta = self._meta(name, stage, agent, init)
         learner = self.build_learner(agent, stage, meta)
-        progress = {"episodes": 0, "explored": 0, "updates": 0, "seconds": 0.0, "next_log": profile.log_every,
+        progress = {"episodes": 0, "explored": 0, "taught": 0, "updates": 0, "seconds": 0.0, "next_log": profile.log_every,
                     "next_ckpt": profile.checkpoint_every, "window": [], "last": None}
         resumed = self.resume_point(out)
         if resumed is not None:
@@ -246,7 +246,7 @@ class Experiment:
                 kept.set("first_move", step.episodes["steps", "move"][:, 0].cpu())  # for the table agreement
                 progress["window"].append(kept)
             else:
-                progress["explored"] += len(step.episodes)
+                progress["taught" if step.taught else "explored"] += len(step.episodes)
             episodes = progress["episodes"]
             bar.update(len(step.episodes))
             if progress["window"] and (episodes >= progress["next_log"] or episodes >= stage.episodes):
@@ -274,6 +274,7 @@ class Experiment:
         # no replay in final.pt: the next stage starts its own, and a finished stage is never resumed
         self._save(out / "final.pt", agent, learner, env, progress, meta, replay=False)
         result = {**meta, "episodes": progress["episodes"], "explored_episodes": progress["explored"],
+                  "taught_episodes": progress["taught"],
                   "updates": progress["updates"],
                   "wall_clock_seconds": round(progress["seconds"], 1), "resumed": resumed is not None,
                   "train_accuracy": last["accuracy"], "train_moves": last["moves"], "train_return": last["return"]}
@@ -303,6 +304,7 @@ class Experiment:
             # only the learned move policy is warmed up, and only it explores
             "actor_warmup": int(profile.actor_warmup) if learned and name in profile.fresh_actor_stages else 0,
             "explore": float(profile.explore.get(name, 0.0)) if learned else 0.0,
+            "teacher": int(profile.teacher.get(name, 0)) if learned else 0,  # only a learned policy imitates
             "advantage": str(profile.advantage), "reward": str(profile.reward),
             "prediction_loss": str(profile.prediction_loss),
             **where_it_runs(self.device, self.workers), "autocast": bool(cfg.perception.autocast),

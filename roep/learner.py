@@ -15,6 +15,7 @@ from tensordict import TensorDictBase
 
 from roep.losses import ROEPLoss
 from roep.modules import Agent, mover
+from roep.modules.policies import SEEN
 from roep.rollout import collect_episodes
 
 
@@ -25,6 +26,7 @@ class Collected:
     episodes: TensorDictBase
     on_policy: bool  # acted by the stage's policy, so it counts in the logged metrics
     updated: bool  # an update of the model followed it
+    taught: bool = False  # acted by the oracle as a teacher (profile.teacher)
 
 
 class PredictionReplay:
@@ -88,7 +90,8 @@ class Learner(ABC):
 class ReinforceLearner(Learner):
     """The paper's rule, L = L_p + alpha L_a + beta L_b on fresh on-policy episodes, every
     `episodes_per_update` episodes, with our options: prediction-only replay updates after each
-    fresh one, exploration episodes (random moves, for the prediction only) and an actor warm-up.
+    fresh one, exploration episodes (random moves, for the prediction only), an actor warm-up, and
+    teacher episodes at a stage's start (the oracle's moves, which the move policy imitates).
 
     stage: the StageConfig; profile, optim: the run's settings; meta: the stage's meta (roep.experiment),
     which states the exploration share and warm-up in force.
@@ -97,8 +100,10 @@ class ReinforceLearner(Learner):
     def __init__(self, agent: Agent, stage, profile, optim, policy_name: str, meta: dict):
         self.agent = agent
         self.acting = agent.policy(mover(policy_name, agent))
-        self.explore, self.warmup = meta["explore"], meta["actor_warmup"]
+        self.explore, self.warmup, self.teacher = meta["explore"], meta["actor_warmup"], meta["teacher"]
         self.exploring = agent.policy(mover("random", agent)) if self.explore > 0 else None
+        # the oracle counts an object as seen as evaluate.py's default does, in this profile's frames
+        self.teaching = agent.policy(mover("oracle", agent, SEEN.at(profile.resolution))) if self.teacher > 0 else None
         self.loss_fn = ROEPLoss(agent, alpha=stage.alpha, beta=stage.beta, train_actor=policy_name == "learned",
                                 entropy=stage.entropy, advantage=profile.advantage, reward=profile.reward,
                                 prediction=profile.prediction_loss)
@@ -124,6 +129,10 @@ class ReinforceLearner(Learner):
     def collect(self, env, progress: dict, total: int) -> Collected:
         agent = self.agent
         agent.eval()  # acting: no dropout; the loss recomputes the forward pass in train mode
+        if progress["episodes"] < self.teacher:  # the oracle acts; its moves are the actor's targets
+            batch = collect_episodes(env, self.teaching, agent.initial_memory(env.batch_size[0]))
+            self.imitate(batch)
+            return Collected(batch, on_policy=False, updated=True, taught=True)
         if progress["explored"] < self.explore * progress["episodes"]:
             # off-policy for the move policy, so only the prediction learns from it
             batch = collect_episodes(env, self.exploring, agent.initial_memory(env.batch_size[0]))
@@ -151,6 +160,21 @@ class ReinforceLearner(Learner):
         self.losses = losses
         if self.replay is not None:
             self.replay.update(fresh, self.optimizer)
+
+    def imitate(self, taught: TensorDictBase) -> None:
+        """One update on the teacher's episodes: the prediction as usual, the move policy towards the
+        teacher's moves (no REINFORCE: they are not its own)."""
+        self.agent.train()
+        losses = self.loss_fn(taught)
+        zero = torch.zeros((), device=self.agent.device)
+        losses.update(loss_actor=zero, loss_baseline=zero, loss_entropy=zero,
+                      loss_imitation=self.loss_fn.imitation(taught))
+        self.optimizer.zero_grad()
+        sum(losses.values()).backward()
+        self.optimizer.step()
+        self.losses = losses
+        if self.replay is not None:
+            self.replay.update(taught, self.optimizer)
 
     @property
     def idle(self) -> bool:

@@ -47,6 +47,7 @@ CASES = [
     (["evaluate.py", "checkpoint=/no/such.pt", "episodes=1.5"], "episodes=1.5 is not valid: Value '1.5'"),
     (["evaluate.py", "checkpoint=README.md", "seen_share=0"], "seen_share=0.0 is not valid; it must be in (0, 1]"),
     (["evaluate.py", "checkpoint=README.md", "seen_pixels=-3"], "seen_pixels=-3 is not valid; it must be an integer >= 0"),
+    (["evaluate.py", "checkpoint=README.md", "seen_of_largest=2"], "seen_of_largest=2.0 is not valid; it must be in [0, 1]"),
     # where it runs (roep.devices, roep.env.workers)
     (["train.py", "device=tpu"], "device='tpu' is not valid; valid choices: auto, cpu, cuda, cuda:N"),
     (["train.py", "-m", "env.workers=1,0"], "env.workers=0 is not valid; it must be an integer >= 1 or auto"),

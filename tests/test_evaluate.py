@@ -72,7 +72,7 @@ def test_holdout_sets_need_a_holdout_model():
 def test_eval_json_of_the_curriculum(smoke_run):
     report = json.loads((smoke_run / "L4" / "eval.json").read_text())
     assert list(report["test_sets"]) == ["L1", "L2", "L3", "L4"] and report["test_episodes"] == 16
-    assert (report["seen_share"], report["seen_pixels"]) == (SEEN.share, SEEN.pixels)
+    assert (report["seen_share"], report["seen_pixels"], report["seen_of_largest"]) == (SEEN.share, SEEN.pixels, SEEN.of_largest)
     for name, r in report["test_sets"].items():
         lo, hi = r["accuracy_ci95"]
         assert lo <= r["accuracy"] <= hi and r["episodes"] == 16 and r["seed"] == seed_of_test_set(name)
@@ -199,9 +199,10 @@ def test_seen_share_decides_what_counts_as_seen():
 
 def test_seen_pixels_is_a_floor_counted_in_the_models_frames():
     """seen_pixels=P: a partly hidden object counts as seen only once P of its pixels show at the
-    checkpoint's resolution; an object smaller than P counts once all of it shows."""
+    checkpoint's resolution; an object that never shows P counts once seen_of_largest of the most it
+    shows from any view does."""
     from roep.modules.policies import seen_from, silhouette
-    from roep.scenes.geometry import visible_fraction
+    from roep.scenes.geometry import NUM_VIEWS, visible_fraction
 
     sampler = SceneSampler("L3", seed=5)
     for _ in range(2000):
@@ -214,18 +215,25 @@ def test_seen_pixels_is_a_floor_counted_in_the_models_frames():
     else:
         pytest.fail("no L3 scene with a partly hidden object of more than 20 visible pixels")
     showing = share * sil.pixels(160)
-    assert seen_from(hidden, [occluder], 0, Seen(0.05, int(showing) - 1, 160))
-    assert not seen_from(hidden, [occluder], 0, Seen(0.05, int(showing) + 1, 160))
-    assert seen_from(hidden, [occluder], 0, Seen(0.05, int(showing) + 1, 320))  # 4x the pixels at 320 px
+    assert seen_from(hidden, [occluder], 0, Seen(0.05, int(showing) - 1, resolution=160))
+    assert not seen_from(hidden, [occluder], 0, Seen(0.05, int(showing) + 1, resolution=160))
+    assert seen_from(hidden, [occluder], 0, Seen(0.05, int(showing) + 1, resolution=320))  # 4x the pixels at 320 px
     assert sil.pixels(320) == pytest.approx(4 * sil.pixels(160))
-    alone = silhouette(tuple(occluder), 0)
-    assert seen_from(occluder, [], 0, Seen(1.0, int(alone.pixels(160)) + 100, 160))  # smaller than the floor
+
+    alone = tuple(occluder)
+    sizes = [silhouette(alone, v).pixels(160) for v in range(NUM_VIEWS)]
+    near, far = sizes.index(max(sizes)), sizes.index(min(sizes))
+    never = Seen(1.0, pixels=int(max(sizes)) + 100, of_largest=1.0, resolution=160)  # more than it ever shows
+    assert sizes[far] < max(sizes)
+    assert seen_from(alone, [], near, never) and not seen_from(alone, [], far, never)
+    assert seen_from(alone, [], far, Seen(1.0, never.pixels, sizes[far] / max(sizes) - 1e-6, 160))
 
 
 def test_seen_defaults_are_the_evaluate_configs():
     from roep.config import EvaluateConfig
 
-    assert (EvaluateConfig.seen_share, EvaluateConfig.seen_pixels) == (SEEN.share, SEEN.pixels)
+    assert (EvaluateConfig.seen_share, EvaluateConfig.seen_pixels, EvaluateConfig.seen_of_largest) == (
+        SEEN.share, SEEN.pixels, SEEN.of_largest)
 
 
 def test_first_move_agreement_counts_recorded_first_actions():

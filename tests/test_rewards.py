@@ -84,3 +84,30 @@ def test_every_step_prediction_loss(played):
     expected = torch.stack([per_step[i][mask[i]].mean() for i in range(len(moved))]).mean()
     assert torch.allclose(losses["every_step"](moved)["loss_prediction"], expected)
     assert not torch.allclose(losses["final"](moved)["loss_prediction"], expected)
+
+
+def test_imitation_moves_the_policy_towards_the_teachers_moves(smoke_run, small_renderer):
+    """profile.teacher: an update on the oracle's episodes raises the move policy's probability of the
+    oracle's moves and leaves the rest of the model to the prediction loss."""
+    from roep.checkpoint import load_agent
+    from roep.env import ROEPEnv
+    from roep.modules import mover
+    from roep.rollout import collect_episodes
+
+    agent, _ = load_agent(smoke_run / "L2" / "final.pt")
+    torch.manual_seed(3)
+    agent.reset_move_policy()
+    agent.eval()
+    env = ROEPEnv("L3", batch_size=32, resolution=32, seed=5, renderer=small_renderer, query_pixels=False)
+    taught = collect_episodes(env, agent.policy(mover("oracle", agent)), agent.initial_memory(32))
+    assert (taught["moves"] > 0).sum() >= 8 and (taught["moves"] == 0).sum() >= 1  # it moves, and not always
+    loss_fn = ROEPLoss(agent)
+    before = move_log_probs(loss_fn, taught)
+    optimizer = torch.optim.SGD(agent.parameters(), lr=1e-2)
+    loss = loss_fn.imitation(taught)
+    loss.backward()
+    assert all(p.grad is None for p in agent.memory.parameters())  # the memory is detached
+    optimizer.step()
+    mask = taught["steps", "mask"]
+    assert (move_log_probs(loss_fn, taught) - before)[mask].mean() > 0
+    assert loss_fn.imitation(taught) < loss

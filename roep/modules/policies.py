@@ -22,10 +22,13 @@ from roep.scenes.geometry import NUM_VIEWS, Silhouette, camera_pose, visible_fra
 class Seen:
     """What the oracle and the reasoning metrics count as seeing an object from a view: at least
     `share` of its silhouette unoccluded, and at least `pixels` of it showing in a frame `resolution`
-    pixels wide (all of it, for an object smaller than that; 0 turns the pixel floor off)."""
+    pixels wide, or, for an object that never shows that many, `of_largest` of the most it shows
+    unoccluded from any of the 12 views (so a small object is looked at from near enough; 0 turns
+    the pixel floor off)."""
 
     share: float = 0.5
-    pixels: int = 20
+    pixels: int = 40
+    of_largest: float = 0.8
     resolution: int = 256  # the model's frames (profile.resolution): pixels scale with its square
 
     def at(self, resolution: int) -> "Seen":
@@ -33,7 +36,7 @@ class Seen:
         return replace(self, resolution=int(resolution))
 
 
-SEEN = Seen()  # evaluate.py's seen_share / seen_pixels defaults, at the checkpoint's resolution
+SEEN = Seen()  # evaluate.py's seen_share / seen_pixels / seen_of_largest defaults, at the checkpoint's resolution
 
 
 class Passive(nn.Module):
@@ -65,12 +68,19 @@ def silhouette(obj: tuple, view: int) -> Silhouette:
     return Silhouette(*obj, view=view)
 
 
+@lru_cache(maxsize=4096)
+def largest_pixels(obj: tuple, resolution: int) -> float:
+    """The most pixels a placed object covers, unoccluded, from any of the 12 views."""
+    return max(silhouette(obj, v).pixels(resolution) for v in range(NUM_VIEWS))
+
+
 def seen_from(target, others, view: int, seen: Seen = SEEN) -> bool:
     """Whether `others` leave enough of `target` showing from `view` for it to count as `seen`."""
-    sil = silhouette(tuple(target), view)
+    target = tuple(target)
+    sil = silhouette(target, view)
     share = min((visible_fraction(sil, silhouette(tuple(o), view)) for o in others), default=1.0)
-    whole = sil.pixels(seen.resolution)
-    return share >= seen.share and share * whole >= min(seen.pixels, whole)
+    floor = min(seen.pixels, seen.of_largest * largest_pixels(target, seen.resolution))
+    return share >= seen.share and share * sil.pixels(seen.resolution) >= floor
 
 
 @lru_cache(maxsize=4096)

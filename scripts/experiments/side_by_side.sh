@@ -6,12 +6,13 @@
 # then L3 -> L4 with the overrides into outputs/irrl/seed<S>/<NAME>/, evaluated on 2000 episodes of
 # L2, L3 and L4. The training scenes of a stage depend only on the seed, so options differ only by
 # what they learn. Resumable: rerun the same command. The table: scripts/experiments/side_by_side_table.py
+# ROEP_SIDE_OUT=DIR puts them under DIR instead (e.g. a new profile's options beside the old ones').
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 [ $# -ge 3 ] || { echo "usage: $0 NAME \"OVERRIDES\" SEED [SEED ...]" >&2; exit 2; }
 name=$1; read -r -a overrides <<< "$2"; shift 2
 PY=.venv/bin/python
-out=outputs/irrl
+out=${ROEP_SIDE_OUT:-outputs/irrl}
 for seed in "$@"; do
   l2=$out/seed$seed/L12/L2/final.pt
   shipped=outputs/ship/quick/learned-holdout_none-seed$seed/L2/final.pt  # the same model, where it was trained already

@@ -1,12 +1,16 @@
 """The table of scripts/experiments/side_by_side.sh: per seed and option, the final (L4) model on L2, L3, L4.
 
     python scripts/experiments/side_by_side_table.py [NAME ...]     (default: every option found)
+
+ROEP_SIDE_OUT=DIR reads the options side_by_side.sh put there.
 """
 import json
+import os
 import sys
 from pathlib import Path
 
-out = Path(__file__).resolve().parents[2] / "outputs" / "irrl"
+root = Path(__file__).resolve().parents[2]
+out = root / os.environ.get("ROEP_SIDE_OUT", "outputs/irrl")
 rows = []
 names = sys.argv[1:] or sorted({d.name for d in out.glob("seed*/*") if d.name != "L12"})
 for seed in sorted({int(d.name[4:]) for d in out.glob("seed*")}):
