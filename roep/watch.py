@@ -47,9 +47,10 @@ def custom_scene(specs: list[str], query: str) -> Scene:
     scene = Scene(objects, query, query in {o[0] for o in objects}, kind)
     validate_scene(scene)
     if len(objects) == 2:
-        from roep.modules.policies import seen_from
+        from roep.modules.policies import SEEN, Seen, seen_from
 
-        hidden = [o for o in objects if not seen_from(o, [p for p in objects if p is not o], 0)]
+        occlusion = Seen(SEEN.share, pixels=0)  # the kind is about occlusion, not about an object's size
+        hidden = [o for o in objects if not seen_from(o, [p for p in objects if p is not o], 0, occlusion)]
         scene = Scene(objects, query, scene.label, "two_occluded" if hidden else "two_visible")
     return scene
 
