@@ -73,6 +73,9 @@ class ProfileConfig:
     # the learned move policy imitates (cross-entropy) while the prediction learns from the views
     # they reach; none in the paper
     teacher: dict[str, int] = field(default_factory=dict)
+    # stage -> weight of a cross-entropy of the move policy towards the oracle's move at every state its
+    # own episodes reach (DAgger-like: the teacher labels where the policy went); none in the paper
+    imitation: dict[str, float] = field(default_factory=dict)
 
 
 @dataclass
@@ -236,6 +239,10 @@ def validate(cfg) -> None:
         _choice("profile.teacher", name, STAGE_ORDER)
         if not isinstance(episodes, int) or isinstance(episodes, bool) or episodes < 0:
             raise ConfigError(f"profile.teacher.{name}={episodes!r} is not valid; it must be an integer >= 0")
+    for name, weight in cfg.profile.imitation.items():
+        _choice("profile.imitation", name, STAGE_ORDER)
+        if not weight >= 0:
+            raise ConfigError(f"profile.imitation.{name}={weight!r} is not valid; it must be >= 0")
     _choice("perception.fusion", cfg.perception.fusion, FUSIONS)
     try:
         check_weights(cfg.perception.weights)

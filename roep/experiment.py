@@ -305,6 +305,7 @@ class Experiment:
             "actor_warmup": int(profile.actor_warmup) if learned and name in profile.fresh_actor_stages else 0,
             "explore": float(profile.explore.get(name, 0.0)) if learned else 0.0,
             "teacher": int(profile.teacher.get(name, 0)) if learned else 0,  # only a learned policy imitates
+            "imitation": float(profile.imitation.get(name, 0.0)) if learned else 0.0,
             "advantage": str(profile.advantage), "reward": str(profile.reward),
             "prediction_loss": str(profile.prediction_loss),
             **where_it_runs(self.device, self.workers), "autocast": bool(cfg.perception.autocast),

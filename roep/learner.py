@@ -15,7 +15,7 @@ from tensordict import TensorDictBase
 
 from roep.losses import ROEPLoss
 from roep.modules import Agent, mover
-from roep.modules.policies import SEEN
+from roep.modules.policies import SEEN, oracle_moves
 from roep.rollout import collect_episodes
 
 
@@ -101,9 +101,11 @@ class ReinforceLearner(Learner):
         self.agent = agent
         self.acting = agent.policy(mover(policy_name, agent))
         self.explore, self.warmup, self.teacher = meta["explore"], meta["actor_warmup"], meta["teacher"]
+        self.imitation = meta["imitation"]
         self.exploring = agent.policy(mover("random", agent)) if self.explore > 0 else None
         # the oracle counts an object as seen as evaluate.py's default does, in this profile's frames
-        self.teaching = agent.policy(mover("oracle", agent, SEEN.at(profile.resolution))) if self.teacher > 0 else None
+        self.seen = SEEN.at(profile.resolution)
+        self.teaching = agent.policy(mover("oracle", agent, self.seen)) if self.teacher > 0 else None
         self.loss_fn = ROEPLoss(agent, alpha=stage.alpha, beta=stage.beta, train_actor=policy_name == "learned",
                                 entropy=stage.entropy, advantage=profile.advantage, reward=profile.reward,
                                 prediction=profile.prediction_loss)
@@ -133,7 +135,8 @@ class ReinforceLearner(Learner):
             batch = collect_episodes(env, self.teaching, agent.initial_memory(env.batch_size[0]))
             self.imitate(batch)
             return Collected(batch, on_policy=False, updated=True, taught=True)
-        if progress["explored"] < self.explore * progress["episodes"]:
+        # the exploration share is of the episodes after the teacher's (resumed progress may predate "taught")
+        if progress["explored"] < self.explore * (progress["episodes"] - progress.get("taught", 0)):
             # off-policy for the move policy, so only the prediction learns from it
             batch = collect_episodes(env, self.exploring, agent.initial_memory(env.batch_size[0]))
             agent.train()
@@ -154,6 +157,8 @@ class ReinforceLearner(Learner):
         if episodes <= self.warmup:  # the move policy stays as initialised
             zero = torch.zeros((), device=self.agent.device)
             losses.update(loss_actor=zero, loss_entropy=zero)
+        elif self.imitation > 0:  # and towards the oracle's move wherever it went
+            losses["loss_imitation"] = self.imitation * self.loss_fn.imitation(fresh, oracle_moves(fresh, self.seen))
         self.optimizer.zero_grad()
         sum(losses.values()).backward()
         self.optimizer.step()

@@ -48,7 +48,7 @@ def test_paper_profile_is_the_paper_protocol():
     assert cfg.optim.actor_lr is None and cfg.profile.fresh_actor_stages == [] and cfg.profile.replay_updates == 0
     assert all(cfg.stages[s].entropy == 0.0 for s in ("L1", "L2", "L3", "L4"))
     assert cfg.perception.fusion == "concat" and set(cfg.profile.explore.values()) == {0.0}
-    assert set(cfg.profile.teacher.values()) == {0}  # the paper: no teacher
+    assert set(cfg.profile.teacher.values()) == {0} and set(cfg.profile.imitation.values()) == {0.0}  # no teacher
     assert cfg.profile.advantage == "baseline"
 
 
@@ -101,6 +101,7 @@ def test_evaluate_config_matches_dataclass():
     (["profile.explore={L3: 1.0}"], "profile.explore.L3=1.0 is not valid; it must be in [0, 1)"),
     (["profile.teacher={L3: -1}"], "profile.teacher.L3=-1 is not valid; it must be an integer >= 0"),
     (["+profile.teacher.L5=8"], "profile.teacher='L5' is not valid; valid choices: L1"),
+    (["profile.imitation={L4: -0.5}"], "profile.imitation.L4=-0.5 is not valid; it must be >= 0"),
     (["profile.explore={L3: 0.5}", "profile.replay_updates=0"], "profile.explore.L3=0.5 needs profile.replay_updates >= 1"),
     (["test_sets=[L2-holdout]"], "unknown test set 'L2-holdout'"),
     (["profile.learner=ppo"], "profile.learner='ppo' is not valid; valid choices: reinforce"),

@@ -92,6 +92,7 @@ def test_imitation_moves_the_policy_towards_the_teachers_moves(smoke_run, small_
     from roep.checkpoint import load_agent
     from roep.env import ROEPEnv
     from roep.modules import mover
+    from roep.modules.policies import oracle_moves
     from roep.rollout import collect_episodes
 
     agent, _ = load_agent(smoke_run / "L2" / "final.pt")
@@ -111,3 +112,10 @@ def test_imitation_moves_the_policy_towards_the_teachers_moves(smoke_run, small_
     mask = taught["steps", "mask"]
     assert (move_log_probs(loss_fn, taught) - before)[mask].mean() > 0
     assert loss_fn.imitation(taught) < loss
+    # profile.imitation: the oracle's labels for the states of any episodes; where it acted itself,
+    # they are the moves it made
+    assert torch.equal(oracle_moves(taught)[mask], taught["steps", "move"][mask])
+    played = collect_episodes(env, agent.policy(), agent.initial_memory(32))
+    labels = oracle_moves(played)
+    assert (labels[~played["steps", "mask"]] == 0).all() and labels[played["steps", "mask"]].ne(
+        played["steps", "move"][played["steps", "mask"]]).any()  # the policy's own moves are not all the oracle's

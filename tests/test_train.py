@@ -96,13 +96,14 @@ def test_teacher_episodes_act_by_the_oracle_and_are_not_logged(curriculum, tmp_p
     it); the logged accuracy and moves are the learned policy's own, after them."""
     run_dir = tmp_path / "teacher"
     proc = run_cli(*SMOKE, "+stage=L3", "stage.episodes=32", f"init_from={curriculum[0] / 'L2' / 'final.pt'}",
-                   "profile.teacher={L3: 16}", "profile.log_every=8", f"run_dir={run_dir}", timeout=300)
+                   "profile.teacher={L3: 16}", "profile.explore={L3: 0.5}", "profile.log_every=8",
+                   f"run_dir={run_dir}", timeout=300)
     assert proc.returncode == 0, proc.stderr[-3000:]
     result = json.loads((run_dir / "L3" / "results.json").read_text())
-    assert result["teacher"] == 16 and result["taught_episodes"] == 16 and result["explored_episodes"] == 0
+    assert result["teacher"] == 16 and result["taught_episodes"] == 16
+    assert result["explored_episodes"] == 8  # the exploration share is of the 16 episodes after the teacher's
     logged = pd.read_csv(run_dir / "L3" / "logs" / "scalars" / "moves.csv", header=None)
-    assert list(logged[0]) == [24, 32]  # the first 16 were the teacher's
-    assert (run_dir / "L3" / "logs" / "scalars" / "loss_imitation.csv").is_file()
+    assert list(logged[0]) == [24]  # 0-16 the teacher's, 16-24 the policy's own, 24-32 explored
 
 
 def test_actor_warmup_keeps_a_fresh_move_policy_still(curriculum, tmp_path):

@@ -123,14 +123,15 @@ class ROEPLoss(LossModule):
         """[B, T]: what REINFORCE scores each step's move by (0 on padding)."""
         return self.scores(episodes)[1]
 
-    def imitation(self, episodes: TensorDictBase) -> torch.Tensor:
-        """Cross-entropy of the move policy against the moves the episodes made (a teacher's), over
-        their real steps; like REINFORCE it reads a detached memory, so it trains the action head only."""
+    def imitation(self, episodes: TensorDictBase, targets: torch.Tensor | None = None) -> torch.Tensor:
+        """Cross-entropy of the move policy against `targets` [B, T] (None: the moves the episodes
+        made, a teacher's), over their real steps; like REINFORCE it reads a detached memory, so it
+        trains the action head only."""
         steps = episodes["steps"]
         mask = steps["mask"]
         logits = self.agent.actor[0].module(self.memories(steps))[mask]
         logits = logits.masked_fill(~steps["action_mask"][mask], float("-inf"))
-        return F.cross_entropy(logits, steps["move"][mask])
+        return F.cross_entropy(logits, (steps["move"] if targets is None else targets)[mask])
 
     def forward(self, episodes: TensorDictBase) -> TensorDict:
         agent, steps = self.agent, episodes["steps"]

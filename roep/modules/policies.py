@@ -154,6 +154,19 @@ class Oracle(nn.Module):
         return out
 
 
+def oracle_moves(episodes, seen: Seen = SEEN) -> torch.Tensor:
+    """[B, T]: the oracle's move at every real step of `episodes`, from where they stood (STOP on
+    padding): a teacher's labels for the states a policy reaches by itself."""
+    steps = episodes["steps"]
+    b, t = steps["mask"].shape
+    real = steps["mask"].nonzero()
+    i, k = real[:, 0], real[:, 1]
+    labels = torch.full((b, t), STOP, dtype=torch.int64, device=steps["mask"].device)
+    labels[i, k] = Oracle(seen)(episodes["query"][i], k, steps["view"][i, k], episodes["objects"][i],
+                                episodes["poses"][i])
+    return labels
+
+
 def mover(policy: str, agent, seen: Seen = SEEN) -> TensorDictModule:
     """The move rule for `policy` (one of POLICIES); `seen` sets what the oracle counts as seen."""
     if policy not in POLICIES:
