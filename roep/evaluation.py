@@ -27,8 +27,8 @@ from roep.env import ROEPEnv, camera_settings
 from roep.env.roep_env import STOP
 from roep.io import atomic_write_text
 from roep.modules.perception import FeatureMemo
-from roep.modules.policies import SEEN, Seen, moves_to_see, oracle_target, scene_objects, seen_from
-from roep.objects import CATALOG, NAMES, size_rank
+from roep.modules.policies import SEEN, Seen, moves_to_see, oracle_target, scene_objects
+from roep.objects import CATALOG, NAMES
 from roep.rollout import collect_episodes
 from roep.errors import UsageError
 from roep.scenes import LEVELS, check_level
@@ -51,10 +51,11 @@ def episode_metrics(episodes: TensorDict) -> dict[str, float]:
 
 
 def table_says_move(query: str, scene: tuple, seen: Seen = SEEN) -> bool:
-    """The reasoning table: move iff exactly one object is seen from the start and it is larger than
-    the query (with two objects seen there is nothing left to hide behind)."""
-    shown = [o for o in scene if seen_from(o, [p for p in scene if p is not o], 0, seen)]
-    return len(shown) == 1 and size_rank(shown[0][0]) < size_rank(query)
+    """The reasoning table: move iff what the answer needs is not seen from the start and a view
+    shows it: the queried object, or the place behind the only object seen when that one is larger
+    than the query (the oracle's first action, roep.modules.policies.oracle_target)."""
+    target = oracle_target(query, scene, 0, seen)
+    return target is not None and any(target)
 
 
 def best_first_moves(query: str, scene: tuple, seen: Seen = SEEN) -> set[int] | None:

@@ -13,7 +13,7 @@ from roep.losses import ROEPLoss
 from roep.modules import Agent, Backbone, MemoryCell, mover
 from roep.modules import perception
 from roep.modules.perception import FeatureMemo
-from roep.modules.policies import RandomMoves
+from roep.modules.policies import SEEN, RandomMoves, oracle_target
 from roep.rollout import collect_episodes
 
 RES = 32
@@ -180,7 +180,11 @@ def test_oracle_moves_only_when_needed(agent, small_renderer):
         eps = collect_episodes(env, agent.policy(mover("oracle", agent)), agent.initial_memory(12))
         hidden_present = torch.tensor([s.query in s.names and s.query == s.names[-1] for s in env.scenes])
         if not expect_moves:
-            assert (eps["moves"] == 0).all()
+            # both objects in view: the oracle moves only where its rule wants a small object seen
+            # from nearer (roep.modules.policies.Seen), which few L2 scenes need
+            seen = SEEN.at(128)
+            wants = torch.tensor([bool((t := oracle_target(s.query, s.objects, 0, seen)) and any(t)) for s in env.scenes])
+            assert torch.equal(eps["moves"] > 0, wants) and (~wants).sum() >= 9
         else:
             assert hidden_present.any()
             assert (eps["moves"][hidden_present] >= 1).all()
