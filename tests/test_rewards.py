@@ -91,6 +91,7 @@ def test_imitation_moves_the_policy_towards_the_teachers_moves(smoke_run, small_
     oracle's moves and leaves the rest of the model to the prediction loss."""
     from roep.checkpoint import load_agent
     from roep.env import ROEPEnv
+    from roep.env.roep_env import STOP
     from roep.modules import mover
     from roep.modules.policies import oracle_moves
     from roep.rollout import collect_episodes
@@ -117,5 +118,5 @@ def test_imitation_moves_the_policy_towards_the_teachers_moves(smoke_run, small_
     assert torch.equal(oracle_moves(taught)[mask], taught["steps", "move"][mask])
     played = collect_episodes(env, agent.policy(), agent.initial_memory(32))
     labels = oracle_moves(played)
-    assert (labels[~played["steps", "mask"]] == 0).all() and labels[played["steps", "mask"]].ne(
+    assert (labels[~played["steps", "mask"]] == STOP).all() and labels[played["steps", "mask"]].ne(
         played["steps", "move"][played["steps", "mask"]]).any()  # the policy's own moves are not all the oracle's
