@@ -135,8 +135,8 @@ class ReinforceLearner(Learner):
             batch = collect_episodes(env, self.teaching, agent.initial_memory(env.batch_size[0]))
             self.imitate(batch)
             return Collected(batch, on_policy=False, updated=True, taught=True)
-        # the exploration share is of the episodes after the teacher's (resumed progress may predate "taught")
-        if progress["explored"] < self.explore * (progress["episodes"] - progress.get("taught", 0)):
+        # the exploration share is of the episodes after the teacher's
+        if progress["explored"] < self.explore * (progress["episodes"] - progress["taught"]):
             # off-policy for the move policy, so only the prediction learns from it
             batch = collect_episodes(env, self.exploring, agent.initial_memory(env.batch_size[0]))
             agent.train()
@@ -159,12 +159,7 @@ class ReinforceLearner(Learner):
             losses.update(loss_actor=zero, loss_entropy=zero)
         elif self.imitation > 0:  # and towards the oracle's move wherever it went
             losses["loss_imitation"] = self.imitation * self.loss_fn.imitation(fresh, oracle_moves(fresh, self.seen))
-        self.optimizer.zero_grad()
-        sum(losses.values()).backward()
-        self.optimizer.step()
-        self.losses = losses
-        if self.replay is not None:
-            self.replay.update(fresh, self.optimizer)
+        self.step(losses, fresh)
 
     def imitate(self, taught: TensorDictBase) -> None:
         """One update on the teacher's episodes: the prediction as usual, the move policy towards the
@@ -174,12 +169,16 @@ class ReinforceLearner(Learner):
         zero = torch.zeros((), device=self.agent.device)
         losses.update(loss_actor=zero, loss_baseline=zero, loss_entropy=zero,
                       loss_imitation=self.loss_fn.imitation(taught))
+        self.step(losses, taught)
+
+    def step(self, losses, episodes: TensorDictBase) -> None:
+        """One optimiser step on the sum of `losses` (kept for the log), then the replay's updates."""
         self.optimizer.zero_grad()
         sum(losses.values()).backward()
         self.optimizer.step()
         self.losses = losses
         if self.replay is not None:
-            self.replay.update(taught, self.optimizer)
+            self.replay.update(episodes, self.optimizer)
 
     @property
     def idle(self) -> bool:

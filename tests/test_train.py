@@ -74,17 +74,23 @@ def test_single_stage_after_the_curriculum(curriculum, tmp_path):
     assert json.loads((run_dir / "L3" / "results.json").read_text())["framing"] == "table"
 
 
+def smoke_l3(curriculum, run_dir, *overrides) -> tuple[dict, list[int]]:
+    """A 32-episode L3 from the smoke curriculum's L2 model, logged every 8 episodes: its results.json
+    and the episodes at which it logged its accuracy and moves."""
+    proc = run_cli(*SMOKE, "+stage=L3", "stage.episodes=32", f"init_from={curriculum[0] / 'L2' / 'final.pt'}",
+                   *overrides, "profile.log_every=8", f"run_dir={run_dir}", timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    result = json.loads((run_dir / "L3" / "results.json").read_text())
+    logged = pd.read_csv(run_dir / "L3" / "logs" / "scalars" / "moves.csv", header=None)
+    return result, list(logged[0])
+
+
 def test_exploration_episodes_train_only_the_prediction(curriculum, tmp_path):
     """profile.explore: that share of a stage's episodes is acted with random moves and goes to the
     prediction's replay; the logged accuracy and moves are the learned policy's alone."""
-    run_dir = tmp_path / "explore"
-    proc = run_cli(*SMOKE, "+stage=L3", "stage.episodes=32", f"init_from={curriculum[0] / 'L2' / 'final.pt'}",
-                   "profile.explore={L3: 0.5}", "profile.log_every=8", f"run_dir={run_dir}", timeout=300)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    result = json.loads((run_dir / "L3" / "results.json").read_text())
+    result, logged = smoke_l3(curriculum, tmp_path / "explore", "profile.explore={L3: 0.5}")
     assert result["explore"] == 0.5 and result["explored_episodes"] == 16 and result["episodes"] == 32
-    logged = pd.read_csv(run_dir / "L3" / "logs" / "scalars" / "moves.csv", header=None)
-    assert list(logged[0]) == [8, 24]  # the batches at 16 and 32 explored: nothing of theirs is logged
+    assert logged == [8, 24]  # the batches at 16 and 32 explored: nothing of theirs is logged
     baseline = run_cli(*SMOKE, "policy=passive", "+stage=L3", "stage.episodes=16", "profile.explore={L3: 0.5}",
                        f"init_from={curriculum[0] / 'L2' / 'final.pt'}", f"run_dir={tmp_path / 'passive'}")
     assert baseline.returncode == 0, baseline.stderr[-3000:]
@@ -94,16 +100,10 @@ def test_exploration_episodes_train_only_the_prediction(curriculum, tmp_path):
 def test_teacher_episodes_act_by_the_oracle_and_are_not_logged(curriculum, tmp_path):
     """profile.teacher: a stage's first episodes are acted by the oracle (the move policy imitates
     it); the logged accuracy and moves are the learned policy's own, after them."""
-    run_dir = tmp_path / "teacher"
-    proc = run_cli(*SMOKE, "+stage=L3", "stage.episodes=32", f"init_from={curriculum[0] / 'L2' / 'final.pt'}",
-                   "profile.teacher={L3: 16}", "profile.explore={L3: 0.5}", "profile.log_every=8",
-                   f"run_dir={run_dir}", timeout=300)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    result = json.loads((run_dir / "L3" / "results.json").read_text())
+    result, logged = smoke_l3(curriculum, tmp_path / "teacher", "profile.teacher={L3: 16}", "profile.explore={L3: 0.5}")
     assert result["teacher"] == 16 and result["taught_episodes"] == 16
     assert result["explored_episodes"] == 8  # the exploration share is of the 16 episodes after the teacher's
-    logged = pd.read_csv(run_dir / "L3" / "logs" / "scalars" / "moves.csv", header=None)
-    assert list(logged[0]) == [24]  # 0-16 the teacher's, 16-24 the policy's own, 24-32 explored
+    assert logged == [24]  # 0-16 the teacher's, 16-24 the policy's own, 24-32 explored
 
 
 def test_actor_warmup_keeps_a_fresh_move_policy_still(curriculum, tmp_path):

@@ -79,8 +79,10 @@ def seen_from(target, others, view: int, seen: Seen = SEEN) -> bool:
     target = tuple(target)
     sil = silhouette(target, view)
     share = min((visible_fraction(sil, silhouette(tuple(o), view)) for o in others), default=1.0)
+    if share < seen.share or not seen.pixels:  # the pixel floor's 12 views only where it can decide
+        return share >= seen.share
     floor = min(seen.pixels, seen.of_largest * largest_pixels(target, seen.resolution))
-    return share >= seen.share and share * sil.pixels(seen.resolution) >= floor
+    return share * sil.pixels(seen.resolution) >= floor
 
 
 @lru_cache(maxsize=4096)
