@@ -15,6 +15,9 @@ defaults:
 seed: 0
 holdout: none  # none | 21 | 42: object pairs held out of training, drawn from the seed
 init_from: null  # a checkpoint to start from (a single stage without an earlier stage in this run)
+# holdout=21|42: L1 (one object per scene, so no held-out pair) is taken over from this run when it finished
+# L1 with the same settings, instead of training it again; null: always train it
+holdout_free_from: ${outputs}/${profile.name}/${policy.name}-holdout_none-seed${seed}
 prune_checkpoints: false  # true: delete a finished stage's checkpoints (about 0.5 GB each in quick); reproduce.sh sets it
 experiment: ${policy.name}-holdout_${holdout}-seed${seed}
 outputs: outputs  # where runs go (reproduce.sh: $ROEP_OUTPUTS)

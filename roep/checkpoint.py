@@ -144,6 +144,24 @@ def check_compatible(saved: dict, current: dict, keys, what: str) -> None:
             raise CheckpointError(f"{what} differs from this run in {key}: it has {a}, this run {b}")
 
 
+def _is_off(value) -> bool:
+    return value in (0, False, None) or (isinstance(value, dict) and all(map(_is_off, value.values())))
+
+
+def first_difference(saved, current, prefix: str = "") -> str | None:
+    """The first setting (a dotted key) in which two configs differ, else None. A setting the saved
+    config lacks counts as the same where the current one is off (0, false, null, all of a dict):
+    the saved run predates the setting, which did nothing then."""
+    if not (isinstance(saved, dict) and isinstance(current, dict)):
+        return None if saved == current else prefix.rstrip(".") or "(the whole config)"
+    for key in sorted(set(saved) | set(current), key=str):
+        if key not in current or (key not in saved and not _is_off(current[key])):
+            return f"{prefix}{key}"
+        if key in saved and (found := first_difference(saved[key], current[key], f"{prefix}{key}.")):
+            return found
+    return None
+
+
 def load_agent(checkpoint: str | Path, device="cpu", autocast: bool | None = None):
     """The agent saved in `checkpoint` (built with the perception settings of its run) on `device`,
     and the file's contents; autocast None: the backbone's precision as trained."""

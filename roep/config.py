@@ -118,6 +118,9 @@ class TrainConfig:
     seed: int = 0
     holdout: str = "none"
     init_from: Optional[str] = None
+    # a run whose finished one-object stage (L1) a holdout run takes over when its settings are the same
+    # (held-out pairs do not change it); null: always train it (conf/config.yaml: this seed's holdout=none run)
+    holdout_free_from: Optional[str] = None
     resume: bool = False  # continue from the last good checkpoint; finished stages are kept
     # delete a stage's checkpoints once it has finished (final.pt and results.json written): each
     # holds the replay, about 0.5 GB in the quick profile; reproduce.sh sets it

@@ -17,6 +17,7 @@ from __future__ import annotations
 import json
 import logging
 import random
+import shutil
 import time
 from pathlib import Path
 
@@ -31,6 +32,7 @@ from roep.checkpoint import (
     RESUME_KEYS,
     check_compatible,
     checkpoints_newest_first,
+    first_difference,
     read_checkpoint,
     rng_state,
     save_checkpoint,
@@ -46,9 +48,14 @@ from roep.io import atomic_write_text
 from roep.learner import LEARNERS, Learner
 from roep.modules import Agent
 from roep.modules.policies import SEEN
+from roep.scenes import LEVELS
 from roep.scenes.testsets import holdout_pairs
 
 log = logging.getLogger(__name__)
+
+# settings that do not change how a stage without object pairs trains (holdout_free_from)
+TAKE_OVER_IGNORES = ("holdout", "experiment", "run_dir", "outputs", "holdout_free_from", "init_from", "resume",
+                     "prune_checkpoints", "evaluate", "test_sets", "logger", "stages", "stage")
 
 
 def stage_seed(seed: int, stage: str) -> int:
@@ -153,7 +160,7 @@ class Experiment:
             atomic_write_text(self.run_dir / "config.yaml", OmegaConf.to_yaml(self.config))
         results, init = [], self.init_from
         for name, stage in self.stages:
-            results.append(self.finished(name) or self.train_stage(name, stage, init))
+            results.append(self.finished(name) or self.take_over(name, init) or self.train_stage(name, stage, init))
             init = self.run_dir / name / "final.pt"
         if self.cfg.evaluate:
             self.evaluate(init)
@@ -171,6 +178,46 @@ class Experiment:
             return None
         log.info("%s: finished earlier, kept (%s)", name, out / "results.json")
         return json.loads((out / "results.json").read_text())
+
+    def take_over(self, name: str, init: Path | None) -> dict | None:
+        """A first stage whose scenes hold one object (L1) trains the same whatever pairs are held out:
+        with holdout != none, take it over from the run in holdout_free_from (by default this seed's
+        holdout=none run) where that run finished it with the same settings, else None (train it)."""
+        cfg = self.cfg
+        if str(cfg.holdout) == "none" or not cfg.holdout_free_from or init is not None:
+            return None
+        stage_config = self.config["stage"] or self.config["stages"][name]
+        if set(LEVELS[stage_config["level"]]) != {"one"}:
+            return None
+        source = Path(cfg.holdout_free_from) / name
+        if not ((source / "results.json").is_file() and (source / "final.pt").is_file()):
+            return None
+        try:
+            state = read_checkpoint(source / "final.pt")
+        except CheckpointError as exc:
+            log.warning("%s: not taken over (%s)", name, exc)
+            return None
+        source_results = json.loads((source / "results.json").read_text())
+        saved = state["config"]
+        differs = ("init_from" if source_results.get("init_from") else None) or first_difference(
+            {k: v for k, v in saved.items() if k not in TAKE_OVER_IGNORES},
+            {k: v for k, v in self.config.items() if k not in TAKE_OVER_IGNORES}) or first_difference(
+            saved["stage"] or saved["stages"][name], stage_config, "stage.")
+        if differs:
+            log.info("%s: trained here, not taken over from %s (it differs in %s)", name, source, differs)
+            return None
+        out = self.run_dir / name
+        if (source / "logs").is_dir():
+            shutil.copytree(source / "logs", out / "logs", dirs_exist_ok=True)
+        meta = {**self._meta(name, cfg.stages[name] if cfg.stage is None else cfg.stage, self.build_agent(), None),
+                "taken_over_from": str(source)}
+        state.pop("version")
+        save_checkpoint(out / "final.pt", **{**state, "config": self.config, "meta": meta})
+        result = {**source_results, **meta, "wall_clock_seconds": 0.0,
+                  "source_wall_clock_seconds": source_results["wall_clock_seconds"]}
+        atomic_write_text(out / "results.json", json.dumps(result, indent=2) + "\n")  # last: marks it finished
+        log.info("%s: taken over from %s (one object per scene: the held-out pairs do not change it)", name, source)
+        return result
 
     def evaluate(self, final: Path) -> None:
         from roep.evaluation import eval_path, evaluate_checkpoint, is_fresh

@@ -9,7 +9,7 @@ import pandas as pd
 import pytest
 from PIL import Image
 
-from conftest import ROOT
+from conftest import ROOT, run_cli
 
 STAGE_COLUMNS = ["model", "test set", "seeds", "accuracy %", "accuracy sd", "moves", "moves sd", "table agreement",
                  "moves where none needed", "best side share", "paper accuracy %", "paper moves"]
@@ -112,6 +112,35 @@ def test_finished_runs_keep_final_models_but_no_checkpoints(reproduced):
     finals = sorted((outputs / "smoke").glob("*/L*/final.pt"))
     assert len(finals) == 3 * 4 + 3 + 6 * 4  # our curriculum's three seeds, the baselines' L4, six holdout curricula
     assert not list((outputs / "smoke").glob("*/L*/checkpoints/*.pt"))
+
+
+def test_holdout_runs_take_over_their_seeds_l1(reproduced):
+    """L1 has one object per scene, so the held-out pairs cannot change it: each holdout run takes over
+    its seed's L1 (the same tensors, its own holdout in config and meta, no training seconds counted)."""
+    import torch
+
+    outputs = reproduced[0] / "smoke"
+    for holdout in ("21", "42"):
+        for seed in (0, 1, 2):
+            source, run = outputs / f"learned-holdout_none-seed{seed}", outputs / f"learned-holdout_{holdout}-seed{seed}"
+            result = json.loads((run / "L1" / "results.json").read_text())
+            assert result["taken_over_from"] == str(source / "L1") and result["holdout"] == holdout
+            assert result["wall_clock_seconds"] == 0.0 and result["source_wall_clock_seconds"] > 0
+            mine, theirs = (torch.load(r / "L1" / "final.pt", weights_only=True) for r in (run, source))
+            assert mine["config"]["holdout"] == mine["meta"]["holdout"] == holdout
+            assert mine["model"].keys() == theirs["model"].keys()
+            assert all(torch.equal(mine["model"][k], theirs["model"][k]) for k in theirs["model"])
+            later = json.loads((run / "L2" / "results.json").read_text())
+            assert later["init_from"] == str(run / "L1" / "final.pt") and "taken_over_from" not in later
+
+
+def test_a_holdout_run_with_other_l1_settings_trains_its_own(smoke_run, tmp_path):
+    proc = run_cli("train.py", "profile=smoke", "evaluate=false", "+stage=L1", "stage.episodes=16", "holdout=21",
+                   f"run_dir={tmp_path}", f"holdout_free_from={smoke_run}", timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert f"not taken over from {smoke_run / 'L1'} (it differs in stage.episodes)" in proc.stdout + proc.stderr
+    result = json.loads((tmp_path / "L1" / "results.json").read_text())
+    assert result["episodes"] == 16 and "taken_over_from" not in result
 
 
 def test_rerun_keeps_finished_runs(reproduced, tmp_path):
