@@ -9,7 +9,7 @@ from __future__ import annotations
 from pathlib import Path
 
 POLICIES = ("learned", "passive", "random", "exhaustive", "oracle")  # roep.modules.policies
-FUSIONS = ("concat", "film", "detect")  # roep.modules.perception
+FUSIONS = ("concat", "film", "detect", "detect_where")  # roep.modules.perception
 WEIGHT_CHOICES = ("auto", "imagenet", "random")  # roep.modules.perception.Backbone, or a file
 ADVANTAGES = ("baseline", "stop")  # roep.losses: R - b(m_t), the paper's; R - r_stop(t), ours
 REWARDS = ("paper", "probability", "clipped_linear")  # roep.losses.internal_reward

@@ -233,7 +233,7 @@ def test_film_fusion_conditions_the_visual_vector_on_the_query(env):
     assert not torch.allclose(first, second)
     plain = Agent("random", input_size=RES)
     assert plain.head.in_keys == ["features"] and agent.head.in_keys == ["features", "word"]
-    with pytest.raises(ValueError, match="unknown fusion 'sum'; valid: concat, film, detect"):
+    with pytest.raises(ValueError, match="unknown fusion 'sum'; valid: concat, film, detect, detect_where"):
         Agent("random", input_size=RES, fusion="sum")
 
 
@@ -254,6 +254,30 @@ def test_detector_head_reads_each_cell_and_max_pools():
     assert torch.allclose(head(shifted, word), visual, atol=1e-6)
     other_word = head(features, torch.randn(2, 10))
     assert not torch.allclose(other_word[:, :4], visual[:, :4]) and torch.allclose(other_word[:, 4:], visual[:, 4:])
+
+
+def test_detector_head_with_where_says_where_each_map_peaks():
+    """fusion=detect_where: the same pooled maps, then each map's soft-argmax (x, y) in [-1, 1]; a
+    pattern moved across the view keeps what is seen and moves where it is seen."""
+    torch.manual_seed(0)
+    plain = perception.DetectorHead(queried=4, generic=6).eval()
+    head = perception.DetectorHead(queried=4, generic=6, where=True).eval()
+    head.load_state_dict(plain.state_dict())  # the same parameters: where adds none
+    word = torch.randn(2, 10)
+    features = torch.zeros(2, 128, 8, 10)
+    features[:, :, 1, 8] = 20 * torch.randn(128)  # one strong cell, row 1 of 8, column 8 of 10
+    visual = head(features, word)
+    assert visual.shape == (2, 30) and head.out_dim == 30
+    assert torch.allclose(visual[:, :10], plain(features, word))
+    xs, ys = visual[:, 10:20], visual[:, 20:]
+    assert ((xs >= -1) & (xs <= 1) & (ys >= -1) & (ys <= 1)).all()
+    strong = visual[:, :10].abs() > 5  # the maps that respond to the cell point at it
+    assert strong.any()
+    assert torch.allclose(xs[strong], torch.tensor(-1 + 2 * 8 / 9), atol=0.05)
+    assert torch.allclose(ys[strong], torch.tensor(-1 + 2 * 1 / 7), atol=0.05)
+    moved = head(torch.roll(features, shifts=-6, dims=-1), word)  # now column 2
+    assert torch.allclose(moved[:, :10], visual[:, :10], atol=1e-5)
+    assert (moved[:, 10:20][strong] < xs[strong] - 1).all()
 
 
 def test_channels_last_backbone_computes_the_default_format_features():

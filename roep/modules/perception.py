@@ -209,12 +209,17 @@ class DetectorHead(nn.Module):
     Max pooling keeps an object of a few pixels as strong as a large one (the paper's average pool
     dilutes it 1:256), and a linear read-out of the features learns from far fewer episodes than
     the paper's two 3x3 convolutions (BENCHMARKS.md), at a tenth of their cost.
+
+    fusion="detect_where" (where=True) adds where each map peaks: its soft-argmax, an (x, y) in
+    [-1, 1] across the view. Pooling alone says what is in view but not where, and which way to
+    circle the table depends on where the occluder stands (BENCHMARKS.md, "Which side to look from").
     """
 
-    def __init__(self, dropout: float = 0.18, word_dim: int = 10, queried: int = 16, generic: int = 48):
+    def __init__(self, dropout: float = 0.18, word_dim: int = 10, queried: int = 16, generic: int = 48,
+                 where: bool = False):
         super().__init__()
-        self.queried = queried
-        self.out_dim = queried + generic
+        self.queried, self.where = queried, where
+        self.out_dim = (queried + generic) * (3 if where else 1)
         self.dropout = nn.Dropout(dropout)
         self.detectors = nn.Linear(word_dim, queried * (FEATURE_CHANNELS + 1))  # weights and bias per map
         self.generic = nn.Conv2d(FEATURE_CHANNELS, generic, 1)
@@ -223,14 +228,22 @@ class DetectorHead(nn.Module):
         x = self.dropout(features)
         detectors = self.detectors(word).view(*word.shape[:-1], self.queried, FEATURE_CHANNELS + 1)
         scores = torch.einsum("...kc,...chw->...khw", detectors[..., :-1], x) + detectors[..., -1:, None]
-        generic = F.elu(self.generic(x))
-        return torch.cat([scores.flatten(-2).amax(-1), generic.flatten(-2).amax(-1)], dim=-1)
+        maps = torch.cat([scores, F.elu(self.generic(x))], dim=-3).flatten(-2)
+        pooled = maps.amax(-1)
+        if not self.where:
+            return pooled
+        h, w = x.shape[-2:]
+        weights = maps.softmax(-1)
+        ys, xs = torch.meshgrid(torch.linspace(-1, 1, h, device=x.device), torch.linspace(-1, 1, w, device=x.device),
+                                indexing="ij")
+        return torch.cat([pooled, weights @ xs.flatten().to(weights.dtype), weights @ ys.flatten().to(weights.dtype)],
+                         dim=-1)
 
 
 def perception_head(fusion: str = "concat", dropout: float = 0.18, word_dim: int = 10) -> nn.Module:
     """The trainable head for `fusion` (one of FUSIONS); its `out_dim` is the visual vector's size."""
     if fusion not in FUSIONS:
         raise ValueError(f"unknown fusion {fusion!r}; valid: {', '.join(FUSIONS)}")
-    if fusion == "detect":
-        return DetectorHead(dropout, word_dim)
+    if fusion in ("detect", "detect_where"):
+        return DetectorHead(dropout, word_dim, where=fusion == "detect_where")
     return PerceptionHead(dropout, fusion, word_dim)
