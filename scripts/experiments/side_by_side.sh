@@ -7,6 +7,8 @@
 # L2, L3 and L4. The training scenes of a stage depend only on the seed, so options differ only by
 # what they learn. Resumable: rerun the same command. The table: scripts/experiments/side_by_side_table.py
 # ROEP_SIDE_OUT=DIR puts them under DIR instead (e.g. a new profile's options beside the old ones').
+# ROEP_SIDE_FROM_L1=1 trains L1 -> L2 with the overrides too, into <NAME>/L12 (an option that changes the
+# model's shape, e.g. perception.fusion=detect_where, cannot start from the shared Model_L2).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 [ $# -ge 3 ] || { echo "usage: $0 NAME \"OVERRIDES\" SEED [SEED ...]" >&2; exit 2; }
@@ -14,12 +16,17 @@ name=$1; read -r -a overrides <<< "$2"; shift 2
 PY=.venv/bin/python
 out=${ROEP_SIDE_OUT:-outputs/irrl}
 for seed in "$@"; do
-  l2=$out/seed$seed/L12/L2/final.pt
-  shipped=outputs/ship/quick/learned-holdout_none-seed$seed/L2/final.pt  # the same model, where it was trained already
-  if [ ! -f "$l2" ] && [ -f "$shipped" ]; then mkdir -p "$(dirname "$l2")"; cp "$shipped" "$l2"; fi
-  [ -f "$l2" ] || $PY train.py seed="$seed" '~stage@stages.L3' '~stage@stages.L4' run_dir="$out/seed$seed/L12" \
-    evaluate=false resume=true prune_checkpoints=true
   rd=$out/seed$seed/$name
+  if [ "${ROEP_SIDE_FROM_L1:-0}" = 1 ]; then
+    l12=$rd/L12; own=("${overrides[@]}")
+  else
+    l12=$out/seed$seed/L12; own=()
+    shipped=outputs/ship/quick/learned-holdout_none-seed$seed/L2/final.pt  # the same model, where it was trained already
+    if [ ! -f "$l12/L2/final.pt" ] && [ -f "$shipped" ]; then mkdir -p "$l12/L2"; cp "$shipped" "$l12/L2/final.pt"; fi
+  fi
+  l2=$l12/L2/final.pt
+  [ -f "$l2" ] || $PY train.py seed="$seed" '~stage@stages.L3' '~stage@stages.L4' run_dir="$l12" ${own[@]+"${own[@]}"} \
+    evaluate=false resume=true prune_checkpoints=true
   [ -f "$rd/L3/results.json" ] || $PY train.py seed="$seed" +stage=L3 init_from="$l2" run_dir="$rd" "${overrides[@]}" \
     evaluate=false resume=true prune_checkpoints=true
   [ -f "$rd/L4/eval.json" ] || $PY train.py seed="$seed" +stage=L4 run_dir="$rd" "${overrides[@]}" \
