@@ -37,8 +37,9 @@ else
   scenes=1000; world="$results/world"; levels="L1 L2 L3 L4"
 fi
 mkdir -p "$world"
-echo "[reproduce] verifying the scene generator against the renderer ($scenes scenes per level)"
-$PY -m roep.env.verify --level L1 --level L2 --level L3 --level L4 --scenes "$scenes" --out "$world/verification.json"
+echo "[reproduce] verifying the scene generator against the renderer ($scenes scenes per level, $profile's framing)"
+$PY -m roep.env.verify --level L1 --level L2 --level L3 --level L4 --scenes "$scenes" --profile "$profile" \
+  --out "$world/verification.json"
 [ "$profile" = smoke ] || $PY -m roep.show --catalog --out "$world/objects.png"
 for level in $levels; do
   $PY -m roep.show --level "$level" --seed 0 --out "$world/show_$level.png"

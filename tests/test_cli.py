@@ -37,6 +37,7 @@ def test_show_framings_side_by_side(tmp_path):
     (["-m", "roep.env.verify", "--framing", "wide"], "error: unknown framing 'wide'; valid framings: square, table"),
     (["-m", "roep.env.verify", "--level", "X"], "error: unknown level 'X'; valid levels: L1, L2, L3, L4"),
     (["-m", "roep.env.verify", "--scenes", "0"], "error: --scenes must be >= 1, got 0"),
+    (["-m", "roep.env.verify", "--profile", "fast"], "error: unknown profile 'fast'; valid profiles: paper, quick, smoke"),
 ])
 def test_cli_bad_input_is_one_line(args, message):
     t = time.time()
@@ -49,10 +50,12 @@ def test_cli_bad_input_is_one_line(args, message):
 
 def test_verify_cli_writes_json(tmp_path):
     out = tmp_path / "verification.json"
-    proc = run_cli("-m", "roep.env.verify", "--level", "L3", "--scenes", "20", "--resolution", "64", "--out", str(out))
+    proc = run_cli("-m", "roep.env.verify", "--level", "L3", "--scenes", "20", "--resolution", "64", "--out", str(out),
+                   "--profile", "quick")
     assert proc.returncode == 0, proc.stderr
     data = json.loads(out.read_text())
     assert data["L3"]["occluded_scenes"] == 20 and 0.0 <= data["L3"]["occluded_rate"] <= 1.0
+    assert data["L3"]["framing"] == "table"  # the quick profile's frames
 
 
 def test_setup_script_is_idempotent():

@@ -78,6 +78,14 @@ def test_generator_verified_by_segmentation(renderer):
     assert l1["visible_rate"] == 1.0
 
 
+def test_generator_verified_in_the_table_frames():
+    """The quick profile's frames (framing=table) crop the view to the table's band: every object
+    still shows, and hidden ones stay hidden."""
+    table = TabletopRenderer(160, framing="table")  # quick's frames (at 64 px a small object can fall between pixels)
+    assert verify("L4", 150, seed=778, renderer=table, progress=False)["visible_rate"] == 1.0
+    assert verify("L3", 100, seed=778, renderer=table, progress=False)["occluded_rate"] >= 0.95
+
+
 @pytest.mark.parametrize("view", [12, -1, 1.5, True, "0"])
 def test_bad_view(small_renderer, view):
     with pytest.raises(ValueError, match=r"view must be an integer in 0\.\.11"):

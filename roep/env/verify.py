@@ -1,6 +1,9 @@
 """Check the scene generator's geometric occlusion claims against the renderer's segmentation.
 
-    python -m roep.env.verify --level L3 --scenes 1000
+    python -m roep.env.verify --level L3 --scenes 1000 [--profile quick]
+
+--profile NAME checks the frames that profile's runs see (its framing, conf/profile/NAME.yaml), at
+--resolution (256 px by default: fine enough to count the few pixels a hidden object keeps).
 
 For occlusion scenes: the hidden object's pixels at view 0 divided by its pixels with the occluder
 removed (the target is at most 0.5 in at least 95% of scenes). For scenes that claim visibility:
@@ -15,6 +18,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import yaml
 from tqdm import tqdm
 
 from roep.io import atomic_write_text
@@ -23,6 +27,7 @@ from roep.scenes import LEVELS, Scene, SceneSampler, check_level
 from .renderer import TabletopRenderer
 
 MAX_VISIBLE_RATIO = 0.5
+PROFILES = Path(__file__).resolve().parents[2] / "conf" / "profile"
 
 
 def occlusion_ratio(renderer: TabletopRenderer, scene: Scene) -> float:
@@ -67,6 +72,7 @@ def main(argv=None) -> int:
     parser.add_argument("--seed", type=int, default=12345)
     parser.add_argument("--resolution", type=int, default=256)
     parser.add_argument("--framing", default="square", help="square | table (profile.framing)")
+    parser.add_argument("--profile", help="smoke | quick | paper: that profile's framing (instead of --framing)")
     parser.add_argument("--out", type=Path, help="also write the rates, per level, to this JSON file")
     args = parser.parse_args(argv)
     levels = args.level or ["L2", "L3"]
@@ -79,6 +85,12 @@ def main(argv=None) -> int:
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    if args.profile is not None:
+        profiles = sorted(p.stem for p in PROFILES.glob("*.yaml"))
+        if args.profile not in profiles:
+            print(f"error: unknown profile {args.profile!r}; valid profiles: {', '.join(profiles)}", file=sys.stderr)
+            return 2
+        args.framing = yaml.safe_load((PROFILES / f"{args.profile}.yaml").read_text()).get("framing", "square")
     try:
         renderer = TabletopRenderer(args.resolution, framing=args.framing)
     except (ValueError, RuntimeError) as exc:

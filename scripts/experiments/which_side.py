@@ -1,9 +1,9 @@
 """Which side to look from: how well can the first move's side be told from the start view alone?
 
-    python scripts/experiments/which_side.py --level L3 --scenes 2000
+    python scripts/experiments/which_side.py --level L3 --scenes 2000 [--resolution 160]
 
 For the scenes of a level where something hidden must be seen (the oracle's target, at the seen rule
-of `evaluate.py` and the quick profile's 256 px), the side(s) that show it in the fewest moves
+of `evaluate.py` in the quick profile's 160 px frames), the side(s) that show it in the fewest moves
 (`roep.evaluation.best_first_moves`, what `best_side_share` counts). A side is then guessed from
 where the object that matters stands in the start view: the object that is shown and larger than the
 query (the occluder, or the hiding place's), or the query itself where it is seen only from too far.
@@ -37,24 +37,24 @@ def bearing(obj: tuple) -> tuple[float, float]:
     return float(offset @ rotation[:2, 1]) / depth, depth
 
 
-def cue(query: str, kind: str, objects: tuple) -> tuple:
+def cue(query: str, kind: str, objects: tuple, seen) -> tuple:
     """The object whose place should tell the side: the query seen from too far, else the larger shown one."""
     names = [o[0] for o in objects]
     if kind == "two_visible" and query in names:
         return objects[names.index(query)]
-    shown = [o for o, row in zip(objects, visibility(query, objects, SEEN)) if row[0]]
+    shown = [o for o, row in zip(objects, visibility(query, objects, seen)) if row[0]]
     return min(shown, key=lambda o: size_rank(o[0])) if shown else objects[0]
 
 
-def scenes(level: str, count: int, seed: int) -> pd.DataFrame:
+def scenes(level: str, count: int, seed: int, seen) -> pd.DataFrame:
     sampler, rows = SceneSampler(level, seed=seed), []
     for _ in range(count):
         scene = sampler.sample()
         objects = tuple((o[0], *map(float, o[1:])) for o in scene.objects)
-        sides = best_first_moves(scene.query, objects, SEEN)
+        sides = best_first_moves(scene.query, objects, seen)
         if sides is None:
             continue
-        direction, depth = bearing(cue(scene.query, scene.kind, objects))
+        direction, depth = bearing(cue(scene.query, scene.kind, objects, seen))
         rows.append({"kind": scene.kind, "tie": len(sides) == 2, "side": min(sides), "direction": direction,
                      "depth": depth})
     return pd.DataFrame(rows)
@@ -90,11 +90,13 @@ def main(argv=None) -> None:
     parser.add_argument("--level", default="L3", choices=["L3", "L4"])
     parser.add_argument("--scenes", type=int, default=2000)
     parser.add_argument("--seed", type=int, default=12345)
+    parser.add_argument("--resolution", type=int, default=160, help="frame width the seen rule counts pixels in")
     args = parser.parse_args(argv)
-    frame = scenes(args.level, args.scenes, args.seed)
+    frame = scenes(args.level, args.scenes, args.seed, SEEN.at(args.resolution))
     table = pd.DataFrame({"all": rules(frame), **{k: rules(g) for k, g in frame.groupby("kind")}}).T
     table["scenes"] = table["scenes"].astype(int)
-    print(f"{args.level}, {args.scenes} scenes (seed {args.seed}): best_side_share each rule would reach")
+    print(f"{args.level}, {args.scenes} scenes (seed {args.seed}, {args.resolution} px): best_side_share each rule "
+          "would reach")
     print(table.to_string(float_format=lambda v: f"{v:.3f}"))
 
 
