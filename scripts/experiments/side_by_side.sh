@@ -8,7 +8,9 @@
 # what they learn. Resumable: rerun the same command. The table: scripts/experiments/side_by_side_table.py
 # ROEP_SIDE_OUT=DIR puts them under DIR instead (e.g. a new profile's options beside the old ones').
 # ROEP_SIDE_FROM_L1=1 trains L1 -> L2 with the overrides too, into <NAME>/L12 (an option that changes the
-# model's shape, e.g. perception.fusion=detect_where, cannot start from the shared Model_L2).
+# model's shape, e.g. perception.fusion=detect_where, cannot start from the shared Model_L2);
+# ROEP_SIDE_L12=OTHER starts from option OTHER's own Model_L2 (OTHER ran with ROEP_SIDE_FROM_L1=1) and
+# adds this option's overrides to L3 and L4 only.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 [ $# -ge 3 ] || { echo "usage: $0 NAME \"OVERRIDES\" SEED [SEED ...]" >&2; exit 2; }
@@ -19,6 +21,9 @@ for seed in "$@"; do
   rd=$out/seed$seed/$name
   if [ "${ROEP_SIDE_FROM_L1:-0}" = 1 ]; then
     l12=$rd/L12; own=("${overrides[@]}")
+  elif [ -n "${ROEP_SIDE_L12:-}" ]; then
+    l12=$out/seed$seed/$ROEP_SIDE_L12/L12; own=()
+    [ -f "$l12/L2/final.pt" ] || { echo "error: ROEP_SIDE_L12=$ROEP_SIDE_L12: no $l12/L2/final.pt" >&2; exit 2; }
   else
     l12=$out/seed$seed/L12; own=()
     shipped=outputs/ship/quick/learned-holdout_none-seed$seed/L2/final.pt  # the same model, where it was trained already
