@@ -202,7 +202,7 @@ class Experiment:
         differs = ("init_from" if source_results.get("init_from") else None) or first_difference(
             {k: v for k, v in saved.items() if k not in TAKE_OVER_IGNORES},
             {k: v for k, v in self.config.items() if k not in TAKE_OVER_IGNORES}) or first_difference(
-            saved["stage"] or saved["stages"][name], stage_config, "stage.")
+            saved.get("stage") or saved.get("stages", {}).get(name), stage_config, "stage.")
         if differs:
             log.info("%s: trained here, not taken over from %s (it differs in %s)", name, source, differs)
             return None
