@@ -1,0 +1,93 @@
+"""Does a model's memory after the start view say which side to look from? A linear probe.
+
+    python scripts/experiments/side_probe.py CHECKPOINT [CHECKPOINT ...] [--level L3] [--episodes 1500]
+
+Each model sees the start view of the same test episodes (the level's fixed test seed). Where the
+oracle's target has one best side (`best_first_moves`, at the checkpoint's seen rule), a logistic
+regression reads that side from the memory m_0 the move policy reads, trained on 70% of those
+episodes and scored on the rest. Printed as `best_side_share` would count it (ties right either way),
+beside what the model's own first move gets on the same episodes, and a threshold on where the object
+that matters stands (scripts/experiments/which_side.py): the information is in the memory when the
+probe is near that bound, and then what is missing is learning to use it.
+"""
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+import torch
+from tensordict.nn import InteractionType, set_interaction_type
+
+from roep.checkpoint import load_agent
+from roep.env import ROEPEnv, camera_settings
+from roep.env.roep_env import STOP
+from roep.env.workers import make_renderer
+from roep.evaluation import best_first_moves, query_and_scene
+from roep.losses import ROEPLoss
+from roep.modules.policies import SEEN
+from roep.rollout import collect_episodes
+from roep.scenes.testsets import seed_of_test_set
+
+PROBE_STEPS, PROBE_LR, PROBE_DECAY = 500, 0.05, 1e-3
+
+
+def start_memories(checkpoint: str, level: str, episodes: int, batch: int = 100):
+    """m_0 of each test episode, the model's own first move, and the best first sides (None: no look needed)."""
+    agent, state = load_agent(checkpoint)
+    agent.eval()
+    profile = state["config"]["profile"]
+    seen = SEEN.at(profile["resolution"])
+    env = ROEPEnv(level, batch_size=batch, seed=seed_of_test_set(level), query_pixels=False,
+                  renderer=make_renderer(**camera_settings(profile)), **camera_settings(profile))
+    memories, first, sides = [], [], []
+    for _ in range(episodes // batch):
+        with set_interaction_type(InteractionType.DETERMINISTIC):  # as evaluate.py acts
+            played = collect_episodes(env, agent.policy(), agent.initial_memory(batch))
+        with torch.no_grad():
+            memories.append(ROEPLoss(agent).memories(played["steps"])[:, 0])
+        first += played["steps", "move"][:, 0].tolist()
+        sides += [best_first_moves(*query_and_scene(played, i), seen) for i in range(batch)]
+    return torch.cat(memories), first, sides
+
+
+def probe(x: torch.Tensor, y: torch.Tensor, seed: int = 0) -> float:
+    """Held-out accuracy of a logistic regression (standardised inputs, L2 decay) from x to y."""
+    order = torch.randperm(len(y), generator=torch.Generator().manual_seed(seed))
+    cut = int(0.7 * len(y))
+    train, test = order[:cut], order[cut:]
+    mean, std = x[train].mean(0), x[train].std(0) + 1e-6
+    x = (x - mean) / std
+    model = torch.nn.Linear(x.shape[1], 1)
+    optimiser = torch.optim.Adam(model.parameters(), lr=PROBE_LR, weight_decay=PROBE_DECAY)
+    for _ in range(PROBE_STEPS):
+        optimiser.zero_grad()
+        torch.nn.functional.binary_cross_entropy_with_logits(model(x[train]).squeeze(-1), y[train]).backward()
+        optimiser.step()
+    with torch.no_grad():
+        return float(((model(x[test]).squeeze(-1) > 0) == (y[test] > 0.5)).float().mean())
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("checkpoints", nargs="+")
+    parser.add_argument("--level", default="L3", choices=["L3", "L4"])
+    parser.add_argument("--episodes", type=int, default=1500)
+    args = parser.parse_args(argv)
+    print(f"| model | {args.level} episodes that need a look | both sides equal | its own first moves: best side "
+          "| linear probe of m_0 -> best side |")
+    print("| --- | --- | --- | --- | --- |")
+    for checkpoint in args.checkpoints:
+        memory, first, sides = start_memories(checkpoint, args.level, args.episodes)
+        need = [i for i, s in enumerate(sides) if s is not None]
+        ties = sum(len(sides[i]) == 2 for i in need)
+        one = [i for i in need if len(sides[i]) == 1]
+        y = torch.tensor([float(min(sides[i]) == min(min(sides[j]) for j in one)) for i in one])
+        right = probe(memory[one], y)
+        moved = [i for i in need if first[i] != STOP]
+        own = np.mean([first[i] in sides[i] for i in moved]) if moved else float("nan")
+        print(f"| {checkpoint} | {len(need)} | {ties / len(need):.2f} | {own:.2f} of {len(moved)} moving "
+              f"| {(ties + right * len(one)) / len(need):.2f} |")
+
+
+if __name__ == "__main__":
+    main()
