@@ -4,8 +4,8 @@
 
 Each model sees the start view of the same test episodes (the level's fixed test seed). Where the
 oracle's target has one best side (`best_first_moves`, at the checkpoint's seen rule), a logistic
-regression reads that side from the memory m_0 the move policy reads, trained on 70% of those
-episodes and scored on the rest. Printed as `best_side_share` would count it (ties right either way),
+regression reads that side from the memory m_0 the move policy reads (and from the visual vector v_0
+the memory is made from), trained on 70% of those episodes and scored on the rest. Printed as `best_side_share` would count it (ties right either way),
 beside what the model's own first move gets on the same episodes, and a threshold on where the object
 that matters stands (scripts/experiments/which_side.py): the information is in the memory when the
 probe is near that bound, and then what is missing is learning to use it.
@@ -32,22 +32,25 @@ PROBE_STEPS, PROBE_LR, PROBE_DECAY = 500, 0.05, 1e-3
 
 
 def start_memories(checkpoint: str, level: str, episodes: int, batch: int = 100):
-    """m_0 of each test episode, the model's own first move, and the best first sides (None: no look needed)."""
+    """m_0 and v_0 of each test episode, the model's own first move, and the best first sides (None: no look
+    needed)."""
     agent, state = load_agent(checkpoint)
     agent.eval()
     profile = state["config"]["profile"]
     seen = SEEN.at(profile["resolution"])
     env = ROEPEnv(level, batch_size=batch, seed=seed_of_test_set(level), query_pixels=False,
                   renderer=make_renderer(**camera_settings(profile)), **camera_settings(profile))
-    memories, first, sides = [], [], []
+    memories, visuals, first, sides = [], [], [], []
     for _ in range(episodes // batch):
         with set_interaction_type(InteractionType.DETERMINISTIC):  # as evaluate.py acts
             played = collect_episodes(env, agent.policy(), agent.initial_memory(batch))
         with torch.no_grad():
             memories.append(ROEPLoss(agent).memories(played["steps"])[:, 0])
+            start = played["steps"][:, 0]
+            visuals.append(agent.visual(start["features"], agent.embedding.module(start["query"])))
         first += played["steps", "move"][:, 0].tolist()
         sides += [best_first_moves(*query_and_scene(played, i), seen) for i in range(batch)]
-    return torch.cat(memories), first, sides
+    return torch.cat(memories), torch.cat(visuals), first, sides
 
 
 def probe(x: torch.Tensor, y: torch.Tensor, seed: int = 0) -> float:
@@ -74,19 +77,19 @@ def main(argv=None) -> None:
     parser.add_argument("--episodes", type=int, default=1500)
     args = parser.parse_args(argv)
     print(f"| model | {args.level} episodes that need a look | both sides equal | its own first moves: best side "
-          "| linear probe of m_0 -> best side |")
-    print("| --- | --- | --- | --- | --- |")
+          "| linear probe of m_0 -> best side | of v_0 |")
+    print("| --- | --- | --- | --- | --- | --- |")
     for checkpoint in args.checkpoints:
-        memory, first, sides = start_memories(checkpoint, args.level, args.episodes)
+        memory, visual, first, sides = start_memories(checkpoint, args.level, args.episodes)
         need = [i for i, s in enumerate(sides) if s is not None]
         ties = sum(len(sides[i]) == 2 for i in need)
         one = [i for i in need if len(sides[i]) == 1]
         y = torch.tensor([float(min(sides[i]) == min(min(sides[j]) for j in one)) for i in one])
-        right = probe(memory[one], y)
+        share = {name: (ties + probe(x[one], y) * len(one)) / len(need) for name, x in (("m", memory), ("v", visual))}
         moved = [i for i in need if first[i] != STOP]
         own = np.mean([first[i] in sides[i] for i in moved]) if moved else float("nan")
         print(f"| {checkpoint} | {len(need)} | {ties / len(need):.2f} | {own:.2f} of {len(moved)} moving "
-              f"| {(ties + right * len(one)) / len(need):.2f} |")
+              f"| {share['m']:.2f} | {share['v']:.2f} |")
 
 
 if __name__ == "__main__":
