@@ -160,7 +160,7 @@ class Experiment:
             atomic_write_text(self.run_dir / "config.yaml", OmegaConf.to_yaml(self.config))
         results, init = [], self.init_from
         for name, stage in self.stages:
-            results.append(self.finished(name) or self.take_over(name, init) or self.train_stage(name, stage, init))
+            results.append(self.finished(name) or self.take_over(name, stage, init) or self.train_stage(name, stage, init))
             init = self.run_dir / name / "final.pt"
         if self.cfg.evaluate:
             self.evaluate(init)
@@ -179,15 +179,14 @@ class Experiment:
         log.info("%s: finished earlier, kept (%s)", name, out / "results.json")
         return json.loads((out / "results.json").read_text())
 
-    def take_over(self, name: str, init: Path | None) -> dict | None:
+    def take_over(self, name: str, stage: DictConfig, init: Path | None) -> dict | None:
         """A first stage whose scenes hold one object (L1) trains the same whatever pairs are held out:
         with holdout != none, take it over from the run in holdout_free_from (by default this seed's
         holdout=none run) where that run finished it with the same settings, else None (train it)."""
         cfg = self.cfg
         if str(cfg.holdout) == "none" or not cfg.holdout_free_from or init is not None:
             return None
-        stage_config = self.config["stage"] or self.config["stages"][name]
-        if set(LEVELS[stage_config["level"]]) != {"one"}:
+        if set(LEVELS[stage.level]) != {"one"}:
             return None
         source = Path(cfg.holdout_free_from) / name
         if not ((source / "results.json").is_file() and (source / "final.pt").is_file()):
@@ -202,15 +201,15 @@ class Experiment:
         differs = ("init_from" if source_results.get("init_from") else None) or first_difference(
             {k: v for k, v in saved.items() if k not in TAKE_OVER_IGNORES},
             {k: v for k, v in self.config.items() if k not in TAKE_OVER_IGNORES}) or first_difference(
-            saved.get("stage") or saved.get("stages", {}).get(name), stage_config, "stage.")
+            saved.get("stage") or saved.get("stages", {}).get(name), OmegaConf.to_container(stage, resolve=True),
+            "stage.")
         if differs:
             log.info("%s: trained here, not taken over from %s (it differs in %s)", name, source, differs)
             return None
         out = self.run_dir / name
         if (source / "logs").is_dir():
             shutil.copytree(source / "logs", out / "logs", dirs_exist_ok=True)
-        meta = {**self._meta(name, cfg.stages[name] if cfg.stage is None else cfg.stage, self.build_agent(), None),
-                "taken_over_from": str(source)}
+        meta = {**self._meta(name, stage, self.build_agent(), None), "taken_over_from": str(source)}
         state.pop("version")
         save_checkpoint(out / "final.pt", **{**state, "config": self.config, "meta": meta})
         result = {**source_results, **meta, "wall_clock_seconds": 0.0,

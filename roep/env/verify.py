@@ -21,13 +21,13 @@ import numpy as np
 import yaml
 from tqdm import tqdm
 
+from roep.cli import CONF, group_options
 from roep.io import atomic_write_text
 from roep.scenes import LEVELS, Scene, SceneSampler, check_level
 
 from .renderer import TabletopRenderer
 
 MAX_VISIBLE_RATIO = 0.5
-PROFILES = Path(__file__).resolve().parents[2] / "conf" / "profile"
 
 
 def occlusion_ratio(renderer: TabletopRenderer, scene: Scene) -> float:
@@ -86,11 +86,11 @@ def main(argv=None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     if args.profile is not None:
-        profiles = sorted(p.stem for p in PROFILES.glob("*.yaml"))
+        profiles = group_options("profile")
         if args.profile not in profiles:
             print(f"error: unknown profile {args.profile!r}; valid profiles: {', '.join(profiles)}", file=sys.stderr)
             return 2
-        args.framing = yaml.safe_load((PROFILES / f"{args.profile}.yaml").read_text()).get("framing", "square")
+        args.framing = yaml.safe_load((CONF / "profile" / f"{args.profile}.yaml").read_text()).get("framing", "square")
     try:
         renderer = TabletopRenderer(args.resolution, framing=args.framing)
     except (ValueError, RuntimeError) as exc:

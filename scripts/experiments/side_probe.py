@@ -4,11 +4,12 @@
 
 Each model sees the start view of the same test episodes (the level's fixed test seed). Where the
 oracle's target has one best side (`best_first_moves`, at the checkpoint's seen rule), a logistic
-regression reads that side from the memory m_0 the move policy reads (and from the visual vector v_0
-the memory is made from), trained on 70% of those episodes and scored on the rest. Printed as `best_side_share` would count it (ties right either way),
-beside what the model's own first move gets on the same episodes, and a threshold on where the object
-that matters stands (scripts/experiments/which_side.py): the information is in the memory when the
-probe is near that bound, and then what is missing is learning to use it.
+regression reads that side from the memory m_0 the move policy reads (and from the visual vector
+v_0 the memory is made from), trained on 70% of those episodes and scored on the rest. Printed as
+`best_side_share` would count it (ties right either way), beside what the model's own first moves
+get on the same episodes. Compare with a threshold on where the object that matters stands
+(scripts/experiments/which_side.py): the information is in the memory when the probe is near that
+bound, and then what is missing is learning to use it.
 """
 from __future__ import annotations
 
@@ -84,7 +85,8 @@ def main(argv=None) -> None:
         need = [i for i, s in enumerate(sides) if s is not None]
         ties = sum(len(sides[i]) == 2 for i in need)
         one = [i for i in need if len(sides[i]) == 1]
-        y = torch.tensor([float(min(sides[i]) == min(min(sides[j]) for j in one)) for i in one])
+        side = min(min(sides[i]) for i in one)  # the probe's positive class: one of the two sides
+        y = torch.tensor([float(min(sides[i]) == side) for i in one])
         share = {name: (ties + probe(x[one], y) * len(one)) / len(need) for name, x in (("m", memory), ("v", visual))}
         moved = [i for i in need if first[i] != STOP]
         own = np.mean([first[i] in sides[i] for i in moved]) if moved else float("nan")
