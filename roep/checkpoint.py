@@ -30,9 +30,14 @@ REQUIRED = ("version", "model", "config", "meta", "episodes")
 
 # Settings a checkpoint must share with the run that loads it: the model's shapes and the holdout draw
 # (a model that saw held-out pairs must not be tested on them); resuming also needs the rest of the run.
-MODEL_KEYS = ("perception.input_size", "perception.fusion", "holdout_draw")
+MODEL_KEYS = ("perception.input_size", "perception.fusion", "perception.move_input", "holdout_draw")
+# of those, the move policy's and its baseline's input: a stage whose move policy starts afresh
+# (profile.fresh_actor_stages) may start from a model with another one
+MOVE_POLICY_KEYS = ("perception.move_input",)
+MOVE_POLICY_PARTS = ("actor.", "baseline.")  # their parameters in the agent's state_dict
 RESUME_KEYS = MODEL_KEYS + ("seed", "holdout", "policy.name", "profile.name", "profile.resolution", "profile.framing")
-SETTING_DEFAULTS = {"profile.framing": "square"}  # what checkpoints written before the setting used
+# what checkpoints written before the setting used
+SETTING_DEFAULTS = {"profile.framing": "square", "profile.move_input": "memory", "perception.move_input": "memory"}
 
 
 def plain_numpy_state(state: tuple) -> dict:
@@ -150,12 +155,13 @@ def _is_off(value) -> bool:
 
 def first_difference(saved, current, prefix: str = "") -> str | None:
     """The first setting (a dotted key) in which two configs differ, else None. A setting the saved
-    config lacks counts as the same where the current one is off (0, false, null, all of a dict):
-    the saved run predates the setting, which did nothing then."""
+    config lacks counts as the same where the current one is off (0, false, null, all of a dict) or
+    what runs before the setting did (SETTING_DEFAULTS): the saved run predates the setting."""
     if not (isinstance(saved, dict) and isinstance(current, dict)):
         return None if saved == current else prefix.rstrip(".") or "(the whole config)"
     for key in sorted(set(saved) | set(current), key=str):
-        if key not in current or (key not in saved and not _is_off(current[key])):
+        if key not in current or (key not in saved and not _is_off(current[key])
+                                  and SETTING_DEFAULTS.get(f"{prefix}{key}", object()) != current[key]):
             return f"{prefix}{key}"
         if key in saved and (found := first_difference(saved[key], current[key], f"{prefix}{key}.")):
             return found
@@ -171,7 +177,7 @@ def load_agent(checkpoint: str | Path, device="cpu", autocast: bool | None = Non
     p = state["config"]["perception"]
     autocast = p.get("autocast", False) if autocast is None else autocast
     agent = Agent(weights="random", input_size=p["input_size"], dropout=p["dropout"], fusion=p["fusion"],
-                  autocast=autocast)
+                  autocast=autocast, move_input=p.get("move_input", SETTING_DEFAULTS["perception.move_input"]))
     agent.load_state_dict(state["model"])  # the backbone's weights come with the checkpoint
     agent.backbone.module.weights_used = state["meta"]["backbone_weights"]
     return agent.to(device), state

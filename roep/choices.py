@@ -10,6 +10,8 @@ from pathlib import Path
 
 POLICIES = ("learned", "passive", "random", "exhaustive", "oracle")  # roep.modules.policies
 FUSIONS = ("concat", "film", "detect", "detect_where")  # roep.modules.perception
+# roep.modules.agent: what the move policy and its baseline read: the memory m_t (the paper's), or m_t and v_t
+MOVE_INPUTS = ("memory", "memory_visual")
 WEIGHT_CHOICES = ("auto", "imagenet", "random")  # roep.modules.perception.Backbone, or a file
 ADVANTAGES = ("baseline", "stop")  # roep.losses: R - b(m_t), the paper's; R - r_stop(t), ours
 REWARDS = ("paper", "probability", "clipped_linear")  # roep.losses.internal_reward

@@ -39,6 +39,9 @@ class ProfileConfig:
     input_size: int = MISSING
     perception_weights: str = "auto"
     fusion: str = "concat"  # the perception head (roep.modules.perception.FUSIONS); concat = the paper's
+    # what the move policy and its baseline read (roep.choices.MOVE_INPUTS): memory = the paper's m_t;
+    # memory_visual = m_t beside this view's visual vector v_t (ours), both detached
+    move_input: str = "memory"
     lr: float = 1e-4
     actor_lr: Optional[float] = None
     fresh_actor_stages: list[str] = field(default_factory=list)  # stages whose move policy starts afresh
@@ -94,6 +97,7 @@ class PerceptionConfig:
     input_size: int = 224
     dropout: float = 0.18
     fusion: str = "concat"
+    move_input: str = "memory"
     autocast: bool = False  # the frozen backbone in float16 on a GPU, bfloat16 on the CPU (torch.autocast)
 
 
@@ -190,8 +194,8 @@ def _positive(name: str, value: Any) -> None:
 def validate(cfg) -> None:
     """Check every value that would fail later, cheaply: no rendering, no model building."""
     # no torch here (roep.choices): a bad value is answered before torch's import, about 3 s
-    from roep.choices import (ADVANTAGES, BUILTIN_LEARNERS, FRAMINGS, FUSIONS, POLICIES, PREDICTION_LOSSES, REWARDS,
-                              check_weights)
+    from roep.choices import (ADVANTAGES, BUILTIN_LEARNERS, FRAMINGS, FUSIONS, MOVE_INPUTS, POLICIES, PREDICTION_LOSSES,
+                              REWARDS, check_weights)
     from roep.devices import check_device, check_workers
 
     check_device(cfg.device)
@@ -247,6 +251,7 @@ def validate(cfg) -> None:
         if not weight >= 0:
             raise ConfigError(f"profile.imitation.{name}={weight!r} is not valid; it must be >= 0")
     _choice("perception.fusion", cfg.perception.fusion, FUSIONS)
+    _choice("perception.move_input", cfg.perception.move_input, MOVE_INPUTS)
     try:
         check_weights(cfg.perception.weights)
     except ValueError as exc:

@@ -29,6 +29,8 @@ from tqdm import tqdm
 
 from roep.checkpoint import (
     MODEL_KEYS,
+    MOVE_POLICY_KEYS,
+    MOVE_POLICY_PARTS,
     RESUME_KEYS,
     check_compatible,
     checkpoints_newest_first,
@@ -99,8 +101,11 @@ class Experiment:
         self.workers = resolve_workers(cfg.env.workers)
         self._check_run_dir()
         if self.init_from is not None:
+            keys = MODEL_KEYS
+            if self.stages[0][0] in cfg.profile.fresh_actor_stages:  # its move policy starts afresh anyway
+                keys = tuple(k for k in MODEL_KEYS if k not in MOVE_POLICY_KEYS)
             try:
-                check_compatible(read_checkpoint(self.init_from)["config"], self.config, MODEL_KEYS,
+                check_compatible(read_checkpoint(self.init_from)["config"], self.config, keys,
                                  f"init_from={self.init_from}")
             except CheckpointError as exc:
                 raise ConfigError(str(exc)) from None
@@ -144,7 +149,7 @@ class Experiment:
     def build_agent(self) -> Agent:
         p = self.cfg.perception
         agent = Agent(weights=p.weights, input_size=p.input_size, dropout=p.dropout, fusion=p.fusion,
-                      autocast=p.autocast)
+                      autocast=p.autocast, move_input=p.move_input)
         return agent.to(self.device)
 
     def build_learner(self, agent: Agent, stage: DictConfig, meta: dict) -> Learner:
@@ -274,9 +279,16 @@ class Experiment:
                     w.set("first_move", torch.full_like(w["moves"], -1))
             truncate_scalars(out / "logs", progress["episodes"])
         elif init is not None:
-            agent.load_state_dict(read_checkpoint(init)["model"])
+            model = read_checkpoint(init)["model"]
+            fresh_actor = name in profile.fresh_actor_stages
+            if fresh_actor:  # re-initialised below, so it may read another input (perception.move_input)
+                model = {k: v for k, v in model.items() if not k.startswith(MOVE_POLICY_PARTS)}
+            missing, unexpected = agent.load_state_dict(model, strict=not fresh_actor)
+            if unexpected or any(not k.startswith(MOVE_POLICY_PARTS) for k in missing):
+                raise CheckpointError(f"init_from={init}: its model does not fit this run's (missing "
+                                      f"{missing}, unexpected {unexpected})")
             log.info("%s: starting from %s", name, init)
-            if name in profile.fresh_actor_stages:
+            if fresh_actor:
                 agent.reset_move_policy()
                 log.info("%s: the move policy and its baseline start afresh (profile.fresh_actor_stages)", name)
         logger = self._logger(out)
@@ -341,7 +353,7 @@ class Experiment:
             "holdout": str(cfg.holdout), "backbone_weights": agent.weights_used, "profile": profile.name,
             "resolution": int(profile.resolution), "framing": str(profile.framing),
             "input_size": int(cfg.perception.input_size),
-            "fusion": cfg.perception.fusion, "learner": str(profile.learner), "lr": float(cfg.optim.lr),
+            "fusion": cfg.perception.fusion, "move_input": str(cfg.perception.move_input), "learner": str(profile.learner), "lr": float(cfg.optim.lr),
             "actor_lr": float(cfg.optim.actor_lr or cfg.optim.lr), "alpha": float(stage.alpha),
             "beta": float(stage.beta), "entropy": float(stage.entropy), "parallel_episodes": int(profile.parallel_episodes),
             "episodes_per_update": int(profile.episodes_per_update), "replay_updates": int(profile.replay_updates),

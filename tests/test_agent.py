@@ -76,11 +76,14 @@ def test_action_mask_and_greedy_moves(agent, env):
         assert torch.equal(out["move"], out["move_logits"].argmax(-1))
 
 
-@pytest.mark.parametrize("fusion,advantage", [(f, "baseline") for f in perception.FUSIONS] + [("detect", "stop")])
-def test_gradient_routing(fusion, advantage, env):
-    """Each loss alone reaches exactly the parameters the paper says it trains, whatever the head."""
+@pytest.mark.parametrize("fusion,advantage,move_input", [(f, "baseline", "memory") for f in perception.FUSIONS]
+                         + [("detect", "stop", "memory"), ("detect_where", "baseline", "memory_visual"),
+                            ("detect", "stop", "memory_visual")])
+def test_gradient_routing(fusion, advantage, move_input, env):
+    """Each loss alone reaches exactly the parameters the paper says it trains, whatever the head and
+    whatever the move policy reads (the visual vector too is detached for it)."""
     torch.manual_seed(0)
-    agent = Agent("random", input_size=RES, fusion=fusion)
+    agent = Agent("random", input_size=RES, fusion=fusion, move_input=move_input)
     agent.eval()
     episodes = collect_episodes(env, agent.policy(), agent.initial_memory(6))
     agent.train()
@@ -93,6 +96,27 @@ def test_gradient_routing(fusion, advantage, env):
                    if any(p.grad is not None and p.grad.abs().sum() > 0 for p in module.parameters())}
         assert touched == expected, key
         assert all(p.grad is None for p in agent.backbone.parameters())
+
+
+def test_move_policy_reading_the_visual_vector(env):
+    """move_input=memory_visual: the move policy and its baseline read [m_t, v_t]; the loss recomputes
+    the very move probabilities the agent acted with, and they change with v_t alone."""
+    torch.manual_seed(0)
+    agent = Agent("random", input_size=RES, fusion="detect_where", move_input="memory_visual").eval()
+    assert agent.actor[0].in_keys == ["memory", "visual"] and agent.baseline.in_keys == ["memory", "visual"]
+    episodes = collect_episodes(env, agent.policy(), agent.initial_memory(6), keep=("move_log_prob",))
+    steps, loss_fn = episodes["steps"], ROEPLoss(agent)
+    states = loss_fn.states(steps)
+    assert states["visual"].shape == (6, MAX_MOVES + 1, 192)
+    log_probs = torch.log_softmax(loss_fn.move_logits(states).masked_fill(~steps["action_mask"], float("-inf")), -1)
+    acted = log_probs.gather(-1, steps["move"].unsqueeze(-1)).squeeze(-1)
+    mask = steps["mask"]
+    assert torch.allclose(acted[mask], steps["move_log_prob"][mask], atol=1e-5)
+    blind = states.clone().set("visual", torch.zeros_like(states["visual"]))
+    assert not torch.allclose(loss_fn.move_logits(blind)[mask], loss_fn.move_logits(states)[mask])
+    assert not torch.allclose(loss_fn.values(blind)[mask], loss_fn.values(states)[mask])
+    with pytest.raises(ValueError, match="move_input='view' is not valid; valid choices: memory, memory_visual"):
+        Agent("random", input_size=RES, move_input="view")
 
 
 def test_loss_values(agent, env):

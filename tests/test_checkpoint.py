@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from conftest import run_cli
-from roep.checkpoint import CHECKPOINT_VERSION, read_checkpoint, rng_state, set_rng_state
+from roep.checkpoint import CHECKPOINT_VERSION, first_difference, read_checkpoint, rng_state, set_rng_state
 from roep.errors import CheckpointError
 
 
@@ -88,3 +88,15 @@ def test_every_file_the_run_wrote_loads_safely(smoke_run):
     assert len(finals) == 4
     for path in finals:
         assert torch.load(path, weights_only=True)["version"] == CHECKPOINT_VERSION
+
+
+def test_first_difference_counts_a_setting_a_run_predates_as_what_it_did_then():
+    """A setting the saved config lacks is the same where the current value is off or what runs
+    before the setting did (perception.move_input=memory); any other value is a difference."""
+    saved = {"seed": 0, "perception": {"fusion": "detect"}, "profile": {"teacher": {}}}
+    assert first_difference(saved, {**saved, "perception": {"fusion": "detect", "move_input": "memory"}}) is None
+    assert first_difference(saved, {**saved, "profile": {"teacher": {"L3": 0}}}) is None
+    assert first_difference(saved, {**saved, "perception": {"fusion": "detect", "move_input": "memory_visual"}}) \
+        == "perception.move_input"
+    assert first_difference(saved, {**saved, "profile": {"teacher": {"L3": 2048}}}) == "profile.teacher.L3"
+    assert first_difference(saved, {**saved, "seed": 1}) == "seed"

@@ -48,6 +48,7 @@ def test_paper_profile_is_the_paper_protocol():
     assert cfg.optim.actor_lr is None and cfg.profile.fresh_actor_stages == [] and cfg.profile.replay_updates == 0
     assert all(cfg.stages[s].entropy == 0.0 for s in ("L1", "L2", "L3", "L4"))
     assert cfg.perception.fusion == "concat" and set(cfg.profile.explore.values()) == {0.0}
+    assert cfg.perception.move_input == "memory"  # the actor reads the memory only
     assert set(cfg.profile.teacher.values()) == {0} and set(cfg.profile.imitation.values()) == {0.0}  # no teacher
     assert cfg.profile.advantage == "baseline"
 
@@ -91,6 +92,7 @@ def test_evaluate_config_matches_dataclass():
     (["init_from=/no/such.pt"], "init_from='/no/such.pt': no such checkpoint file"),
     (["profile.resolution=8"], "profile.resolution=8 is not valid"),
     (["perception.fusion=sum"], "perception.fusion='sum' is not valid; valid choices: concat, film, detect"),
+    (["profile.move_input=view"], "perception.move_input='view' is not valid; valid choices: memory, memory_visual"),
     (["seed=1000000"], "seed=1000000 is not valid; it must be an integer in [0, 1000000)"),
     (["optim.actor_lr=0"], "optim.actor_lr=0.0 is not valid"),
     (["profile.fresh_actor_stages=[L5]"], "profile.fresh_actor_stages='L5' is not valid; valid choices: L1"),

@@ -11,6 +11,7 @@ input_size: 160
 # (python -m roep.pretrain ... --framing table --scenes mixed; BENCHMARKS.md, session 9)
 perception_weights: weights/backbone_mixed_table160.pt
 fusion: detect  # ours: query-conditioned linear detectors, max-pooled (roep.modules.perception)
+move_input: memory  # what the move policy and its baseline read: memory (m_t, the paper's) | memory_visual (ours: m_t beside this view's v_t)
 lr: 1.0e-3
 episodes: {L1: 4096, L2: 4096, L3: 6144, L4: 6144}
 parallel_episodes: 32

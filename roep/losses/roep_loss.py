@@ -2,8 +2,8 @@
 
 L_p, cross-entropy of the existence prediction after the last step, trains the predictor, memory,
 word embedding and perception head. L_a, REINFORCE with the learned baseline, and L_b, the
-baseline's squared error to the return, read a detached memory, so they train only the action head
-and the baseline. The forward pass is recomputed from the stored backbone features of the episodes
+baseline's squared error to the return, read a detached memory (and v_t with move_input=memory_visual),
+so they train only the action head and the baseline. The forward pass is recomputed from the stored backbone features of the episodes
 (the frozen backbone is not run again).
 
 advantage="stop" (not in the paper) scores each move against what stopping at that step would have
@@ -61,8 +61,9 @@ class ROEPLoss(LossModule):
         self.alpha, self.beta, self.train_actor = float(alpha), float(beta), bool(train_actor)
         self.entropy, self.advantage, self.reward, self.prediction = float(entropy), advantage, reward, prediction
 
-    def memories(self, steps: TensorDictBase) -> torch.Tensor:
-        """m_t of every step [B, T, 256], recomputed from the stored features; padding keeps the last."""
+    def states(self, steps: TensorDictBase) -> TensorDict:
+        """Every step's visual vector v_t [B, T, V] (0 on padding) and memory m_t [B, T, 256] (padding
+        keeps the last), recomputed from the stored features."""
         agent, mask = self.agent, steps["mask"]  # [B, T]
         b, t = mask.shape
         word = agent.embedding.module(steps["query"][:, 0])
@@ -74,7 +75,19 @@ class ROEPLoss(LossModule):
             new = agent.memory.module(visual[:, i], word, memory)
             memory = torch.where(mask[:, i, None], new, memory)  # finished episodes keep their memory
             memories.append(memory)
-        return torch.stack(memories, dim=1)
+        return TensorDict(visual=visual, memory=torch.stack(memories, dim=1), batch_size=[b, t])
+
+    def memories(self, steps: TensorDictBase) -> torch.Tensor:
+        """m_t of every step [B, T, 256], recomputed from the stored features; padding keeps the last."""
+        return self.states(steps)["memory"]
+
+    def move_logits(self, states: TensorDictBase) -> torch.Tensor:
+        """[B, T, moves]: the action head on what it reads (agent.move_keys) of `states`, detached."""
+        return self.agent.actor[0].module(*(states[k] for k in self.agent.move_keys))
+
+    def values(self, states: TensorDictBase) -> torch.Tensor:
+        """[B, T]: the baseline b on what it reads of `states`, detached."""
+        return self.agent.baseline.module(*(states[k] for k in self.agent.move_keys)).squeeze(-1)
 
     @torch.no_grad()
     def stop_rewards(self, episodes: TensorDictBase) -> torch.Tensor:
@@ -115,7 +128,7 @@ class ROEPLoss(LossModule):
             advantage = torch.where(steps["move"] != STOP, ret - stop, 0.0)
         else:
             if value is None:
-                value = self.agent.baseline.module(self.memories(steps)).squeeze(-1)
+                value = self.values(self.states(steps))
             advantage = ret - value
         return ret, torch.where(mask, advantage, 0.0).detach()
 
@@ -129,7 +142,7 @@ class ROEPLoss(LossModule):
         trains the action head only."""
         steps = episodes["steps"]
         mask = steps["mask"]
-        logits = self.agent.actor[0].module(self.memories(steps))[mask]
+        logits = self.move_logits(self.states(steps))[mask]
         logits = logits.masked_fill(~steps["action_mask"][mask], float("-inf"))
         return F.cross_entropy(logits, (steps["move"] if targets is None else targets)[mask])
 
@@ -137,7 +150,8 @@ class ROEPLoss(LossModule):
         agent, steps = self.agent, episodes["steps"]
         mask = steps["mask"]  # [B, T]
         b, t = mask.shape
-        memories = self.memories(steps)  # [B, T, 256]
+        states = self.states(steps)
+        memories = states["memory"]  # [B, T, 256]
         label = episodes["label"].long()
         if self.prediction == "every_step":  # each episode's mean over its views: evidence from any number of them
             per_step = F.cross_entropy(agent.predictor[0].module(memories).transpose(1, 2), label.unsqueeze(1).expand(b, t),
@@ -150,7 +164,7 @@ class ROEPLoss(LossModule):
         zero = torch.zeros((), dtype=loss_prediction.dtype, device=loss_prediction.device)  # fixed move rules and replayed episodes
         if not self.train_actor:
             return out.update(loss_actor=zero, loss_baseline=zero, loss_entropy=zero)
-        logits = agent.actor[0].module(memories)  # detaches its input
+        logits = self.move_logits(states)
         logits = logits.masked_fill(~steps["action_mask"], float("-inf"))
         log_probs = torch.log_softmax(logits, -1)
         log_prob = log_probs.gather(-1, steps["move"].unsqueeze(-1)).squeeze(-1)
@@ -159,7 +173,7 @@ class ROEPLoss(LossModule):
         # zero it before the product, or the gradient turns NaN
         real, allowed = log_probs[mask], steps["action_mask"][mask]
         entropy = -(real.exp() * torch.where(allowed, real, 0.0)).sum(-1).mean()
-        value = agent.baseline.module(memories).squeeze(-1)  # detaches its input
+        value = self.values(states)
         ret, advantage = self.scores(episodes, value)
         loss_actor = -(log_prob * advantage * mask).sum(1).mean()
         loss_baseline = (((ret - value) ** 2) * mask).sum() / mask.sum()

@@ -6,6 +6,7 @@
     memory -> predictor -> answer_logits -> answer
     memory.detach() -> actor -> move_logits -> move (masked by action_mask)
     memory.detach() -> baseline -> value
+    (move_input=memory_visual, ours: the actor and the baseline read [memory, visual], both detached)
 
 The memory is carried from step to step in the tensordict under "memory" and starts at zero.
 """
@@ -22,6 +23,7 @@ from tensordict.nn import (
 from torch import nn
 from torchrl.modules import MaskedCategorical
 
+from roep.choices import MOVE_INPUTS
 from roep.env import ANSWERS, MOVES
 from roep.objects import NAMES
 
@@ -44,14 +46,15 @@ class MemoryCell(nn.Module):
 
 
 class Detached(nn.Module):
-    """Runs `net` on a detached input: the actor's and the baseline's losses stop at the memory."""
+    """Runs `net` on its inputs detached and joined: the actor's and the baseline's losses stop at the
+    memory (and at the visual vector where they read it)."""
 
     def __init__(self, net: nn.Module):
         super().__init__()
         self.net = net
 
-    def forward(self, x):
-        return self.net(x.detach())
+    def forward(self, *inputs):
+        return self.net(torch.cat([x.detach() for x in inputs], dim=-1))
 
 
 class Argmax(nn.Module):
@@ -59,15 +62,22 @@ class Argmax(nn.Module):
         return logits.argmax(dim=-1)
 
 
-def action_head() -> nn.Module:
-    return Detached(nn.Sequential(nn.Linear(MEMORY_DIM, 128), nn.ReLU(), nn.Linear(128, len(MOVES))))
+def move_keys(move_input: str) -> list[str]:
+    """What the move policy and its baseline read (roep.choices.MOVE_INPUTS), in order."""
+    if move_input not in MOVE_INPUTS:
+        raise ValueError(f"move_input={move_input!r} is not valid; valid choices: {', '.join(MOVE_INPUTS)}")
+    return ["memory"] if move_input == "memory" else ["memory", "visual"]
+
+
+def action_head(in_dim: int = MEMORY_DIM) -> nn.Module:
+    return Detached(nn.Sequential(nn.Linear(in_dim, 128), nn.ReLU(), nn.Linear(128, len(MOVES))))
 
 
 class Agent(nn.Module):
     """All trainable and frozen parts; `policy(mover)` composes them for acting."""
 
     def __init__(self, weights: str = "auto", input_size: int = 224, dropout: float = 0.18, fusion: str = "concat",
-                 autocast: bool = False):
+                 autocast: bool = False, move_input: str = "memory"):
         super().__init__()
         self.backbone = TensorDictModule(Backbone(weights, input_size, autocast), in_keys=["pixels"],
                                          out_keys=["features"])
@@ -82,15 +92,17 @@ class Agent(nn.Module):
             TensorDictModule(nn.Linear(MEMORY_DIM, len(ANSWERS)), in_keys=["memory"], out_keys=["answer_logits"]),
             TensorDictModule(Argmax(), in_keys=["answer_logits"], out_keys=["answer"]),
         )
+        self.move_keys = move_keys(move_input)
+        move_dim = MEMORY_DIM + (head.out_dim if "visual" in self.move_keys else 0)
         self.actor = ProbabilisticTensorDictSequential(
-            TensorDictModule(action_head(), in_keys=["memory"], out_keys=["move_logits"]),
+            TensorDictModule(action_head(move_dim), in_keys=self.move_keys, out_keys=["move_logits"]),
             ProbabilisticTensorDictModule(
                 in_keys={"logits": "move_logits", "mask": "action_mask"}, out_keys=["move"],
                 distribution_class=MaskedCategorical, return_log_prob=True, log_prob_key="move_log_prob",
                 default_interaction_type=InteractionType.RANDOM,
             ),
         )
-        self.baseline = TensorDictModule(Detached(nn.Linear(MEMORY_DIM, 1)), in_keys=["memory"], out_keys=["value"])
+        self.baseline = TensorDictModule(Detached(nn.Linear(move_dim, 1)), in_keys=self.move_keys, out_keys=["value"])
 
     @property
     def weights_used(self) -> str:
