@@ -7,7 +7,9 @@ oracle's target has one best side (`best_first_moves`, at the checkpoint's seen 
 regression reads that side from the memory m_0 the move policy reads (and from the visual vector
 v_0 the memory is made from), trained on 70% of those episodes and scored on the rest. Printed as
 `best_side_share` would count it (ties right either way), beside what the model's own first moves
-get on the same episodes. Compare with a threshold on where the object that matters stands
+get on the same episodes, and how much the move policy's start probabilities depend on the side: its
+mean probability of the best side where that is left and where it is right (0.5 and 0.5, or any pair
+summing to about 1, is a policy that ignores the side). Compare with a threshold on where the object that matters stands
 (scripts/experiments/which_side.py): the information is in the memory when the probe is near that
 bound, and then what is missing is learning to use it.
 """
@@ -21,7 +23,7 @@ from tensordict.nn import InteractionType, set_interaction_type
 
 from roep.checkpoint import load_agent
 from roep.env import ROEPEnv, camera_settings
-from roep.env.roep_env import STOP
+from roep.env.roep_env import CIRCLE_LEFT, CIRCLE_RIGHT, STOP
 from roep.env.workers import make_renderer
 from roep.evaluation import best_first_moves, query_and_scene
 from roep.losses import ROEPLoss
@@ -33,25 +35,27 @@ PROBE_STEPS, PROBE_LR, PROBE_DECAY = 500, 0.05, 1e-3
 
 
 def start_memories(checkpoint: str, level: str, episodes: int, batch: int = 100):
-    """m_0 and v_0 of each test episode, the model's own first move, and the best first sides (None: no look
-    needed)."""
+    """m_0 and v_0 of each test episode, the move policy's probabilities there, the model's own first move,
+    and the best first sides (None: no look needed)."""
     agent, state = load_agent(checkpoint)
     agent.eval()
     profile = state["config"]["profile"]
     seen = SEEN.at(profile["resolution"])
     env = ROEPEnv(level, batch_size=batch, seed=seed_of_test_set(level), query_pixels=False,
                   renderer=make_renderer(**camera_settings(profile)), **camera_settings(profile))
-    memories, visuals, first, sides = [], [], [], []
+    memories, visuals, probabilities, first, sides = [], [], [], [], []
     for _ in range(episodes // batch):
         with set_interaction_type(InteractionType.DETERMINISTIC):  # as evaluate.py acts
             played = collect_episodes(env, agent.policy(), agent.initial_memory(batch))
         with torch.no_grad():
-            memories.append(ROEPLoss(agent).memories(played["steps"])[:, 0])
-            start = played["steps"][:, 0]
-            visuals.append(agent.visual(start["features"], agent.embedding.module(start["query"])))
+            loss = ROEPLoss(agent)
+            states = loss.states(played["steps"])[:, 0]
+            memories.append(states["memory"])
+            visuals.append(states["visual"])
+            probabilities.append(torch.softmax(loss.move_logits(states), -1))
         first += played["steps", "move"][:, 0].tolist()
         sides += [best_first_moves(*query_and_scene(played, i), seen) for i in range(batch)]
-    return torch.cat(memories), torch.cat(visuals), first, sides
+    return torch.cat(memories), torch.cat(visuals), torch.cat(probabilities), first, sides
 
 
 def probe(x: torch.Tensor, y: torch.Tensor, seed: int = 0) -> float:
@@ -78,10 +82,10 @@ def main(argv=None) -> None:
     parser.add_argument("--episodes", type=int, default=1500)
     args = parser.parse_args(argv)
     print(f"| model | {args.level} episodes that need a look | both sides equal | its own first moves: best side "
-          "| linear probe of m_0 -> best side | of v_0 |")
-    print("| --- | --- | --- | --- | --- | --- |")
+          "| linear probe of m_0 -> best side | of v_0 | p(left) where left is best | p(right) where right is best |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
     for checkpoint in args.checkpoints:
-        memory, visual, first, sides = start_memories(checkpoint, args.level, args.episodes)
+        memory, visual, probabilities, first, sides = start_memories(checkpoint, args.level, args.episodes)
         need = [i for i, s in enumerate(sides) if s is not None]
         ties = sum(len(sides[i]) == 2 for i in need)
         one = [i for i in need if len(sides[i]) == 1]
@@ -90,8 +94,10 @@ def main(argv=None) -> None:
         share = {name: (ties + probe(x[one], y) * len(one)) / len(need) for name, x in (("m", memory), ("v", visual))}
         moved = [i for i in need if first[i] != STOP]
         own = np.mean([first[i] in sides[i] for i in moved]) if moved else float("nan")
+        best = {move: [probabilities[i, move].item() for i in one if sides[i] == {move}] for move in (CIRCLE_LEFT, CIRCLE_RIGHT)}
         print(f"| {checkpoint} | {len(need)} | {ties / len(need):.2f} | {own:.2f} of {len(moved)} moving "
-              f"| {share['m']:.2f} | {share['v']:.2f} |")
+              f"| {share['m']:.2f} | {share['v']:.2f} | {np.mean(best[CIRCLE_LEFT]):.2f} of {len(best[CIRCLE_LEFT])} "
+              f"| {np.mean(best[CIRCLE_RIGHT]):.2f} of {len(best[CIRCLE_RIGHT])} |")
 
 
 if __name__ == "__main__":
