@@ -3,8 +3,8 @@
 L_p, cross-entropy of the existence prediction after the last step, trains the predictor, memory,
 word embedding and perception head. L_a, REINFORCE with the learned baseline, and L_b, the
 baseline's squared error to the return, read a detached memory (and v_t with move_input=memory_visual),
-so they train only the action head and the baseline. The forward pass is recomputed from the stored backbone features of the episodes
-(the frozen backbone is not run again).
+so they train only the action head and the baseline. The forward pass is recomputed from the stored
+backbone features of the episodes (the frozen backbone is not run again).
 
 advantage="stop" (not in the paper) scores each move against what stopping at that step would have
 earned, which the predictor's answer there tells exactly in training: R - r_stop(t). With r_stop(t)

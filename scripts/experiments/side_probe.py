@@ -7,11 +7,12 @@ oracle's target has one best side (`best_first_moves`, at the checkpoint's seen 
 regression reads that side from the memory m_0 the move policy reads (and from the visual vector
 v_0 the memory is made from), trained on 70% of those episodes and scored on the rest. Printed as
 `best_side_share` would count it (ties right either way), beside what the model's own first moves
-get on the same episodes, and how much the move policy's start probabilities depend on the side: its
-mean probability of the best side where that is left and where it is right (0.5 and 0.5, or any pair
-summing to about 1, is a policy that ignores the side). Compare with a threshold on where the object that matters stands
-(scripts/experiments/which_side.py): the information is in the memory when the probe is near that
-bound, and then what is missing is learning to use it.
+get on the same episodes, and the move policy's mean start probability of the best side where that
+is left and where it is right (a policy that ignores the side gives a pair that adds up to its
+probability of moving; the more the pair adds above that, the more the side decides). Compare with
+a threshold on where the object that matters stands (scripts/experiments/which_side.py): the
+information is in the memory when the probe is near that bound, and then what is missing is
+learning to use it.
 """
 from __future__ import annotations
 
@@ -94,7 +95,8 @@ def main(argv=None) -> None:
         share = {name: (ties + probe(x[one], y) * len(one)) / len(need) for name, x in (("m", memory), ("v", visual))}
         moved = [i for i in need if first[i] != STOP]
         own = np.mean([first[i] in sides[i] for i in moved]) if moved else float("nan")
-        best = {move: [probabilities[i, move].item() for i in one if sides[i] == {move}] for move in (CIRCLE_LEFT, CIRCLE_RIGHT)}
+        best = {move: [probabilities[i, move].item() for i in one if sides[i] == {move}]
+                for move in (CIRCLE_LEFT, CIRCLE_RIGHT)}
         print(f"| {checkpoint} | {len(need)} | {ties / len(need):.2f} | {own:.2f} of {len(moved)} moving "
               f"| {share['m']:.2f} | {share['v']:.2f} | {np.mean(best[CIRCLE_LEFT]):.2f} of {len(best[CIRCLE_LEFT])} "
               f"| {np.mean(best[CIRCLE_RIGHT]):.2f} of {len(best[CIRCLE_RIGHT])} |")
