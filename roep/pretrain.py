@@ -45,6 +45,7 @@ PRETRAIN_SEED = 424242  # far from the training and test seeds
 
 
 SCENE_MIXES = ("one", "mixed")
+SCHEDULES = ("constant", "cosine")
 # mixed: a third each of single objects, same-category pairs and an object behind a prop
 MIXED_KINDS = ("one", "same_category_pair", "behind_prop")
 # Plain occluders that are no catalogue object: (name, parts). Cross-category pairs, from which the
@@ -222,6 +223,8 @@ def main(argv=None) -> int:
     parser.add_argument("--epochs", type=int, default=4)
     parser.add_argument("--resolution", type=int, default=128)
     parser.add_argument("--lr", type=float, default=1e-3)
+    parser.add_argument("--schedule", default="constant",
+                        help="the learning rate over the epochs: constant | cosine (decays to 0 at the last step)")
     parser.add_argument("--batch", type=int, default=32)
     parser.add_argument("--object-weight", type=float, default=10.0, help="loss weight of object cells vs none")
     parser.add_argument("--background-weight", type=float, default=1.0,
@@ -235,7 +238,7 @@ def main(argv=None) -> int:
         if getattr(args, name) < 1:
             print(f"error: --{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}", file=sys.stderr)
             return 2
-    for name, choices in (("scenes", SCENE_MIXES), ("framing", FRAMINGS)):
+    for name, choices in (("scenes", SCENE_MIXES), ("framing", FRAMINGS), ("schedule", SCHEDULES)):
         if getattr(args, name) not in choices:
             print(f"error: --{name} {getattr(args, name)!r} is not valid; valid choices: {', '.join(choices)}",
                   file=sys.stderr)
@@ -251,6 +254,8 @@ def main(argv=None) -> int:
     val_x, val_y, val_kinds = frames[args.frames:], labels[args.frames:], kinds[args.frames:]
     net = SegmentationNet()
     opt = torch.optim.Adam(net.parameters(), lr=args.lr)
+    steps = args.epochs * -(-args.frames // args.batch)
+    scheduler = torch.optim.lr_scheduler.CosineAnnealingLR(opt, steps) if args.schedule == "cosine" else None
     weight = torch.full((len(NAMES) + 1,), args.object_weight)
     weight[0] = 1.0
     history, best = [], None
@@ -269,6 +274,8 @@ def main(argv=None) -> int:
             opt.zero_grad()
             loss.backward()
             opt.step()
+            if scheduler is not None:
+                scheduler.step()
             bar.set_postfix(loss=f"{loss.item():.3f}")
         history.append({"epoch": epoch + 1, **evaluate(net, val_x, val_y, val_kinds)})
         # Adam at a constant rate can leave a bad last epoch (seen once: phantom objects everywhere);
@@ -287,7 +294,7 @@ def main(argv=None) -> int:
         "git_commit": commit, "seed": PRETRAIN_SEED, "scenes": SCENE_DESCRIPTIONS[args.scenes],
         "frames": args.frames, "val_frames": args.val_frames, "epochs": args.epochs,
         "resolution": args.resolution, "framing": args.framing,
-        "lr": args.lr, "batch": args.batch, "object_weight": args.object_weight,
+        "lr": args.lr, "schedule": args.schedule, "batch": args.batch, "object_weight": args.object_weight,
         "background_weight": args.background_weight,
         "seconds": round(time.time() - start, 1), "torch": torch.__version__, "machine": platform.machine(),
         "validation": history, "kept_epoch": best[1],

@@ -69,17 +69,20 @@ def test_props_change_the_frame_but_never_its_labels():
 def test_the_command_records_its_scenes_and_recall(tmp_path):
     out = tmp_path / "backbone.pt"
     proc = run_cli("-m", "roep.pretrain", "--frames", "24", "--val-frames", "12", "--epochs", "1", "--batch", "8",
-                   "--resolution", "32", "--scenes", "mixed", "--out", str(out), timeout=300)
+                   "--resolution", "32", "--scenes", "mixed", "--schedule", "cosine", "--out", str(out), timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
     provenance = json.loads(out.with_suffix(".json").read_text())
     assert "same category" in provenance["scenes"] and "--scenes mixed" in provenance["command"]
+    assert provenance["schedule"] == "cosine"
     last = provenance["validation"][-1]
     assert set(last["object_recall_by_category"]) == {"large", "medium", "small"}
     assert all(0.0 <= v <= 1.0 for v in [last["object_recall"], last["phantom_frames"], *last["object_recall_by_category"].values()])
 
 
-def test_an_unknown_scene_mix_is_refused_in_one_line(tmp_path):
-    proc = run_cli("-m", "roep.pretrain", "--scenes", "kitchen", "--out", str(tmp_path / "x.pt"))
+@pytest.mark.parametrize("option, value, choices", [("--scenes", "kitchen", "one, mixed"),
+                                                     ("--schedule", "step", "constant, cosine")])
+def test_an_unknown_choice_is_refused_in_one_line(tmp_path, option, value, choices):
+    proc = run_cli("-m", "roep.pretrain", option, value, "--out", str(tmp_path / "x.pt"))
     assert proc.returncode == 2
-    assert proc.stderr.strip() == "error: --scenes 'kitchen' is not valid; valid choices: one, mixed"
+    assert proc.stderr.strip() == f"error: {option} {value!r} is not valid; valid choices: {choices}"
     assert not (tmp_path / "x.pt").exists()
