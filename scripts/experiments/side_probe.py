@@ -7,9 +7,9 @@ oracle's target has one best side (`best_first_moves`, at the checkpoint's seen 
 regression reads that side from the memory m_0 the move policy reads (and from the visual vector
 v_0 the memory is made from), trained on 70% of those episodes and scored on the rest. Printed as
 `best_side_share` would count it (ties right either way), beside what the model's own first moves
-get on the same episodes, and the move policy's mean start probability of the best side where that
-is left and where it is right (a policy that ignores the side gives a pair that adds up to its
-probability of moving; the more the pair adds above that, the more the side decides). Compare with
+get on the same episodes, and the move policy's mean start probabilities of circling left and right
+where left is best and where right is best (a policy that ignores the side gives the same pair in
+both groups; the further apart the groups, the more the side decides). Compare with
 a threshold on where the object that matters stands (scripts/experiments/which_side.py): the
 information is in the memory when the probe is near that bound, and then what is missing is
 learning to use it.
@@ -83,7 +83,7 @@ def main(argv=None) -> None:
     parser.add_argument("--episodes", type=int, default=1500)
     args = parser.parse_args(argv)
     print(f"| model | {args.level} episodes that need a look | both sides equal | its own first moves: best side "
-          "| linear probe of m_0 -> best side | of v_0 | p(left) where left is best | p(right) where right is best |")
+          "| linear probe of m_0 -> best side | of v_0 | left best: p(left) / p(right) | right best: p(left) / p(right) |")
     print("| --- | --- | --- | --- | --- | --- | --- | --- |")
     for checkpoint in args.checkpoints:
         memory, visual, probabilities, first, sides = start_memories(checkpoint, args.level, args.episodes)
@@ -95,11 +95,13 @@ def main(argv=None) -> None:
         share = {name: (ties + probe(x[one], y) * len(one)) / len(need) for name, x in (("m", memory), ("v", visual))}
         moved = [i for i in need if first[i] != STOP]
         own = np.mean([first[i] in sides[i] for i in moved]) if moved else float("nan")
-        best = {move: [probabilities[i, move].item() for i in one if sides[i] == {move}]
-                for move in (CIRCLE_LEFT, CIRCLE_RIGHT)}
+        start = {}  # best side -> "mean p(left) / mean p(right) of n"
+        for best in (CIRCLE_LEFT, CIRCLE_RIGHT):
+            group = [i for i in one if sides[i] == {best}]
+            left, right = (probabilities[group, move].mean().item() for move in (CIRCLE_LEFT, CIRCLE_RIGHT))
+            start[best] = f"{left:.2f} / {right:.2f} of {len(group)}"
         print(f"| {checkpoint} | {len(need)} | {ties / len(need):.2f} | {own:.2f} of {len(moved)} moving "
-              f"| {share['m']:.2f} | {share['v']:.2f} | {np.mean(best[CIRCLE_LEFT]):.2f} of {len(best[CIRCLE_LEFT])} "
-              f"| {np.mean(best[CIRCLE_RIGHT]):.2f} of {len(best[CIRCLE_RIGHT])} |")
+              f"| {share['m']:.2f} | {share['v']:.2f} | {start[CIRCLE_LEFT]} | {start[CIRCLE_RIGHT]} |")
 
 
 if __name__ == "__main__":
