@@ -1,17 +1,20 @@
-# The CPU reproduction (about 10 minutes per curriculum here): 160 x 96 frames framed to the table,
-# the project's own pretrained backbone (weights/*.json says how it was made) and our query-conditioned
-# detector head; every change of the paper's protocol is a value here and is written to each results.json.
+# The CPU reproduction (10 to 30 minutes per curriculum here): 160 x 96 frames framed to the table,
+# the project's own pretrained backbone (weights/*.json says how it was made), our query-conditioned
+# detector head that also says where, and a move policy that reads the view beside the memory and
+# imitates the oracle in L3 and L4 (BENCHMARKS.md, sessions 10-12); every change of the paper's
+# protocol is a value here and is written to each results.json.
 name: quick
 resolution: 160  # frame width in pixels
 # ours: only the band of rows that holds the table (roep.scenes.geometry): 160 x 96 px, 0.94 of a square
 # 128 px frame's pixels, each object 1.25 times as large (square: the whole view, the paper's kind of frame)
 framing: table
 input_size: 160
-# pretrained on table frames of single objects, same-category pairs and objects behind props
-# (python -m roep.pretrain ... --framing table --scenes mixed; BENCHMARKS.md, session 9)
-perception_weights: weights/backbone_mixed_table160.pt
-fusion: detect  # ours: query-conditioned linear detectors, max-pooled (roep.modules.perception)
-move_input: memory  # what the move policy and its baseline read: memory (m_t, the paper's) | memory_visual (ours: m_t beside this view's v_t)
+# pretrained on table frames of single objects, same-category pairs and objects behind props, 16,000
+# frames x 10 epochs at a cosine rate (python -m roep.pretrain ... --framing table --scenes mixed
+# --schedule cosine; weights/backbone_mixed_table160_long.json; BENCHMARKS.md, sessions 9 and 13)
+perception_weights: weights/backbone_mixed_table160_long.pt
+fusion: detect_where  # ours: query-conditioned linear detectors, max-pooled, and where each peaks in the view (roep.modules.perception)
+move_input: memory_visual  # what the move policy and its baseline read: memory (m_t, the paper's) | memory_visual (ours: m_t beside this view's v_t)
 lr: 1.0e-3
 episodes: {L1: 4096, L2: 4096, L3: 6144, L4: 6144}
 parallel_episodes: 32
@@ -31,5 +34,5 @@ actor_lr: 5.0e-3  # the move policy's and its baseline's learning rate (null: lr
 fresh_actor_stages: [L3]  # stages whose move policy is re-initialised first (the paper: none)
 actor_warmup: 2048  # episodes of such a stage before its move policy learns (the paper: none)
 explore: {L1: 0.0, L2: 0.0, L3: 0.5, L4: 0.25}  # stage -> share of episodes acted with random moves, for the prediction only (the paper: none)
-teacher: {L1: 0, L2: 0, L3: 0, L4: 0}  # stage -> episodes at its start acted by the oracle, which the move policy imitates (ground truth in training; the paper: none)
-imitation: {L1: 0.0, L2: 0.0, L3: 0.0, L4: 0.0}  # stage -> weight of imitating the oracle's move at every state the policy's own episodes reach (the paper: none)
+teacher: {L1: 0, L2: 0, L3: 2048, L4: 0}  # stage -> episodes at its start acted by the oracle, which the move policy imitates (ground truth in training; the paper: none)
+imitation: {L1: 0.0, L2: 0.0, L3: 1.0, L4: 1.0}  # stage -> weight of imitating the oracle's move at every state the policy's own episodes reach (the paper: none)
