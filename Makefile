@@ -5,6 +5,7 @@ PY := .venv/bin/python
 setup:
 	./scripts/setup.sh
 
-# Set-up first (idempotent), then the whole suite.
+# Set-up first (idempotent), then the whole suite on two workers (pytest-xdist; the tests of the
+# smoke reproduction share one, tests/conftest.py).
 test: setup
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n 2 --dist loadgroup

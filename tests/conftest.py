@@ -29,6 +29,14 @@ def run_cli(*args, env=None, timeout=120):
                           timeout=timeout)
 
 
+def pytest_collection_modifyitems(items):
+    """Under pytest-xdist (`make test`: --dist loadgroup), the tests that read the smoke reproduction
+    share one worker, so that the reproduction is run once, not once per worker."""
+    for item in items:
+        if {"reproduced", "smoke_run"} & set(getattr(item, "fixturenames", ())):
+            item.add_marker(pytest.mark.xdist_group("smoke_reproduction"))
+
+
 @pytest.fixture(scope="session")
 def reproduced(tmp_path_factory):
     """./reproduce.sh --profile smoke end to end, into temporary folders; (outputs, results, process)."""
