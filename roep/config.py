@@ -76,6 +76,10 @@ class ProfileConfig:
     # the learned move policy imitates (cross-entropy) while the prediction learns from the views
     # they reach; none in the paper
     teacher: dict[str, int] = field(default_factory=dict)
+    # how many pixels of a partly hidden object (in this profile's frames) the teacher and the imitation
+    # targets count as seeing it (roep.modules.policies.Seen.pixels); null: evaluate.py's seen_pixels,
+    # the rule the oracle row and the reasoning metrics are scored by. Stricter: a teacher that looks more
+    teacher_seen_pixels: Optional[int] = None
     # stage -> weight of a cross-entropy of the move policy towards the oracle's move at every state its
     # own episodes reach (DAgger-like: the teacher labels where the policy went); none in the paper
     imitation: dict[str, float] = field(default_factory=dict)
@@ -246,6 +250,10 @@ def validate(cfg) -> None:
         _choice("profile.teacher", name, STAGE_ORDER)
         if not isinstance(episodes, int) or isinstance(episodes, bool) or episodes < 0:
             raise ConfigError(f"profile.teacher.{name}={episodes!r} is not valid; it must be an integer >= 0")
+    seen_pixels = p.teacher_seen_pixels
+    if seen_pixels is not None and (not isinstance(seen_pixels, int) or isinstance(seen_pixels, bool) or seen_pixels < 0):
+        raise ConfigError(f"profile.teacher_seen_pixels={seen_pixels!r} is not valid; it must be an integer >= 0 "
+                          "(or null: evaluate.py's seen_pixels)")
     for name, weight in cfg.profile.imitation.items():
         _choice("profile.imitation", name, STAGE_ORDER)
         if not weight >= 0:

@@ -47,7 +47,7 @@ from roep.env.workers import make_renderer
 from roep.errors import CheckpointError, ConfigError
 from roep.evaluation import episode_metrics, first_move_agreement
 from roep.io import atomic_write_text
-from roep.learner import LEARNERS, Learner
+from roep.learner import LEARNERS, Learner, teacher_seen
 from roep.modules import Agent
 from roep.modules.policies import SEEN
 from roep.scenes import LEVELS
@@ -365,6 +365,7 @@ class Experiment:
             "explore": float(profile.explore.get(name, 0.0)) if learned else 0.0,
             "teacher": int(profile.teacher.get(name, 0)) if learned else 0,  # only a learned policy imitates
             "imitation": float(profile.imitation.get(name, 0.0)) if learned else 0.0,
+            "teacher_seen_pixels": teacher_seen(profile).pixels,  # the teacher's and the imitation targets' floor
             "advantage": str(profile.advantage), "reward": str(profile.reward),
             "prediction_loss": str(profile.prediction_loss),
             **where_it_runs(self.device, self.workers), "autocast": bool(cfg.perception.autocast),

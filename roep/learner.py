@@ -8,14 +8,14 @@ in `LEARNERS` and chosen with `profile.learner=NAME`; resume, logging and checkp
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import torch
 from tensordict import TensorDictBase
 
 from roep.losses import ROEPLoss
 from roep.modules import Agent, mover
-from roep.modules.policies import SEEN, oracle_moves
+from roep.modules.policies import SEEN, Seen, oracle_moves
 from roep.rollout import collect_episodes
 
 
@@ -87,6 +87,13 @@ class Learner(ABC):
         """Restore what state_dict returned (the checkpoint's dict)."""
 
 
+def teacher_seen(profile) -> Seen:
+    """What the teacher and the imitation targets count as seeing an object, in the profile's frames:
+    evaluate.py's default rule, with profile.teacher_seen_pixels as its pixel floor where it is set."""
+    pixels = profile.teacher_seen_pixels
+    return (SEEN if pixels is None else replace(SEEN, pixels=int(pixels))).at(profile.resolution)
+
+
 class ReinforceLearner(Learner):
     """The paper's rule, L = L_p + alpha L_a + beta L_b on fresh on-policy episodes, every
     `episodes_per_update` episodes, with our options: prediction-only replay updates after each
@@ -103,8 +110,7 @@ class ReinforceLearner(Learner):
         self.explore, self.warmup, self.teacher = meta["explore"], meta["actor_warmup"], meta["teacher"]
         self.imitation = meta["imitation"]
         self.exploring = agent.policy(mover("random", agent)) if self.explore > 0 else None
-        # the oracle counts an object as seen as evaluate.py's default does, in this profile's frames
-        self.seen = SEEN.at(profile.resolution)
+        self.seen = teacher_seen(profile)
         self.teaching = agent.policy(mover("oracle", agent, self.seen)) if self.teacher > 0 else None
         self.loss_fn = ROEPLoss(agent, alpha=stage.alpha, beta=stage.beta, train_actor=policy_name == "learned",
                                 entropy=stage.entropy, advantage=profile.advantage, reward=profile.reward,

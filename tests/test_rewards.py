@@ -120,3 +120,24 @@ def test_imitation_moves_the_policy_towards_the_teachers_moves(smoke_run, small_
     labels = oracle_moves(played)
     assert (labels[~played["steps", "mask"]] == STOP).all() and labels[played["steps", "mask"]].ne(
         played["steps", "move"][played["steps", "mask"]]).any()  # the policy's own moves are not all the oracle's
+
+
+def test_a_stricter_teacher_looks_longer(played):
+    """profile.teacher_seen_pixels: the teacher's and the imitation targets' pixel floor for seeing an
+    object (null: evaluate.py's rule, at the profile's resolution); raised, the oracle labels more of
+    the same states with a move."""
+    from omegaconf import OmegaConf
+
+    from roep.env.roep_env import STOP
+    from roep.learner import teacher_seen
+    from roep.modules.policies import SEEN, Seen, oracle_moves
+
+    profile = OmegaConf.create({"resolution": 32, "teacher_seen_pixels": None})
+    assert teacher_seen(profile) == SEEN.at(32)
+    profile.teacher_seen_pixels = 400
+    assert teacher_seen(profile) == Seen(SEEN.share, 400, SEEN.of_largest, 32)
+    _, episodes = played
+    mask = episodes["steps", "mask"]
+    lenient = oracle_moves(episodes, teacher_seen(OmegaConf.create({"resolution": 32, "teacher_seen_pixels": 0})))
+    strict = oracle_moves(episodes, teacher_seen(profile))
+    assert (strict[mask] != STOP).sum() > (lenient[mask] != STOP).sum()
