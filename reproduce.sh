@@ -3,7 +3,8 @@
 # (defaults: quick, auto = CUDA when there is one, 1 renderer process)
 # Sets up the machine, checks the world (the scene generator against the renderer), then trains what
 # is missing, evaluates and writes the paper's tables and figures to results/<profile>/.
-# Interrupt it at any time and run it again: finished runs are kept, unfinished ones resume.
+# Interrupt it at any time and run it again: finished runs are kept, unfinished ones resume, and an
+# interrupted evaluation goes on from its next test set.
 set -euo pipefail
 cd "$(dirname "$0")"
 profile=quick

@@ -265,6 +265,31 @@ def is_fresh(evaluation: Path, checkpoint: str | Path) -> bool:
     return evaluation.is_file() and checkpoint.is_file() and evaluation.stat().st_mtime >= checkpoint.stat().st_mtime
 
 
+def partial_path(evaluation: Path) -> Path:
+    """Where an evaluation not yet finished keeps the test sets it has played (eval.json ->
+    eval.partial.json), so that an interrupted one goes on from the next test set."""
+    return evaluation.with_name(f"{evaluation.stem}.partial.json")
+
+
+def _same_evaluation(p: dict) -> dict:
+    """What a kept test set must share with this evaluation to count as part of it."""
+    return {"checkpoint": str(p["checkpoint"]), "policy": p["policy"], "test_episodes": p["episodes"],
+            "seen": [p["seen"].share, p["seen"].pixels, p["seen"].of_largest], "device": p["device"],
+            "autocast": p["agent"].backbone.module.autocast}
+
+
+def _kept_test_sets(p: dict) -> dict:
+    """{test set: (its results, its seconds)} of an interrupted evaluation of the same checkpoint with
+    the same settings (written after the checkpoint); empty where there is none."""
+    partial = partial_path(p["out"])
+    if not is_fresh(partial, p["checkpoint"]):
+        return {}
+    kept = json.loads(partial.read_text())
+    if kept.get("evaluation") != _same_evaluation(p):
+        return {}
+    return {name: (r, kept["seconds"][name]) for name, r in kept["test_sets"].items() if name in p["names"]}
+
+
 @dataclass
 class EvalJob:
     """One evaluation: a checkpoint, its test sets (None: all that apply) and a move rule (None: its own)."""
@@ -292,7 +317,10 @@ def evaluate_checkpoints(jobs: list[EvalJob], episodes: int | None = None, batch
     pixel floor; the pixels are counted at each checkpoint's own resolution) is what counts as seen,
     for the oracle and the reasoning metrics alike; eval.json records it. The models run on
     `device` (roep.devices), `workers` processes render (roep.env.workers), and autocast (None: as
-    each checkpoint was trained) sets the backbone's precision; eval.json records all three."""
+    each checkpoint was trained) sets the backbone's precision; eval.json records all three. Each
+    finished test set is kept in eval.partial.json until eval.json is written, so an interrupted
+    evaluation plays only the test sets it had not finished (the same numbers: each model's episodes
+    do not depend on who plays beside it)."""
     from roep.devices import resolve_device, resolve_workers, where_it_runs
     from roep.env.workers import make_renderer
     from roep.modules import mover
@@ -314,17 +342,26 @@ def evaluate_checkpoints(jobs: list[EvalJob], episodes: int | None = None, batch
                              names=names, episodes=episodes or cfg["profile"]["test_episodes"],
                              held=holdout_pairs(cfg["holdout"], cfg["seed"]),
                              camera=tuple(camera_settings(cfg["profile"]).items()), seen=seen_here,
-                             acting=agent.policy(mover(policy, agent, seen_here))))
+                             acting=agent.policy(mover(policy, agent, seen_here)), device=str(device),
+                             out=eval_path(checkpoint, policy, trained)))
     groups: dict[tuple, list[int]] = {}  # one test set's very episodes -> the jobs that play them
     for j, p in enumerate(prepared):
         for name in p["names"]:
             held = frozenset(p["held"]) if TEST_SETS[name][1] else frozenset()
             groups.setdefault((name, p["camera"], p["episodes"], held), []).append(j)
     renderers = {c: make_renderer(workers=workers, **dict(c)) for c in sorted({p["camera"] for p in prepared})}
-    results, seconds = [dict() for _ in prepared], [0.0] * len(prepared)
+    kept = [_kept_test_sets(p) for p in prepared]
+    results = [{name: r for name, (r, _) in k.items()} for k in kept]
+    seconds = [{name: spent for name, (_, spent) in k.items()} for k in kept]
     written: list[tuple[dict, Path] | None] = [None] * len(prepared)
     for (name, camera, n, held), members in groups.items():
         level, pairs = TEST_SETS[name]
+        done = [j for j in members if name in results[j]]
+        if done and progress:
+            print(f"{name}: kept from an interrupted evaluation for {len(done)} of {len(members)} models")
+        members = [j for j in members if name not in results[j]]
+        if not members:
+            continue
         shared = SharedViews(renderers[camera]) if len(members) > 1 else None
         players = [Player(prepared[j]["agent"], prepared[j]["acting"],
                           ROEPEnv(level, batch_size=min(batch, n), seed=seed_of_test_set(name), holdout_pairs=held,
@@ -335,10 +372,15 @@ def evaluate_checkpoints(jobs: list[EvalJob], episodes: int | None = None, batch
         for j, (played, spent) in zip(members, together):
             results[j][name] = {"level": level, "pairs": pairs or "all", "seed": seed_of_test_set(name),
                                 **summarize(played, prepared[j]["seen"])}
-            seconds[j] += spent
+            seconds[j][name] = spent
             if len(results[j]) == len(prepared[j]["names"]):  # written as soon as it is complete
-                written[j] = write_eval(prepared[j], results[j], seconds[j], where)
-    return written
+                written[j] = write_eval(prepared[j], results[j], sum(seconds[j].values()), where)
+            else:
+                atomic_write_text(partial_path(prepared[j]["out"]), json.dumps(
+                    {"evaluation": _same_evaluation(prepared[j]), "test_sets": results[j], "seconds": seconds[j]}) + "\n")
+    # those whose test sets were all kept from an interrupted evaluation
+    return [found or write_eval(p, results[j], sum(seconds[j].values()), where)
+            for j, (p, found) in enumerate(zip(prepared, written))]
 
 
 def write_eval(p: dict, results: dict, seconds: float, where: dict) -> tuple[dict, Path]:
@@ -351,8 +393,9 @@ def write_eval(p: dict, results: dict, seconds: float, where: dict) -> tuple[dic
               "seen_of_largest": p["seen"].of_largest,
               **where, "autocast": p["agent"].backbone.module.autocast, "seconds": round(seconds, 1),
               "test_sets": {name: results[name] for name in p["names"]}}
-    out = eval_path(p["checkpoint"], p["policy"], p["trained"])
+    out = p["out"]
     atomic_write_text(out, json.dumps(report, indent=2) + "\n")
+    partial_path(out).unlink(missing_ok=True)  # its test sets are in eval.json now
     return report, out
 
 

@@ -256,3 +256,45 @@ def test_first_move_agreement_counts_recorded_first_actions():
     assert needed[2] is False  # one object: nothing to look behind
     assert first_move_agreement(episodes) == pytest.approx(2 / 3)  # right, wrong, right; the -1 is not counted
     assert first_move_agreement(episodes[3:]) is None
+
+
+def test_an_interrupted_evaluation_goes_on_from_the_next_test_set(smoke_run, tmp_path, monkeypatch):
+    """Each finished test set is kept (eval.partial.json) until eval.json is written: run again, an
+    interrupted evaluation plays only the rest, and gives the numbers of one uninterrupted run."""
+    import roep.evaluation as evaluation
+
+    run = smoke_run.parent / "random-holdout_none-seed0" / "L4"
+    earlier = json.loads((run / "eval.json").read_text())["test_sets"]
+    copy = tmp_path / "final.pt"
+    copy.write_bytes((run / "final.pt").read_bytes())
+    played, real = [], evaluation.run_together
+
+    def interrupted_after_one(players, episodes, desc=None, **kw):
+        if played:
+            raise KeyboardInterrupt
+        played.append(desc)
+        return real(players, episodes, desc, **kw)
+
+    monkeypatch.setattr(evaluation, "run_together", interrupted_after_one)
+    with pytest.raises(KeyboardInterrupt):
+        evaluation.evaluate_checkpoint(copy, ["L1", "L3"], progress=True)
+    partial = evaluation.partial_path(tmp_path / "eval.json")
+    assert not (tmp_path / "eval.json").exists() and list(json.loads(partial.read_text())["test_sets"]) == ["L1"]
+
+    def counted(players, episodes, desc=None, **kw):
+        played.append(desc)
+        return real(players, episodes, desc, **kw)
+
+    monkeypatch.setattr(evaluation, "run_together", counted)
+    report, _ = evaluation.evaluate_checkpoint(copy, ["L1", "L3"], progress=True)
+    assert played == ["L1", "L3"]  # L1 once, before the interruption
+    assert report["test_sets"] == {name: earlier[name] for name in ("L1", "L3")}
+    assert not partial.exists()
+    # an evaluation with other settings (here the seen rule) plays the kept test sets again
+    played.clear()
+    monkeypatch.setattr(evaluation, "run_together", interrupted_after_one)
+    with pytest.raises(KeyboardInterrupt):
+        evaluation.evaluate_checkpoint(copy, ["L1", "L3"], progress=True)
+    monkeypatch.setattr(evaluation, "run_together", counted)
+    report, _ = evaluation.evaluate_checkpoint(copy, ["L1", "L3"], progress=True, seen=Seen(0.9, 40))
+    assert played == ["L1", "L1", "L3"] and report["seen_share"] == 0.9 and not partial.exists()
