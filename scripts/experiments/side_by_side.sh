@@ -7,6 +7,7 @@
 # L2, L3 and L4. The training scenes of a stage depend only on the seed, so options differ only by
 # what they learn. Resumable: rerun the same command. The table: scripts/experiments/side_by_side_table.py
 # ROEP_SIDE_OUT=DIR puts them under DIR instead (e.g. a new profile's options beside the old ones').
+# The shared Model_L2 is the quick reproduction's where there is one (outputs/quick, or $ROEP_OUTPUTS/quick).
 # ROEP_SIDE_FROM_L1=1 trains L1 -> L2 with the overrides too, into <NAME>/L12 (an option that changes the
 # model's shape, e.g. perception.fusion=detect_where, cannot start from the shared Model_L2);
 # ROEP_SIDE_L12=OTHER starts from option OTHER's own Model_L2 (OTHER ran with ROEP_SIDE_FROM_L1=1) and
@@ -26,8 +27,12 @@ for seed in "$@"; do
     [ -f "$l12/L2/final.pt" ] || { echo "error: ROEP_SIDE_L12=$ROEP_SIDE_L12: no $l12/L2/final.pt" >&2; exit 2; }
   else
     l12=$out/seed$seed/L12; own=()
-    shipped=outputs/ship/quick/learned-holdout_none-seed$seed/L2/final.pt  # the same model, where it was trained already
-    if [ ! -f "$l12/L2/final.pt" ] && [ -f "$shipped" ]; then mkdir -p "$l12/L2"; cp "$shipped" "$l12/L2/final.pt"; fi
+    # the same model, where it was trained already: the reproduction's (so that its own L3 and L4 are
+    # the quick default's arm, from the very same Model_L2), else a shipped run's
+    for trained in "${ROEP_OUTPUTS:-outputs}/quick" outputs/ship/quick; do
+      found=$trained/learned-holdout_none-seed$seed/L2/final.pt
+      if [ ! -f "$l12/L2/final.pt" ] && [ -f "$found" ]; then mkdir -p "$l12/L2"; cp "$found" "$l12/L2/final.pt"; fi
+    done
   fi
   l2=$l12/L2/final.pt
   [ -f "$l2" ] || $PY train.py seed="$seed" '~stage@stages.L3' '~stage@stages.L4' run_dir="$l12" ${own[@]+"${own[@]}"} \
