@@ -195,6 +195,12 @@ def _positive(name: str, value: Any) -> None:
         raise ConfigError(f"{name}={value!r} is not valid; it must be an integer >= 1")
 
 
+def _count(name: str, value: Any, alternative: str = "") -> None:
+    """An integer >= 0; `alternative` says what else the value may be."""
+    if not isinstance(value, int) or isinstance(value, bool) or value < 0:
+        raise ConfigError(f"{name}={value!r} is not valid; it must be an integer >= 0{alternative}")
+
+
 def validate(cfg) -> None:
     """Check every value that would fail later, cheaply: no rendering, no model building."""
     # no torch here (roep.choices): a bad value is answered before torch's import, about 3 s
@@ -248,12 +254,9 @@ def validate(cfg) -> None:
                               "(exploration episodes train the prediction through the replay)")
     for name, episodes in cfg.profile.teacher.items():
         _choice("profile.teacher", name, STAGE_ORDER)
-        if not isinstance(episodes, int) or isinstance(episodes, bool) or episodes < 0:
-            raise ConfigError(f"profile.teacher.{name}={episodes!r} is not valid; it must be an integer >= 0")
-    seen_pixels = p.teacher_seen_pixels
-    if seen_pixels is not None and (not isinstance(seen_pixels, int) or isinstance(seen_pixels, bool) or seen_pixels < 0):
-        raise ConfigError(f"profile.teacher_seen_pixels={seen_pixels!r} is not valid; it must be an integer >= 0 "
-                          "(or null: evaluate.py's seen_pixels)")
+        _count(f"profile.teacher.{name}", episodes)
+    if p.teacher_seen_pixels is not None:
+        _count("profile.teacher_seen_pixels", p.teacher_seen_pixels, " (or null: evaluate.py's seen_pixels)")
     for name, weight in cfg.profile.imitation.items():
         _choice("profile.imitation", name, STAGE_ORDER)
         if not weight >= 0:
@@ -293,8 +296,7 @@ def validate_evaluation(cfg) -> "Path":
     _positive("batch", cfg.batch)
     if not 0 < cfg.seen_share <= 1:
         raise ConfigError(f"seen_share={cfg.seen_share!r} is not valid; it must be in (0, 1]")
-    if not isinstance(cfg.seen_pixels, int) or isinstance(cfg.seen_pixels, bool) or cfg.seen_pixels < 0:
-        raise ConfigError(f"seen_pixels={cfg.seen_pixels!r} is not valid; it must be an integer >= 0")
+    _count("seen_pixels", cfg.seen_pixels)
     if not 0 <= cfg.seen_of_largest <= 1:
         raise ConfigError(f"seen_of_largest={cfg.seen_of_largest!r} is not valid; it must be in [0, 1]")
     return resolve_checkpoint(cfg.checkpoint)
