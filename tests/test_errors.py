@@ -54,7 +54,8 @@ CASES = [
     (["evaluate.py", "checkpoint=/no/such.pt", "workers=two"], "workers='two' is not valid; it must be an integer"),
     # files that are not checkpoints: named, never a traceback
     (["evaluate.py", "checkpoint=README.md"], "checkpoint README.md is truncated or corrupted"),
-    (["train.py", "init_from=README.md"], "checkpoint README.md is truncated or corrupted"),
+    # an outputs folder with no runs in it: a user's own outputs/ may hold this run, refused first for that
+    (["train.py", "init_from=README.md", "outputs=outputs/no_runs_here"], "checkpoint README.md is truncated or corrupted"),
     (["-m", "roep.evaluation", "README.md"], "checkpoint README.md is truncated or corrupted"),
     (["-m", "roep.checkpoint", "upgrade", "/no/such.pt"], "checkpoint /no/such.pt does not exist"),
     (["-m", "roep.show", "--object", "marbel"], "unknown object 'marbel'; valid objects: cracker_box,"),
