@@ -83,6 +83,9 @@ class ProfileConfig:
     # stage -> weight of a cross-entropy of the move policy towards the oracle's move at every state its
     # own episodes reach (DAgger-like: the teacher labels where the policy went); none in the paper
     imitation: dict[str, float] = field(default_factory=dict)
+    # extra optimiser steps of the imitation cross-entropy alone (the move policy only) on each batch
+    # whose moves it imitates, on its states computed once; 0: none (one step per batch, with the rest)
+    imitation_steps: int = 0
 
 
 @dataclass
@@ -257,6 +260,7 @@ def validate(cfg) -> None:
         _count(f"profile.teacher.{name}", episodes)
     if p.teacher_seen_pixels is not None:
         _count("profile.teacher_seen_pixels", p.teacher_seen_pixels, " (or null: evaluate.py's seen_pixels)")
+    _count("profile.imitation_steps", p.imitation_steps)
     for name, weight in cfg.profile.imitation.items():
         _choice("profile.imitation", name, STAGE_ORDER)
         if not weight >= 0:

@@ -108,7 +108,7 @@ class ReinforceLearner(Learner):
         self.agent = agent
         self.acting = agent.policy(mover(policy_name, agent))
         self.explore, self.warmup, self.teacher = meta["explore"], meta["actor_warmup"], meta["teacher"]
-        self.imitation = meta["imitation"]
+        self.imitation, self.imitation_steps = meta["imitation"], meta["imitation_steps"]
         self.exploring = agent.policy(mover("random", agent)) if self.explore > 0 else None
         self.seen = teacher_seen(profile)
         self.teaching = agent.policy(mover("oracle", agent, self.seen)) if self.teacher > 0 else None
@@ -164,7 +164,11 @@ class ReinforceLearner(Learner):
             zero = torch.zeros((), device=self.agent.device)
             losses.update(loss_actor=zero, loss_entropy=zero)
         elif self.imitation > 0:  # and towards the oracle's move wherever it went
-            losses["loss_imitation"] = self.imitation * self.loss_fn.imitation(fresh, oracle_moves(fresh, self.seen))
+            labels = oracle_moves(fresh, self.seen)
+            losses["loss_imitation"] = self.imitation * self.loss_fn.imitation(fresh, labels)
+            self.step(losses, fresh)
+            self.imitate_more(fresh, labels)
+            return
         self.step(losses, fresh)
 
     def imitate(self, taught: TensorDictBase) -> None:
@@ -176,6 +180,19 @@ class ReinforceLearner(Learner):
         losses.update(loss_actor=zero, loss_baseline=zero, loss_entropy=zero,
                       loss_imitation=self.loss_fn.imitation(taught))
         self.step(losses, taught)
+        self.imitate_more(taught)
+
+    def imitate_more(self, episodes: TensorDictBase, targets: torch.Tensor | None = None) -> None:
+        """profile.imitation_steps more steps of the imitation loss alone (None targets: the moves made).
+        The move policy reads detached states, so they are computed once and only its head learns."""
+        if self.imitation_steps == 0:
+            return
+        with torch.no_grad():
+            states = self.loss_fn.states(episodes["steps"])
+        for _ in range(self.imitation_steps):
+            self.optimizer.zero_grad()
+            self.loss_fn.imitation(episodes, targets, states).backward()
+            self.optimizer.step()
 
     def step(self, losses, episodes: TensorDictBase) -> None:
         """One optimiser step on the sum of `losses` (kept for the log), then the replay's updates."""

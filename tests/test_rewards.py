@@ -141,3 +141,43 @@ def test_a_stricter_teacher_looks_longer(played):
     lenient = oracle_moves(episodes, teacher_seen(OmegaConf.create({"resolution": 32, "teacher_seen_pixels": 0})))
     strict = oracle_moves(episodes, teacher_seen(profile))
     assert (strict[mask] != STOP).sum() > (lenient[mask] != STOP).sum()
+
+
+def test_more_imitation_steps_fit_the_teacher_closer_and_train_the_move_policy_only(smoke_run, small_renderer):
+    """profile.imitation_steps: after its usual update on an imitated batch, the learner takes that many
+    more steps of the imitation loss alone; the move policy ends nearer the teacher's moves, and the
+    rest of the model is what the usual update made it."""
+    from omegaconf import OmegaConf
+
+    from roep.checkpoint import load_agent
+    from roep.env import ROEPEnv
+    from roep.learner import ReinforceLearner
+    from roep.modules import mover
+    from roep.rollout import collect_episodes
+
+    agent, _ = load_agent(smoke_run / "L2" / "final.pt")
+    torch.manual_seed(3)
+    agent.reset_move_policy()
+    agent.eval()
+    env = ROEPEnv("L3", batch_size=32, resolution=32, seed=5, renderer=small_renderer, query_pixels=False)
+    taught = collect_episodes(env, agent.policy(mover("oracle", agent)), agent.initial_memory(32))
+    stage = OmegaConf.create({"alpha": 1.0, "beta": 1.0, "entropy": 0.0})
+    profile = OmegaConf.create({"advantage": "baseline", "reward": "paper", "prediction_loss": "final",
+                                "replay_updates": 0, "episodes_per_update": 32, "resolution": 32,
+                                "teacher_seen_pixels": None})
+    optim = OmegaConf.create({"lr": 1e-3, "actor_lr": 5e-3})
+    learned = {}
+    for steps in (0, 4):
+        model = copy.deepcopy(agent)
+        meta = {"explore": 0.0, "actor_warmup": 0, "teacher": 32, "imitation": 1.0, "imitation_steps": steps}
+        learner = ReinforceLearner(model, stage, profile, optim, "learned", meta)
+        torch.manual_seed(0)
+        learner.imitate(taught)
+        model.eval()
+        with torch.no_grad():
+            learned[steps] = (model, learner.loss_fn.imitation(taught).item())
+    (plain, plain_loss), (more, more_loss) = learned[0], learned[4]
+    assert more_loss < plain_loss
+    actor = {f"actor.{k}" for k in more.actor.state_dict()}
+    changed = [k for k, v in more.state_dict().items() if not torch.equal(v, plain.state_dict()[k])]
+    assert changed and set(changed) <= actor, changed

@@ -136,13 +136,14 @@ class ROEPLoss(LossModule):
         """[B, T]: what REINFORCE scores each step's move by (0 on padding)."""
         return self.scores(episodes)[1]
 
-    def imitation(self, episodes: TensorDictBase, targets: torch.Tensor | None = None) -> torch.Tensor:
+    def imitation(self, episodes: TensorDictBase, targets: torch.Tensor | None = None,
+                  states: TensorDictBase | None = None) -> torch.Tensor:
         """Cross-entropy of the move policy against `targets` [B, T] (None: the moves the episodes
         made, a teacher's), over their real steps; like REINFORCE it reads a detached memory, so it
-        trains the action head only."""
+        trains the action head only. `states`: the episodes' states where they are computed already."""
         steps = episodes["steps"]
         mask = steps["mask"]
-        logits = self.move_logits(self.states(steps))[mask]
+        logits = self.move_logits(self.states(steps) if states is None else states)[mask]
         logits = logits.masked_fill(~steps["action_mask"][mask], float("-inf"))
         return F.cross_entropy(logits, (steps["move"] if targets is None else targets)[mask])
 

@@ -13,6 +13,10 @@ both groups; the further apart the groups, the more the side decides). Compare w
 a threshold on where the object that matters stands (scripts/experiments/which_side.py): the
 information is in the memory when the probe is near that bound, and then what is missing is
 learning to use it.
+
+Below the table, the same for whether to look at all: the share of the episodes whose first action
+(move or stop) agrees with the reasoning table (`table_agreement`), beside a linear probe of the move
+policy's input at the start (m_0 beside v_0) for "the table says move".
 """
 from __future__ import annotations
 
@@ -85,6 +89,7 @@ def main(argv=None) -> None:
     print(f"| model | {args.level} episodes that need a look | both sides equal | its own first moves: best side "
           "| linear probe of m_0 -> best side | of v_0 | left best: p(left) / p(right) | right best: p(left) / p(right) |")
     print("| --- | --- | --- | --- | --- | --- | --- | --- |")
+    looks = []
     for checkpoint in args.checkpoints:
         memory, visual, probabilities, first, sides = start_memories(checkpoint, args.level, args.episodes)
         need = [i for i, s in enumerate(sides) if s is not None]
@@ -102,6 +107,13 @@ def main(argv=None) -> None:
             start[best] = f"{left:.2f} / {right:.2f} of {len(group)}"
         print(f"| {checkpoint} | {len(need)} | {ties / len(need):.2f} | {own:.2f} of {len(moved)} moving "
               f"| {share['m']:.2f} | {share['v']:.2f} | {start[CIRCLE_LEFT]} | {start[CIRCLE_RIGHT]} |")
+        needed = torch.tensor([float(s is not None) for s in sides])
+        agree = np.mean([(first[i] != STOP) == bool(needed[i]) for i in range(len(first))])
+        looks.append(f"| {checkpoint} | {needed.mean():.2f} | {agree:.3f} | {probe(torch.cat([memory, visual], -1), needed):.3f} |")
+    print(f"\n| model | {args.level} episodes that need a look | its own first actions agree with the table "
+          "| linear probe of (m_0, v_0) -> look needed |")
+    print("| --- | --- | --- | --- |")
+    print("\n".join(looks))
 
 
 if __name__ == "__main__":

@@ -1,0 +1,77 @@
+"""Where a model's wrong answers come from: each test episode by what the move policy did.
+
+    python scripts/experiments/misses.py CHECKPOINT [CHECKPOINT ...] [--level L3] [--episodes 1000]
+
+The same test episodes as evaluate.py (the level's fixed test seed, greedy moves and answers). Each
+episode falls in one row, by the reasoning table (`table_says_move`, at evaluate.py's seen rule for the
+checkpoint's frames) and what the policy did:
+  no look needed, stopped     the table says answer now, and the policy did
+  no look needed, moved       ... and it moved anyway (the moves where none is needed)
+  look needed, stopped        the table says move, the policy answered from the start view
+  look needed, best side      its first move went to a side that shows the hidden place soonest
+  look needed, other side     ... to the other side
+and, for present queries, whether the episode ever showed the queried object (its most pixels in one
+view: 0, 1-29, 30+). Printed: episodes, accuracy and the share of all wrong answers in each row.
+"""
+from __future__ import annotations
+
+import argparse
+
+import pandas as pd
+import torch
+
+from roep.checkpoint import load_agent
+from roep.env import ROEPEnv, camera_settings
+from roep.env.roep_env import STOP
+from roep.env.workers import make_renderer
+from roep.evaluation import SEEN_PIXELS, best_first_moves, query_and_scene, run_episodes, table_says_move
+from roep.modules.policies import SEEN
+from roep.scenes.testsets import seed_of_test_set
+
+
+def classify(checkpoint: str, level: str, episodes: int) -> pd.DataFrame:
+    agent, state = load_agent(checkpoint)
+    profile = state["config"]["profile"]
+    seen = SEEN.at(profile["resolution"])
+    env = ROEPEnv(level, batch_size=100, seed=seed_of_test_set(level),
+                  renderer=make_renderer(**camera_settings(profile)), **camera_settings(profile))
+    played = run_episodes(agent, agent.policy(), env, episodes, desc=f"{level} {checkpoint}",
+                          keep=(SEEN_PIXELS[1:],))
+    pixels = torch.where(played["steps", "mask"], played[SEEN_PIXELS], -1).max(1).values
+    rows = []
+    for i in range(len(played)):
+        query, scene = query_and_scene(played, i)
+        first = int(played["steps", "move"][i, 0])
+        if not table_says_move(query, scene, seen):
+            did = "no look needed, " + ("stopped" if first == STOP else "moved")
+        elif first == STOP:
+            did = "look needed, stopped"
+        else:
+            did = "look needed, " + ("best side" if first in best_first_moves(query, scene, seen) else "other side")
+        present = bool(played["label"][i])
+        shown = "absent" if not present else ("0 px" if pixels[i] == 0 else "1-29 px" if pixels[i] < 30 else "30+ px")
+        rows.append({"did": did, "query": shown, "moves": int(played["moves"][i]),
+                     "right": bool(played["answer"][i] == played["label"][i].long())})
+    return pd.DataFrame(rows)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("checkpoints", nargs="+")
+    parser.add_argument("--level", default="L3")
+    parser.add_argument("--episodes", type=int, default=1000)
+    args = parser.parse_args()
+    for checkpoint in args.checkpoints:
+        frame = classify(checkpoint, args.level, args.episodes)
+        wrong = (~frame["right"]).sum()
+        table = frame.groupby(["did", "query"]).agg(episodes=("right", "size"), accuracy=("right", "mean"),
+                                                    moves=("moves", "mean"))
+        table["share_of_wrong"] = frame[~frame["right"]].groupby(["did", "query"]).size().reindex(table.index,
+                                                                                                 fill_value=0) / max(wrong, 1)
+        print(f"\n{checkpoint} on {args.level}: {len(frame)} episodes, accuracy {frame['right'].mean():.3f}, "
+              f"moves {frame['moves'].mean():.2f}")
+        print(table.round(3).to_string())
+
+
+if __name__ == "__main__":
+    main()
