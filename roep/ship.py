@@ -18,7 +18,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import yaml
 
 from roep.io import atomic_path, atomic_write_text
 
@@ -66,9 +65,9 @@ def ship(run_dir: Path, out: Path, check_episodes: int) -> Path:
         shutil.copyfile(final, tmp)
     commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=Path(__file__).parent)
     config = state["config"]
-    overrides = Path(config["run_dir"]) / ".hydra" / "overrides.yaml"  # Hydra's record of the command
-    trained_by = ("python train.py " + " ".join(yaml.safe_load(overrides.read_text())) if overrides.is_file() else
-                  f"python train.py profile={config['profile']['name']} seed={config['seed']} "
+    # from the run's own settings: Hydra's .hydra/overrides.yaml in its folder is rewritten by any later
+    # command given that folder (an evaluation, a refused resume), so it need not be the training's
+    trained_by = (f"python train.py profile={config['profile']['name']} seed={config['seed']} "
                   f"holdout={config['holdout']} policy={config['policy']['name']}")
     provenance = {
         "checkpoint": out.name, "sha256": sha256(out), "bytes": out.stat().st_size,
