@@ -16,6 +16,7 @@ seen_of_largest: 0.8  # or, for an object that never shows that many, this share
 device: auto  # auto (CUDA when present) | cpu | cuda | cuda:N
 workers: 1  # renderer processes: N | auto
 autocast: null  # null: the backbone's precision as trained; true | false
+greedy_moves: null  # how a learned move policy acts: null (its profile's) | argmax | move_or_stop
 
 hydra:
   run:

@@ -37,7 +37,8 @@ MOVE_POLICY_KEYS = ("perception.move_input",)
 MOVE_POLICY_PARTS = ("actor.", "baseline.")  # their parameters in the agent's state_dict
 RESUME_KEYS = MODEL_KEYS + ("seed", "holdout", "policy.name", "profile.name", "profile.resolution", "profile.framing")
 # what checkpoints written before the setting used
-SETTING_DEFAULTS = {"profile.framing": "square", "profile.move_input": "memory", "perception.move_input": "memory"}
+SETTING_DEFAULTS = {"profile.framing": "square", "profile.move_input": "memory", "perception.move_input": "memory",
+                    "profile.greedy_moves": "argmax"}
 
 
 def plain_numpy_state(state: tuple) -> dict:
@@ -168,19 +169,26 @@ def first_difference(saved, current, prefix: str = "") -> str | None:
     return None
 
 
-def load_agent(checkpoint: str | Path, device="cpu", autocast: bool | None = None):
+def load_agent(checkpoint: str | Path, device="cpu", autocast: bool | None = None, greedy_moves: str | None = None):
     """The agent saved in `checkpoint` (built with the perception settings of its run) on `device`,
-    and the file's contents; autocast None: the backbone's precision as trained."""
+    and the file's contents; autocast None: the backbone's precision as trained; greedy_moves None:
+    its profile's rule of acting greedily (argmax where the run predates the setting)."""
     from roep.modules import Agent
 
     state = read_checkpoint(checkpoint)
     p = state["config"]["perception"]
     autocast = p.get("autocast", False) if autocast is None else autocast
     agent = Agent(weights="random", input_size=p["input_size"], dropout=p["dropout"], fusion=p["fusion"],
-                  autocast=autocast, move_input=p.get("move_input", SETTING_DEFAULTS["perception.move_input"]))
+                  autocast=autocast, move_input=p.get("move_input", SETTING_DEFAULTS["perception.move_input"]),
+                  greedy_moves=greedy_moves or checkpoint_greedy_moves(state))
     agent.load_state_dict(state["model"])  # the backbone's weights come with the checkpoint
     agent.backbone.module.weights_used = state["meta"]["backbone_weights"]
     return agent.to(device), state
+
+
+def checkpoint_greedy_moves(state: dict) -> str:
+    """The greedy move rule of a checkpoint's own profile (argmax where its run predates the setting)."""
+    return state["config"]["profile"].get("greedy_moves", SETTING_DEFAULTS["profile.greedy_moves"])
 
 
 def checkpoints_newest_first(stage_dir: Path) -> list[Path]:

@@ -12,6 +12,9 @@ POLICIES = ("learned", "passive", "random", "exhaustive", "oracle")  # roep.modu
 FUSIONS = ("concat", "film", "detect", "detect_where")  # roep.modules.perception
 # roep.modules.agent: what the move policy and its baseline read: the memory m_t (the paper's), or m_t and v_t
 MOVE_INPUTS = ("memory", "memory_visual")
+# how the learned move policy acts greedily (roep.modules.agent.GREEDY): the likeliest of its three
+# actions, or stop unless moving (either side) is likelier than stopping, then the likelier side
+GREEDY_MOVES = ("argmax", "move_or_stop")
 WEIGHT_CHOICES = ("auto", "imagenet", "random")  # roep.modules.perception.Backbone, or a file
 ADVANTAGES = ("baseline", "stop")  # roep.losses: R - b(m_t), the paper's; R - r_stop(t), ours
 REWARDS = ("paper", "probability", "clipped_linear")  # roep.losses.internal_reward

@@ -86,6 +86,10 @@ class ProfileConfig:
     # extra optimiser steps of the imitation cross-entropy alone (the move policy only) on each batch
     # whose moves it imitates, on its states computed once; 0: none (one step per batch, with the rest)
     imitation_steps: int = 0
+    # how the learned move policy acts when it does not sample (evaluation): argmax over its three
+    # actions (the paper's), or move_or_stop (ours: stop unless both moves together are likelier);
+    # training samples its moves, so this changes no training
+    greedy_moves: str = "argmax"
 
 
 @dataclass
@@ -165,6 +169,7 @@ class EvaluateConfig:
     device: str = "auto"  # where the models run: auto | cpu | cuda | cuda:N
     workers: Any = 1  # renderer processes: an integer >= 1, or auto
     autocast: Optional[bool] = None  # the backbone in half precision; null: as the checkpoint was trained
+    greedy_moves: Optional[str] = None  # how a learned move policy acts: argmax | move_or_stop; null: its profile's
 
 
 def register() -> None:
@@ -207,8 +212,8 @@ def _count(name: str, value: Any, alternative: str = "") -> None:
 def validate(cfg) -> None:
     """Check every value that would fail later, cheaply: no rendering, no model building."""
     # no torch here (roep.choices): a bad value is answered before torch's import, about 3 s
-    from roep.choices import (ADVANTAGES, BUILTIN_LEARNERS, FRAMINGS, FUSIONS, MOVE_INPUTS, POLICIES, PREDICTION_LOSSES,
-                              REWARDS, check_weights)
+    from roep.choices import (ADVANTAGES, BUILTIN_LEARNERS, FRAMINGS, FUSIONS, GREEDY_MOVES, MOVE_INPUTS, POLICIES,
+                              PREDICTION_LOSSES, REWARDS, check_weights)
     from roep.devices import check_device, check_workers
 
     check_device(cfg.device)
@@ -261,6 +266,7 @@ def validate(cfg) -> None:
     if p.teacher_seen_pixels is not None:
         _count("profile.teacher_seen_pixels", p.teacher_seen_pixels, " (or null: evaluate.py's seen_pixels)")
     _count("profile.imitation_steps", p.imitation_steps)
+    _choice("profile.greedy_moves", p.greedy_moves, GREEDY_MOVES)
     for name, weight in cfg.profile.imitation.items():
         _choice("profile.imitation", name, STAGE_ORDER)
         if not weight >= 0:
@@ -285,7 +291,7 @@ def validate(cfg) -> None:
 def validate_evaluation(cfg) -> "Path":
     """Check evaluate.py's values; returns the checkpoint file it will evaluate."""
     from roep.checkpoint import resolve_checkpoint
-    from roep.choices import POLICIES
+    from roep.choices import GREEDY_MOVES, POLICIES
     from roep.devices import check_device, check_workers
 
     check_device(cfg.device)
@@ -298,6 +304,8 @@ def validate_evaluation(cfg) -> "Path":
     if cfg.episodes is not None:
         _positive("episodes", cfg.episodes)
     _positive("batch", cfg.batch)
+    if cfg.greedy_moves is not None:
+        _choice("greedy_moves", cfg.greedy_moves, GREEDY_MOVES)
     if not 0 < cfg.seen_share <= 1:
         raise ConfigError(f"seen_share={cfg.seen_share!r} is not valid; it must be in (0, 1]")
     _count("seen_pixels", cfg.seen_pixels)

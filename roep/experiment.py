@@ -149,7 +149,7 @@ class Experiment:
     def build_agent(self) -> Agent:
         p = self.cfg.perception
         agent = Agent(weights=p.weights, input_size=p.input_size, dropout=p.dropout, fusion=p.fusion,
-                      autocast=p.autocast, move_input=p.move_input)
+                      autocast=p.autocast, move_input=p.move_input, greedy_moves=self.cfg.profile.greedy_moves)
         return agent.to(self.device)
 
     def build_learner(self, agent: Agent, stage: DictConfig, meta: dict) -> Learner:
@@ -227,11 +227,12 @@ class Experiment:
         from roep.evaluation import eval_path, evaluate_checkpoint, is_fresh
 
         done = eval_path(final, None)
-        if self.cfg.resume and is_fresh(done, final):
+        rule = self.cfg.profile.greedy_moves
+        if self.cfg.resume and is_fresh(done, final, rule):
             log.info("evaluation of %s: kept (%s)", final, done)
             return
         test_sets = list(self.cfg.test_sets) if self.cfg.test_sets else None
-        report, out = evaluate_checkpoint(final, test_sets, device=self.device, workers=self.workers)
+        report, out = evaluate_checkpoint(final, test_sets, device=self.device, workers=self.workers, greedy_moves=rule)
         summary = ", ".join(f"{k} {100 * v['accuracy']:.1f}% / {v['moves']:.2f} moves"
                             for k, v in report["test_sets"].items())
         log.info("evaluated %s: %s -> %s", final, summary, out)

@@ -19,6 +19,8 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from omegaconf import OmegaConf
+
 from roep.io import atomic_write_text
 from roep.report import (
     GENERALIZATION_SETS,
@@ -53,12 +55,13 @@ class Step:
     done: list[Path]  # the files that prove it finished
     args: list[str] = field(default_factory=list)  # python train.py arguments, a documented command
     evaluations: list = field(default_factory=list)  # roep.evaluation.EvalJob, one per done file
+    greedy_moves: str | None = None  # the profile's greedy move rule, which the evaluations use
 
     def finished(self) -> bool:
-        if self.evaluations:  # an evaluation older than its model is redone
+        if self.evaluations:  # an evaluation older than its model, or by another greedy move rule, is redone
             from roep.evaluation import is_fresh
 
-            return all(is_fresh(out, job.checkpoint) for job, out in zip(self.evaluations, self.done))
+            return all(is_fresh(out, job.checkpoint, self.greedy_moves) for job, out in zip(self.evaluations, self.done))
         return all(path.is_file() for path in self.done)
 
 
@@ -68,6 +71,9 @@ class Layout:
     def __init__(self, profile: str, outputs: Path, results: Path, device: str = "auto", workers: str = "1"):
         self.profile, self.outputs, self.results = profile, outputs, results / profile
         self.device, self.workers = device, workers  # where every step runs (roep.devices, roep.env.workers)
+        # how the learned policies act in the evaluation: the profile's rule as it is now, since it
+        # changes no training (runs trained before the setting are evaluated by it too)
+        self.greedy_moves = OmegaConf.load(ROOT / "conf" / "profile" / f"{profile}.yaml").get("greedy_moves", "argmax")
 
     def run_dir(self, policy: str = "learned", holdout: str = "none", seed: int = 0) -> Path:
         return self.outputs / self.profile / f"{policy}-holdout_{holdout}-seed{seed}"
@@ -98,14 +104,15 @@ def plan(layout: Layout) -> list[Step]:
              [run / "L4" / "results.json" for run in holdouts],
              ["train.py", "-m", *common, f"holdout={','.join(HOLDOUTS)}", f"seed={','.join(map(str, SEEDS))}"]),
         Step("evaluate every model (stage models, oracle, baselines, holdout models), sharing frames",
-             [eval_path(job.checkpoint, job.policy) for job in evaluations], evaluations=evaluations),
+             [eval_path(job.checkpoint, job.policy) for job in evaluations], evaluations=evaluations,
+             greedy_moves=layout.greedy_moves),
     ]
 
 
 def command(job, layout: Layout) -> str:
     sets = f" test_sets=[{','.join(job.test_sets)}]" if job.test_sets else ""
     return (f"python evaluate.py checkpoint={job.checkpoint}{sets}" + (f" mover={job.policy}" if job.policy else "")
-            + f" device={layout.device} workers={layout.workers}")
+            + f" device={layout.device} workers={layout.workers} greedy_moves={layout.greedy_moves}")
 
 
 def evaluate_together(step: Step, prefix: str, layout: Layout) -> int:
@@ -113,11 +120,11 @@ def evaluate_together(step: Step, prefix: str, layout: Layout) -> int:
     from roep.errors import UsageError
     from roep.evaluation import evaluate_checkpoints, is_fresh
 
-    todo = [job for job, out in zip(step.evaluations, step.done) if not is_fresh(out, job.checkpoint)]
+    todo = [job for job, out in zip(step.evaluations, step.done) if not is_fresh(out, job.checkpoint, step.greedy_moves)]
     for job in todo:
         print(f"{prefix}   = {command(job, layout)}", flush=True)
     try:
-        evaluate_checkpoints(todo, device=layout.device, workers=layout.workers)
+        evaluate_checkpoints(todo, device=layout.device, workers=layout.workers, greedy_moves=layout.greedy_moves)
     except UsageError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -45,6 +45,8 @@ CASES = [
     (["train.py", "hydra.run.dir="], "hydra.run.dir='' is not valid; give a directory"),
     (["train.py", "-m", "hydra.sweep.dir="], "hydra.sweep.dir='' is not valid; give a directory"),
     (["evaluate.py", "checkpoint=/no/such.pt", "episodes=1.5"], "episodes=1.5 is not valid: Value '1.5'"),
+    (["evaluate.py", "checkpoint=README.md", "greedy_moves=max"],
+     "greedy_moves='max' is not valid; valid choices: argmax, move_or_stop"),
     (["evaluate.py", "checkpoint=README.md", "seen_share=0"], "seen_share=0.0 is not valid; it must be in (0, 1]"),
     (["evaluate.py", "checkpoint=README.md", "seen_pixels=-3"], "seen_pixels=-3 is not valid; it must be an integer >= 0"),
     (["evaluate.py", "checkpoint=README.md", "seen_of_largest=2"], "seen_of_largest=2.0 is not valid; it must be in [0, 1]"),

@@ -298,3 +298,44 @@ def test_an_interrupted_evaluation_goes_on_from_the_next_test_set(smoke_run, tmp
     monkeypatch.setattr(evaluation, "run_together", counted)
     report, _ = evaluation.evaluate_checkpoint(copy, ["L1", "L3"], progress=True, seen=Seen(0.9, 40))
     assert played == ["L1", "L1", "L3"] and report["seen_share"] == 0.9 and not partial.exists()
+
+
+def test_move_or_stop_moves_where_the_wish_to_move_is_split_between_the_sides():
+    """profile.greedy_moves=move_or_stop: stop unless both moves together are likelier, then the likelier
+    side. It moves wherever argmax moves, to the same side, and also where argmax stops only because
+    the moves' probability is split (0.3 / 0.3 / 0.4)."""
+    from torchrl.modules import MaskedCategorical
+
+    from roep.env.roep_env import STOP
+    from roep.modules.agent import MoveOrStop
+
+    probs = torch.tensor([[0.3, 0.3, 0.4], [0.1, 0.2, 0.7], [0.2, 0.5, 0.3]])
+    everywhere = torch.ones(3, 3, dtype=torch.bool)
+    assert MoveOrStop(logits=probs.log(), mask=everywhere).deterministic_sample.tolist() == [CIRCLE_LEFT, STOP,
+                                                                                              CIRCLE_RIGHT]
+    no_moves_left = torch.tensor([[False, False, True]])  # after the last move only stopping is allowed
+    assert MoveOrStop(logits=probs[:1].log(), mask=no_moves_left).deterministic_sample.item() == STOP
+    logits = torch.randn(2000, 3, generator=torch.Generator().manual_seed(0))
+    mask = torch.ones(2000, 3, dtype=torch.bool)
+    argmax = MaskedCategorical(logits=logits, mask=mask).deterministic_sample
+    ours = MoveOrStop(logits=logits, mask=mask).deterministic_sample
+    assert torch.equal(ours[argmax != STOP], argmax[argmax != STOP])
+    assert (ours != STOP).sum() > (argmax != STOP).sum()
+
+
+def test_the_greedy_move_rule_is_recorded_and_another_one_evaluates_again(smoke_run, tmp_path):
+    """eval.json records the greedy move rule; an evaluation by another rule is not fresh (the
+    reproduction and train.py play it again), the checkpoint's own profile's rule is the default."""
+    import roep.evaluation as evaluation
+    from roep.checkpoint import load_agent
+
+    copy = tmp_path / "final.pt"
+    copy.write_bytes((smoke_run / "L4" / "final.pt").read_bytes())
+    assert load_agent(copy)[0].greedy_moves == "argmax"  # the smoke profile's
+    report, out = evaluation.evaluate_checkpoint(copy, ["L3"], progress=False, greedy_moves="move_or_stop")
+    assert report["greedy_moves"] == "move_or_stop" == json.loads(out.read_text())["greedy_moves"]
+    assert evaluation.is_fresh(out, copy, "move_or_stop") and evaluation.is_fresh(out, copy)
+    assert not evaluation.is_fresh(out, copy, "argmax")
+    argmax, _ = evaluation.evaluate_checkpoint(copy, ["L3"], progress=False)
+    assert argmax["greedy_moves"] == "argmax" and evaluation.is_fresh(out, copy, "argmax")
+    assert argmax["test_sets"]["L3"]["moves"] <= report["test_sets"]["L3"]["moves"]

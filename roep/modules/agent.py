@@ -23,8 +23,9 @@ from tensordict.nn import (
 from torch import nn
 from torchrl.modules import MaskedCategorical
 
-from roep.choices import MOVE_INPUTS
+from roep.choices import GREEDY_MOVES, MOVE_INPUTS
 from roep.env import ANSWERS, MOVES
+from roep.env.roep_env import STOP
 from roep.objects import NAMES
 
 from .perception import VISUAL_DIM, Backbone, perception_head
@@ -62,6 +63,22 @@ class Argmax(nn.Module):
         return logits.argmax(dim=-1)
 
 
+class MoveOrStop(MaskedCategorical):
+    """The move distribution, whose greedy action decides to move before where: stop unless the two
+    circling moves together are likelier, then the likelier of them. Argmax over the three actions
+    stops whenever the policy's wish to move is split between the sides (p = 0.3 / 0.3 / 0.4 stops)."""
+
+    @property
+    def mode(self) -> torch.Tensor:
+        probs = self.probs
+        moving = probs[..., :STOP]
+        return torch.where(moving.sum(-1) > probs[..., STOP], moving.argmax(-1), STOP)
+
+
+GREEDY = {"argmax": MaskedCategorical, "move_or_stop": MoveOrStop}  # profile.greedy_moves -> the distribution
+assert tuple(GREEDY) == GREEDY_MOVES
+
+
 def move_keys(move_input: str) -> list[str]:
     """What the move policy and its baseline read (roep.choices.MOVE_INPUTS), in order."""
     if move_input not in MOVE_INPUTS:
@@ -77,8 +94,11 @@ class Agent(nn.Module):
     """All trainable and frozen parts; `policy(mover)` composes them for acting."""
 
     def __init__(self, weights: str = "auto", input_size: int = 224, dropout: float = 0.18, fusion: str = "concat",
-                 autocast: bool = False, move_input: str = "memory"):
+                 autocast: bool = False, move_input: str = "memory", greedy_moves: str = "argmax"):
         super().__init__()
+        if greedy_moves not in GREEDY:
+            raise ValueError(f"greedy_moves={greedy_moves!r} is not valid; valid choices: {', '.join(GREEDY)}")
+        self.greedy_moves = greedy_moves  # only acting without sampling (evaluation) reads it
         self.backbone = TensorDictModule(Backbone(weights, input_size, autocast), in_keys=["pixels"],
                                          out_keys=["features"])
         head = perception_head(fusion, dropout, WORD_DIM)
@@ -98,7 +118,7 @@ class Agent(nn.Module):
             TensorDictModule(action_head(move_dim), in_keys=self.move_keys, out_keys=["move_logits"]),
             ProbabilisticTensorDictModule(
                 in_keys={"logits": "move_logits", "mask": "action_mask"}, out_keys=["move"],
-                distribution_class=MaskedCategorical, return_log_prob=True, log_prob_key="move_log_prob",
+                distribution_class=GREEDY[greedy_moves], return_log_prob=True, log_prob_key="move_log_prob",
                 default_interaction_type=InteractionType.RANDOM,
             ),
         )
