@@ -14,6 +14,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from roep.choices import GREEDY_MOVES
 from roep.errors import UsageError
 from roep.objects import CATALOG, NAMES
 from roep.scenes import LEVELS, Scene, SceneSampler, check_level, validate_scene
@@ -140,8 +141,12 @@ def main(argv=None) -> int:
     parser.add_argument("--scene", nargs="+", metavar="NAME:X,Y[,YAW]", help="place the objects yourself")
     parser.add_argument("--out", type=Path, default=Path("watch.png"))
     parser.add_argument("--gif", type=Path, help="also write the episode as an animated GIF")
+    parser.add_argument("--greedy-moves", help=f"how the move policy acts: {' | '.join(GREEDY_MOVES)} "
+                                               "(default: the checkpoint's profile.greedy_moves)")
     args = parser.parse_args(argv)
     try:  # every check before the model is loaded or a frame rendered
+        if args.greedy_moves is not None and args.greedy_moves not in GREEDY_MOVES:
+            raise ValueError(f"--greedy-moves {args.greedy_moves!r} is not valid; valid choices: {', '.join(GREEDY_MOVES)}")
         if args.query is not None and args.query not in CATALOG:
             raise ValueError(f"unknown object {args.query!r} for --query; valid objects: {', '.join(NAMES)}")
         if args.scene:
@@ -155,7 +160,7 @@ def main(argv=None) -> int:
             scene, source = drawn_scene(args.level, args.seed, args.query), f"{args.level} seed {args.seed}"
         from roep.checkpoint import load_agent, resolve_checkpoint
 
-        agent, state = load_agent(resolve_checkpoint(args.checkpoint))
+        agent, state = load_agent(resolve_checkpoint(args.checkpoint), greedy_moves=args.greedy_moves)
     except (ValueError, UsageError) as exc:  # our checks; a bad or unsafe checkpoint
         print(f"error: {exc}", file=sys.stderr)
         return 2
