@@ -1,8 +1,9 @@
 # The CPU reproduction (10 to 30 minutes per curriculum here): 160 x 96 frames framed to the table,
 # the project's own pretrained backbone (weights/*.json says how it was made), our query-conditioned
 # detector head that also says where, and a move policy that reads the view beside the memory and
-# imitates the oracle in L3 and L4 (BENCHMARKS.md, sessions 10-12); every change of the paper's
-# protocol is a value here and is written to each results.json.
+# imitates the oracle in L3 and L4 (BENCHMARKS.md, sessions 10-12), and decides to look before
+# deciding where (session 15); every change of the paper's protocol is a value here and is written to
+# each results.json.
 name: quick
 resolution: 160  # frame width in pixels
 # ours: only the band of rows that holds the table (roep.scenes.geometry): 160 x 96 px, 0.94 of a square
@@ -38,4 +39,6 @@ teacher: {L1: 0, L2: 0, L3: 2048, L4: 0}  # stage -> episodes at its start acted
 teacher_seen_pixels: null  # pixels of a partly hidden object that the teacher and the imitation targets count as seeing it (null: evaluate.py's seen_pixels)
 imitation: {L1: 0.0, L2: 0.0, L3: 1.0, L4: 1.0}  # stage -> weight of imitating the oracle's move at every state the policy's own episodes reach (the paper: none)
 imitation_steps: 0  # extra steps of the imitation loss alone on each imitated batch (the move policy only; 0: none)
-greedy_moves: argmax  # how the learned move policy acts in evaluation: argmax (the paper's) | move_or_stop (ours: stop unless both moves together are likelier)
+# ours: stop unless both moves together are likelier than stopping, then the likelier side; argmax stops
+# where the wish to move is split between the sides (BENCHMARKS.md, session 15). Changes no training
+greedy_moves: move_or_stop  # how the learned move policy acts in evaluation: argmax (the paper's) | move_or_stop
