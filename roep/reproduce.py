@@ -193,6 +193,8 @@ def report(layout: Layout, started: float, report_only: bool = False) -> dict:
         "profile": profile,
         "backbone_weights": any_eval["backbone_weights"] if any_eval else None,
         "test_episodes": any_eval["test_episodes"] if any_eval else None,
+        # how the learned move policies acted (profile.greedy_moves; argmax in evaluations that predate it)
+        "greedy_moves": any_eval.get("greedy_moves", "argmax") if any_eval else None,
         "runs": per_run,
         "total_training_seconds": round(sum(r["training_seconds"] for r in per_run.values()), 1),
         "total_evaluation_seconds": round(sum(r["evaluation_seconds"] for r in per_run.values()), 1),
@@ -207,7 +209,8 @@ def report(layout: Layout, started: float, report_only: bool = False) -> dict:
         kept = json.loads(earlier.read_text()).get("meta", {}).get("this_invocation_seconds")
         if kept is not None:
             meta["this_invocation_seconds"] = kept
-    header = [f"profile `{profile}`; backbone weights `{meta['backbone_weights']}`",
+    header = [f"profile `{profile}`; backbone weights `{meta['backbone_weights']}`; learned move policies act by "
+              f"`{meta['greedy_moves']}` (profile.greedy_moves)",
               f"test episodes per test set: {meta['test_episodes']} (fixed test seeds, the same for every model)",
               "accuracy in %, 95% CI is the Wilson interval; moves: mean moves per episode; "
               "paper: the published figure"]

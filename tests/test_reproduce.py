@@ -47,6 +47,7 @@ def test_tables_have_their_rows_and_columns(reproduced):
     for name in ("table_stages", "table_baselines", "table_generalization", "table_breakdown"):
         markdown = (out / f"{name}.md").read_text()
         assert "profile `smoke`" in markdown and "backbone weights `random`" in markdown
+        assert "learned move policies act by `argmax`" in markdown  # the smoke profile's greedy_moves
         assert "\\begin{tabular}" in (out / f"{name}.tex").read_text()
 
 
@@ -56,6 +57,7 @@ def test_summary_nests_table_row_test_set(reproduced):
     assert set(summary["stages"]) == {"Model_L1", "Model_L2", "Model_L3", "Final"}
     assert set(summary["baselines"]) == {"passive", "random", "exhaustive", "ours", "oracle"}
     assert set(summary["generalization"]) == {"21", "42"}
+    assert summary["meta"]["greedy_moves"] == "argmax"
     assert set(summary["generalization"]["42"]) == {"L1", "L2-training", "L3-training", "L2-holdout", "L3-holdout"}
     cell = summary["stages"]["Final"]["L4"]
     assert 0.0 <= cell["accuracy"] <= 1.0 and cell["moves"] >= 0.0
