@@ -19,6 +19,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from roep.choices import GREEDY_MOVES
+from roep.config import profile_greedy_moves
 from roep.errors import CheckpointError, ConfigError, first_line
 from roep.io import atomic_path
 from roep.scenes import LEVELS
@@ -38,7 +40,7 @@ MOVE_POLICY_PARTS = ("actor.", "baseline.")  # their parameters in the agent's s
 RESUME_KEYS = MODEL_KEYS + ("seed", "holdout", "policy.name", "profile.name", "profile.resolution", "profile.framing")
 # what checkpoints written before the setting used
 SETTING_DEFAULTS = {"profile.framing": "square", "profile.move_input": "memory", "perception.move_input": "memory",
-                    "profile.greedy_moves": "argmax"}
+                    "profile.greedy_moves": GREEDY_MOVES[0]}
 
 
 def plain_numpy_state(state: tuple) -> dict:
@@ -172,7 +174,7 @@ def first_difference(saved, current, prefix: str = "") -> str | None:
 def load_agent(checkpoint: str | Path, device="cpu", autocast: bool | None = None, greedy_moves: str | None = None):
     """The agent saved in `checkpoint` (built with the perception settings of its run) on `device`,
     and the file's contents; autocast None: the backbone's precision as trained; greedy_moves None:
-    its profile's rule of acting greedily (argmax where the run predates the setting)."""
+    its run's rule of acting greedily (checkpoint_greedy_moves)."""
     from roep.modules import Agent
 
     state = read_checkpoint(checkpoint)
@@ -187,8 +189,10 @@ def load_agent(checkpoint: str | Path, device="cpu", autocast: bool | None = Non
 
 
 def checkpoint_greedy_moves(state: dict) -> str:
-    """The greedy move rule of a checkpoint's own profile (argmax where its run predates the setting)."""
-    return state["config"]["profile"].get("greedy_moves", SETTING_DEFAULTS["profile.greedy_moves"])
+    """The greedy move rule of a checkpoint's run; where the run predates the setting, its profile's as
+    it is now: the rule changes no training, so such a run is one trained under that rule."""
+    profile = state["config"]["profile"]
+    return profile["greedy_moves"] if "greedy_moves" in profile else profile_greedy_moves(profile["name"])
 
 
 def checkpoints_newest_first(stage_dir: Path) -> list[Path]:

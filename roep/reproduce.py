@@ -19,8 +19,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from omegaconf import OmegaConf
-
+from roep.config import profile_greedy_moves
 from roep.io import atomic_write_text
 from roep.report import (
     GENERALIZATION_SETS,
@@ -73,7 +72,7 @@ class Layout:
         self.device, self.workers = device, workers  # where every step runs (roep.devices, roep.env.workers)
         # how the learned policies act in the evaluation: the profile's rule as it is now, since it
         # changes no training (runs trained before the setting are evaluated by it too)
-        self.greedy_moves = OmegaConf.load(ROOT / "conf" / "profile" / f"{profile}.yaml").get("greedy_moves", "argmax")
+        self.greedy_moves = profile_greedy_moves(profile)
 
     def run_dir(self, policy: str = "learned", holdout: str = "none", seed: int = 0) -> Path:
         return self.outputs / self.profile / f"{policy}-holdout_{holdout}-seed{seed}"

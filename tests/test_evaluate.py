@@ -339,3 +339,18 @@ def test_the_greedy_move_rule_is_recorded_and_another_one_evaluates_again(smoke_
     argmax, _ = evaluation.evaluate_checkpoint(copy, ["L3"], progress=False)
     assert argmax["greedy_moves"] == "argmax" and evaluation.is_fresh(out, copy, "argmax")
     assert argmax["test_sets"]["L3"]["moves"] <= report["test_sets"]["L3"]["moves"]
+
+
+def test_a_run_that_predates_the_greedy_rule_acts_by_its_profiles_rule_now():
+    """The rule changes no training, so a checkpoint without profile.greedy_moves is one trained under
+    its profile's rule as conf/profile/ says now (argmax for a profile of one's own)."""
+    from omegaconf import OmegaConf
+
+    from conftest import ROOT
+    from roep.checkpoint import checkpoint_greedy_moves
+
+    for name in ("quick", "smoke", "paper"):
+        now = OmegaConf.load(ROOT / "conf" / "profile" / f"{name}.yaml").greedy_moves
+        assert checkpoint_greedy_moves({"config": {"profile": {"name": name}}}) == now
+    assert checkpoint_greedy_moves({"config": {"profile": {"name": "mine"}}}) == "argmax"
+    assert checkpoint_greedy_moves({"config": {"profile": {"name": "quick", "greedy_moves": "argmax"}}}) == "argmax"
