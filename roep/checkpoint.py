@@ -19,8 +19,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from roep.choices import GREEDY_MOVES
-from roep.config import profile_greedy_moves
+from roep.choices import GREEDY_MOVES, profile_greedy_moves
 from roep.errors import CheckpointError, ConfigError, first_line
 from roep.io import atomic_path
 from roep.scenes import LEVELS

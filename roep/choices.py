@@ -15,6 +15,14 @@ MOVE_INPUTS = ("memory", "memory_visual")
 # how the learned move policy acts greedily (roep.modules.agent.GREEDY): the likeliest of its three
 # actions, or stop unless moving (either side) is likelier than stopping, then the likelier side
 GREEDY_MOVES = ("argmax", "move_or_stop")
+
+
+def profile_greedy_moves(name: str) -> str:
+    """profile.greedy_moves of the profile `name` as conf/profile/ says now (argmax for another name)."""
+    from omegaconf import OmegaConf
+
+    path = Path(__file__).resolve().parents[1] / "conf" / "profile" / f"{name}.yaml"
+    return OmegaConf.load(path).get("greedy_moves", GREEDY_MOVES[0]) if path.is_file() else GREEDY_MOVES[0]
 WEIGHT_CHOICES = ("auto", "imagenet", "random")  # roep.modules.perception.Backbone, or a file
 ADVANTAGES = ("baseline", "stop")  # roep.losses: R - b(m_t), the paper's; R - r_stop(t), ours
 REWARDS = ("paper", "probability", "clipped_linear")  # roep.losses.internal_reward

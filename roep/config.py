@@ -185,14 +185,6 @@ def register() -> None:
         cs.store(group=group, name=f"base_{group}", node=node)
 
 
-def profile_greedy_moves(name: str) -> str:
-    """profile.greedy_moves of the profile `name` as conf/profile/ says now (argmax for another name)."""
-    from roep.choices import GREEDY_MOVES
-
-    path = Path(__file__).resolve().parents[1] / "conf" / "profile" / f"{name}.yaml"
-    return OmegaConf.load(path).get("greedy_moves", GREEDY_MOVES[0]) if path.is_file() else GREEDY_MOVES[0]
-
-
 def _choice(name: str, value: Any, choices) -> None:
     if str(value) not in tuple(map(str, choices)):
         raise ConfigError(f"{name}={value!r} is not valid; valid choices: {', '.join(map(str, choices))}")

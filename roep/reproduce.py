@@ -19,7 +19,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from roep.config import profile_greedy_moves
+from roep.choices import profile_greedy_moves
 from roep.io import atomic_write_text
 from roep.report import (
     GENERALIZATION_SETS,
