@@ -13,8 +13,15 @@ FUSIONS = ("concat", "film", "detect", "detect_where")  # roep.modules.perceptio
 # roep.modules.agent: what the move policy and its baseline read: the memory m_t (the paper's), or m_t and v_t
 MOVE_INPUTS = ("memory", "memory_visual")
 # how the learned move policy acts greedily (roep.modules.agent.GREEDY): the likeliest of its three
-# actions, or stop unless moving (either side) is likelier than stopping, then the likelier side
+# actions (the paper's, and what runs before the setting used), or stop unless moving (either side)
+# is likelier than stopping, then the likelier side
 GREEDY_MOVES = ("argmax", "move_or_stop")
+WEIGHT_CHOICES = ("auto", "imagenet", "random")  # roep.modules.perception.Backbone, or a file
+ADVANTAGES = ("baseline", "stop")  # roep.losses: R - b(m_t), the paper's; R - r_stop(t), ours
+REWARDS = ("paper", "probability", "clipped_linear")  # roep.losses.internal_reward
+PREDICTION_LOSSES = ("final", "every_step")  # roep.losses: after the last view (the paper's), or after each
+FRAMINGS = ("square", "table")  # roep.scenes.geometry: the whole view, or the band that holds the table
+BUILTIN_LEARNERS = ("reinforce",)  # roep.learner.LEARNERS, which a user may extend
 
 
 def profile_greedy_moves(name: str) -> str:
@@ -23,12 +30,6 @@ def profile_greedy_moves(name: str) -> str:
 
     path = Path(__file__).resolve().parents[1] / "conf" / "profile" / f"{name}.yaml"
     return OmegaConf.load(path).get("greedy_moves", GREEDY_MOVES[0]) if path.is_file() else GREEDY_MOVES[0]
-WEIGHT_CHOICES = ("auto", "imagenet", "random")  # roep.modules.perception.Backbone, or a file
-ADVANTAGES = ("baseline", "stop")  # roep.losses: R - b(m_t), the paper's; R - r_stop(t), ours
-REWARDS = ("paper", "probability", "clipped_linear")  # roep.losses.internal_reward
-PREDICTION_LOSSES = ("final", "every_step")  # roep.losses: after the last view (the paper's), or after each
-FRAMINGS = ("square", "table")  # roep.scenes.geometry: the whole view, or the band that holds the table
-BUILTIN_LEARNERS = ("reinforce",)  # roep.learner.LEARNERS, which a user may extend
 
 
 def check_weights(weights: str) -> str:

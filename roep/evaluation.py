@@ -22,7 +22,7 @@ from tensordict import TensorDict
 from tensordict.nn import InteractionType, set_interaction_type
 from tqdm import tqdm
 
-from roep.checkpoint import load_agent, resolve_checkpoint
+from roep.checkpoint import SETTING_DEFAULTS, load_agent, resolve_checkpoint
 from roep.env import ROEPEnv, camera_settings
 from roep.env.roep_env import STOP
 from roep.io import atomic_write_text
@@ -265,7 +265,8 @@ def is_fresh(evaluation: Path, checkpoint: str | Path, greedy_moves: str | None 
     checkpoint = Path(checkpoint)
     if not (evaluation.is_file() and checkpoint.is_file() and evaluation.stat().st_mtime >= checkpoint.stat().st_mtime):
         return False
-    return greedy_moves is None or json.loads(evaluation.read_text()).get("greedy_moves", "argmax") == greedy_moves
+    return greedy_moves is None or greedy_moves == json.loads(evaluation.read_text()).get(
+        "greedy_moves", SETTING_DEFAULTS["profile.greedy_moves"])
 
 
 def partial_path(evaluation: Path) -> Path:

@@ -159,17 +159,16 @@ class ReinforceLearner(Learner):
 
     def update(self, fresh: TensorDictBase, episodes: int) -> None:
         self.agent.train()
-        losses = self.loss_fn(fresh)
+        losses, labels = self.loss_fn(fresh), None
         if episodes <= self.warmup:  # the move policy stays as initialised
             zero = torch.zeros((), device=self.agent.device)
             losses.update(loss_actor=zero, loss_entropy=zero)
         elif self.imitation > 0:  # and towards the oracle's move wherever it went
             labels = oracle_moves(fresh, self.seen)
             losses["loss_imitation"] = self.imitation * self.loss_fn.imitation(fresh, labels)
-            self.step(losses, fresh)
-            self.imitate_more(fresh, labels)
-            return
         self.step(losses, fresh)
+        if labels is not None:
+            self.imitate_more(fresh, labels)
 
     def imitate(self, taught: TensorDictBase) -> None:
         """One update on the teacher's episodes: the prediction as usual, the move policy towards the

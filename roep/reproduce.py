@@ -19,7 +19,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from roep.choices import profile_greedy_moves
+from roep.choices import GREEDY_MOVES, profile_greedy_moves
 from roep.io import atomic_write_text
 from roep.report import (
     GENERALIZATION_SETS,
@@ -193,7 +193,7 @@ def report(layout: Layout, started: float, report_only: bool = False) -> dict:
         "backbone_weights": any_eval["backbone_weights"] if any_eval else None,
         "test_episodes": any_eval["test_episodes"] if any_eval else None,
         # how the learned move policies acted (profile.greedy_moves; argmax in evaluations that predate it)
-        "greedy_moves": any_eval.get("greedy_moves", "argmax") if any_eval else None,
+        "greedy_moves": any_eval.get("greedy_moves", GREEDY_MOVES[0]) if any_eval else None,
         "runs": per_run,
         "total_training_seconds": round(sum(r["training_seconds"] for r in per_run.values()), 1),
         "total_evaluation_seconds": round(sum(r["evaluation_seconds"] for r in per_run.values()), 1),

@@ -18,7 +18,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-
 from roep.io import atomic_path, atomic_write_text
 
 CHECK_SETS = ("L3", "L4")

@@ -86,14 +86,12 @@ def test_every_step_prediction_loss(played):
     assert not torch.allclose(losses["final"](moved)["loss_prediction"], expected)
 
 
-def test_imitation_moves_the_policy_towards_the_teachers_moves(smoke_run, small_renderer):
-    """profile.teacher: an update on the oracle's episodes raises the move policy's probability of the
-    oracle's moves and leaves the rest of the model to the prediction loss."""
+def taught_episodes(smoke_run, small_renderer):
+    """The smoke curriculum's L2 model with a fresh move policy, an L3 env, and 32 of its episodes acted
+    by the oracle (a teacher's)."""
     from roep.checkpoint import load_agent
     from roep.env import ROEPEnv
-    from roep.env.roep_env import STOP
     from roep.modules import mover
-    from roep.modules.policies import oracle_moves
     from roep.rollout import collect_episodes
 
     agent, _ = load_agent(smoke_run / "L2" / "final.pt")
@@ -101,7 +99,17 @@ def test_imitation_moves_the_policy_towards_the_teachers_moves(smoke_run, small_
     agent.reset_move_policy()
     agent.eval()
     env = ROEPEnv("L3", batch_size=32, resolution=32, seed=5, renderer=small_renderer, query_pixels=False)
-    taught = collect_episodes(env, agent.policy(mover("oracle", agent)), agent.initial_memory(32))
+    return agent, env, collect_episodes(env, agent.policy(mover("oracle", agent)), agent.initial_memory(32))
+
+
+def test_imitation_moves_the_policy_towards_the_teachers_moves(smoke_run, small_renderer):
+    """profile.teacher: an update on the oracle's episodes raises the move policy's probability of the
+    oracle's moves and leaves the rest of the model to the prediction loss."""
+    from roep.env.roep_env import STOP
+    from roep.modules.policies import oracle_moves
+    from roep.rollout import collect_episodes
+
+    agent, env, taught = taught_episodes(smoke_run, small_renderer)
     assert (taught["moves"] > 0).sum() >= 8 and (taught["moves"] == 0).sum() >= 1  # it moves, and not always
     loss_fn = ROEPLoss(agent)
     before = move_log_probs(loss_fn, taught)
@@ -149,18 +157,9 @@ def test_more_imitation_steps_fit_the_teacher_closer_and_train_the_move_policy_o
     rest of the model is what the usual update made it."""
     from omegaconf import OmegaConf
 
-    from roep.checkpoint import load_agent
-    from roep.env import ROEPEnv
     from roep.learner import ReinforceLearner
-    from roep.modules import mover
-    from roep.rollout import collect_episodes
 
-    agent, _ = load_agent(smoke_run / "L2" / "final.pt")
-    torch.manual_seed(3)
-    agent.reset_move_policy()
-    agent.eval()
-    env = ROEPEnv("L3", batch_size=32, resolution=32, seed=5, renderer=small_renderer, query_pixels=False)
-    taught = collect_episodes(env, agent.policy(mover("oracle", agent)), agent.initial_memory(32))
+    agent, _, taught = taught_episodes(smoke_run, small_renderer)
     stage = OmegaConf.create({"alpha": 1.0, "beta": 1.0, "entropy": 0.0})
     profile = OmegaConf.create({"advantage": "baseline", "reward": "paper", "prediction_loss": "final",
                                 "replay_updates": 0, "episodes_per_update": 32, "resolution": 32,
