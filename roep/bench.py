@@ -76,7 +76,8 @@ def bench_networks(input_size: int, weights: str, batch: int = 32, frame: tuple[
     same backbone's forward + backward if it were trained, and of each head option's forward + backward,
     on the backbone's input for frames of `frame` = (height, width) (None: square)."""
     from roep.modules.agent import WORD_DIM
-    from roep.modules.perception import FUSIONS, Backbone, perception_head
+    from roep.modules.perception import FEATURE_CHANNELS, FUSIONS, Backbone, perception_head
+    from roep.objects import NAMES
 
     backbone = Backbone(weights, input_size)
     contiguous = copy.deepcopy(backbone).to(memory_format=torch.contiguous_format)
@@ -95,13 +96,16 @@ def bench_networks(input_size: int, weights: str, batch: int = 32, frame: tuple[
 
     train_s = _timed(backbone_step, 5)
     features, word = features.clone(), torch.randn(batch, WORD_DIM)
+    query = torch.randint(len(NAMES), (batch,))
+    classifier = {"weight": torch.randn(len(NAMES) + 1, FEATURE_CHANNELS, 1, 1), "bias": torch.zeros(len(NAMES) + 1)}
     heads = {}
     for fusion in FUSIONS:
-        head = perception_head(fusion, 0.18, WORD_DIM)
+        head = perception_head(fusion, 0.18, WORD_DIM, classifier)
+        inputs = (features, word, query) if fusion == "detect_named" else (features, word)
 
         def head_step():
             head.zero_grad()
-            head(features, word).sum().backward()
+            head(*inputs).sum().backward()
 
         heads[fusion] = 1000 * _timed(head_step, 5) / batch
     per_image = {"backbone_ms": backbone_s, "backbone_ms_contiguous": contiguous_s, "backbone_train_ms": train_s}

@@ -9,7 +9,7 @@ from __future__ import annotations
 from pathlib import Path
 
 POLICIES = ("learned", "passive", "random", "exhaustive", "oracle")  # roep.modules.policies
-FUSIONS = ("concat", "film", "detect", "detect_where")  # roep.modules.perception
+FUSIONS = ("concat", "film", "detect", "detect_where", "detect_named")  # roep.modules.perception
 # roep.modules.agent: what the move policy and its baseline read: the memory m_t (the paper's), or m_t and v_t
 MOVE_INPUTS = ("memory", "memory_visual")
 # how the learned move policy acts greedily (roep.modules.agent.GREEDY): the likeliest of its three
@@ -30,6 +30,15 @@ def profile_greedy_moves(name: str) -> str:
 
     path = Path(__file__).resolve().parents[1] / "conf" / "profile" / f"{name}.yaml"
     return OmegaConf.load(path).get("greedy_moves", GREEDY_MOVES[0]) if path.is_file() else GREEDY_MOVES[0]
+
+
+def keeps_classifier(weights: str) -> bool:
+    """Whether a backbone weights file also keeps its pretraining classifier (roep.pretrain)."""
+    if not Path(str(weights)).is_file():
+        return False
+    import torch
+
+    return "classifier" in torch.load(weights, map_location="cpu", weights_only=True)
 
 
 def check_weights(weights: str) -> str:

@@ -9,8 +9,14 @@ which object covers every pixel. ResNet18 up to layer2 plus a 1x1 classifier is 
 the object (or "none") in every cell of the layer2 feature grid, with its features kept quiet in
 cells without an object, from random viewpoints, on single objects (`--scenes one`) or also on
 same-category pairs and objects behind non-catalogue props (`--scenes mixed`); never on a
-cross-category pair, so no holdout pair is ever seen. The classifier is then dropped; the best
-epoch's backbone is saved with its provenance beside it (FILE.json) and used by `perception.weights=FILE`.
+cross-category pair, so no holdout pair is ever seen. The best epoch's backbone and its classifier
+are saved with their provenance beside them (FILE.json) and used by `perception.weights=FILE`; the
+classifier is read only by `perception.fusion=detect_named`.
+
+    python -m roep.pretrain --classifier-for BACKBONE.pt --frames 4000 --epochs 4 ... --out FILE.pt
+
+fits only the classifier on a frozen backbone saved without one (before session 16), on frames of
+another seed than its pretraining's, and saves the two together.
 """
 from __future__ import annotations
 
@@ -42,6 +48,7 @@ from roep.scenes.sampler import GAP
 BACKBONE_PARTS = ("conv1", "bn1", "layer1", "layer2")
 STRIDE = 8  # layer2 downsamples by 8
 PRETRAIN_SEED = 424242  # far from the training and test seeds
+CLASSIFIER_SEED = PRETRAIN_SEED + 100  # --classifier-for: frames the backbone was not trained on
 
 
 SCENE_MIXES = ("one", "mixed")
@@ -172,6 +179,21 @@ class SegmentationNet(nn.Module):
     def backbone_state(self) -> dict:
         return {k: v for k, v in self.resnet.state_dict().items() if k.split(".")[0] in BACKBONE_PARTS}
 
+    def load_backbone(self, path: Path) -> None:
+        """A saved backbone (the file's "backbone" part), frozen: only the classifier learns."""
+        state = torch.load(path, map_location="cpu", weights_only=True)
+        missing, unexpected = self.resnet.load_state_dict(state.get("backbone", state), strict=False)
+        needed = [k for k in missing if k.split(".")[0] in BACKBONE_PARTS]
+        if needed or unexpected:
+            raise ValueError(f"backbone weights {path}: missing {needed[:3]}, unexpected {unexpected[:3]}")
+        self.resnet.requires_grad_(False)
+
+    def train(self, mode: bool = True):
+        super().train(mode)
+        if not next(self.resnet.parameters()).requires_grad:
+            self.resnet.eval()  # a frozen backbone keeps its batch-norm statistics
+        return self
+
 
 CATEGORY_OF_LABEL = torch.tensor([-1] + [CATEGORIES.index(CATALOG[n].category) for n in NAMES])
 
@@ -232,6 +254,8 @@ def main(argv=None) -> int:
     parser.add_argument("--scenes", default="one",
                         help="one: single objects; mixed: also same-category pairs and objects behind props")
     parser.add_argument("--framing", default="square", help="the frames' framing (profile.framing): square | table")
+    parser.add_argument("--classifier-for", type=Path, default=None,
+                        help="a saved backbone: fit only its classifier, the backbone frozen, and save both")
     parser.add_argument("--out", type=Path, default=Path("weights/backbone_seg128.pt"))
     args = parser.parse_args(argv)
     for name in ("frames", "val_frames", "epochs", "batch"):
@@ -246,14 +270,20 @@ def main(argv=None) -> int:
     if args.resolution < 16 or args.resolution % STRIDE:
         print(f"error: --resolution must be a multiple of {STRIDE} and >= 16, got {args.resolution}", file=sys.stderr)
         return 2
+    if args.classifier_for is not None and not args.classifier_for.is_file():
+        print(f"error: --classifier-for {args.classifier_for}: no such file", file=sys.stderr)
+        return 2
     start = time.time()
-    torch.manual_seed(PRETRAIN_SEED)
-    frames, labels, kinds = render_frames(args.frames + args.val_frames, args.resolution, PRETRAIN_SEED, args.scenes,
+    net = SegmentationNet()
+    if args.classifier_for is not None:
+        net.load_backbone(args.classifier_for)
+    seed = PRETRAIN_SEED if args.classifier_for is None else CLASSIFIER_SEED
+    torch.manual_seed(seed)
+    frames, labels, kinds = render_frames(args.frames + args.val_frames, args.resolution, seed, args.scenes,
                                           framing=args.framing)
     train_x, train_y = frames[: args.frames], labels[: args.frames]
     val_x, val_y, val_kinds = frames[args.frames:], labels[args.frames:], kinds[args.frames:]
-    net = SegmentationNet()
-    opt = torch.optim.Adam(net.parameters(), lr=args.lr)
+    opt = torch.optim.Adam([p for p in net.parameters() if p.requires_grad], lr=args.lr)
     steps = args.epochs * -(-args.frames // args.batch)
     scheduler = torch.optim.lr_scheduler.CosineAnnealingLR(opt, steps) if args.schedule == "cosine" else None
     weight = torch.full((len(NAMES) + 1,), args.object_weight)
@@ -281,17 +311,19 @@ def main(argv=None) -> int:
         # Adam at a constant rate can leave a bad last epoch (seen once: phantom objects everywhere);
         # the epoch kept is the best on the validation frames' object cells
         if best is None or history[-1]["object_cell_accuracy"] > best[0]:
-            best = (history[-1]["object_cell_accuracy"], epoch + 1, copy.deepcopy(net.backbone_state()))
+            best = (history[-1]["object_cell_accuracy"], epoch + 1, copy.deepcopy(net.backbone_state()),
+                    copy.deepcopy(net.classifier.state_dict()))
         print(json.dumps(history[-1]), flush=True)
     with atomic_path(args.out) as tmp:
-        torch.save({"backbone": best[2]}, tmp)
+        torch.save({"backbone": best[2], "classifier": best[3]}, tmp)
     try:
         commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True).stdout.strip()
     except OSError:
         commit = ""
     provenance = {
         "command": "python -m roep.pretrain " + " ".join(argv if argv is not None else sys.argv[1:]),
-        "git_commit": commit, "seed": PRETRAIN_SEED, "scenes": SCENE_DESCRIPTIONS[args.scenes],
+        "git_commit": commit, "seed": seed, "scenes": SCENE_DESCRIPTIONS[args.scenes],
+        "classifier_for": None if args.classifier_for is None else str(args.classifier_for),
         "frames": args.frames, "val_frames": args.val_frames, "epochs": args.epochs,
         "resolution": args.resolution, "framing": args.framing,
         "lr": args.lr, "schedule": args.schedule, "batch": args.batch, "object_weight": args.object_weight,

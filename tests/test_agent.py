@@ -14,6 +14,8 @@ from roep.modules import Agent, Backbone, MemoryCell, mover
 from roep.modules import perception
 from roep.modules.perception import FeatureMemo
 from roep.modules.policies import SEEN, RandomMoves, oracle_target
+from roep.objects import NAMES
+from roep.pretrain import SegmentationNet
 from roep.rollout import collect_episodes
 
 RES = 32
@@ -23,6 +25,21 @@ RES = 32
 def agent():
     torch.manual_seed(0)
     return Agent("random", input_size=RES)
+
+
+@pytest.fixture(scope="module")
+def named_weights(tmp_path_factory):
+    """A random backbone file that keeps a (random) pretraining classifier, as roep.pretrain saves one."""
+    torch.manual_seed(3)
+    path = tmp_path_factory.mktemp("named") / "backbone.pt"
+    classes = len(NAMES) + 1
+    torch.save({"backbone": SegmentationNet().backbone_state(),
+                "classifier": {"weight": torch.randn(classes, 128, 1, 1), "bias": torch.randn(classes)}}, path)
+    return str(path)
+
+
+def weights_for(fusion, named_weights):
+    return named_weights if fusion == "detect_named" else "random"
 
 
 @pytest.fixture()
@@ -79,11 +96,11 @@ def test_action_mask_and_greedy_moves(agent, env):
 @pytest.mark.parametrize("fusion,advantage,move_input", [(f, "baseline", "memory") for f in perception.FUSIONS]
                          + [("detect", "stop", "memory"), ("detect_where", "baseline", "memory_visual"),
                             ("detect", "stop", "memory_visual")])
-def test_gradient_routing(fusion, advantage, move_input, env):
+def test_gradient_routing(fusion, advantage, move_input, env, named_weights):
     """Each loss alone reaches exactly the parameters the paper says it trains, whatever the head and
     whatever the move policy reads (the visual vector too is detached for it)."""
     torch.manual_seed(0)
-    agent = Agent("random", input_size=RES, fusion=fusion, move_input=move_input)
+    agent = Agent(weights_for(fusion, named_weights), input_size=RES, fusion=fusion, move_input=move_input)
     agent.eval()
     episodes = collect_episodes(env, agent.policy(), agent.initial_memory(6))
     agent.train()
@@ -257,7 +274,7 @@ def test_film_fusion_conditions_the_visual_vector_on_the_query(env):
     assert not torch.allclose(first, second)
     plain = Agent("random", input_size=RES)
     assert plain.head.in_keys == ["features"] and agent.head.in_keys == ["features", "word"]
-    with pytest.raises(ValueError, match="unknown fusion 'sum'; valid: concat, film, detect, detect_where"):
+    with pytest.raises(ValueError, match="unknown fusion 'sum'; valid: concat, film, detect, detect_where, detect_named"):
         Agent("random", input_size=RES, fusion="sum")
 
 
@@ -302,6 +319,32 @@ def test_detector_head_with_where_says_where_each_map_peaks():
     moved = head(torch.roll(features, shifts=-6, dims=-1), word)  # now column 2
     assert torch.allclose(moved[:, :10], visual[:, :10], atol=1e-5)
     assert (moved[:, 10:20][strong] < xs[strong] - 1).all()
+
+
+def test_named_head_adds_the_pretrained_classifier_s_score_of_the_queried_object(named_weights, env):
+    """fusion=detect_named: detect_where's maps plus one, the frozen pretraining classifier's
+    log-probability that each cell shows the queried object (peak and where). It depends on the
+    query's index, not on the learnt word; it is saved with the model and never trained."""
+    torch.manual_seed(0)
+    agent = Agent(named_weights, input_size=RES, fusion="detect_named").eval()
+    head = agent.head.module
+    assert agent.head.in_keys == ["features", "word", "query"] and head.out_dim == 3 * (16 + 48 + 1)
+    assert {"named_weight", "named_bias"} <= set(head.state_dict()) and not any("named" in n for n, _ in head.named_parameters())
+    saved = torch.load(named_weights, weights_only=True)["classifier"]
+    features = torch.randn(2, 128, 5, 7)
+    query, word = torch.tensor([3, 11]), torch.randn(2, 10)
+    visual = head(features, word, query)
+    logp = (torch.einsum("nc,bchw->bnhw", saved["weight"].flatten(1), features)
+            + saved["bias"][:, None, None]).log_softmax(1).clamp(min=-perception.NAMED_FLOOR)
+    expected = logp[torch.arange(2), query + 1]  # class 0 is "none"
+    named = 16 + 48  # the last pooled map
+    assert torch.allclose(visual[:, named], expected.flatten(1).amax(-1), atol=1e-5)
+    assert torch.allclose(head(features, torch.randn(2, 10), query)[:, named], visual[:, named])
+    assert not torch.allclose(head(features, word, query + 1)[:, named], visual[:, named])
+    td = env.reset().set("memory", agent.initial_memory(6))
+    assert agent.policy()(td)["visual"].shape == (6, head.out_dim)
+    with pytest.raises(ValueError, match="fusion=detect_named needs a backbone file that keeps its pretraining classifier"):
+        Agent("random", input_size=RES, fusion="detect_named")
 
 
 def test_channels_last_backbone_computes_the_default_format_features():

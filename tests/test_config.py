@@ -92,6 +92,8 @@ def test_evaluate_config_matches_dataclass():
     (["init_from=/no/such.pt"], "init_from='/no/such.pt': no such checkpoint file"),
     (["profile.resolution=8"], "profile.resolution=8 is not valid"),
     (["perception.fusion=sum"], "perception.fusion='sum' is not valid; valid choices: concat, film, detect"),
+    (["perception.fusion=detect_named"], "perception.fusion=detect_named needs a backbone file that keeps its "
+                                         "pretraining classifier; perception.weights="),
     (["profile.move_input=view"], "perception.move_input='view' is not valid; valid choices: memory, memory_visual"),
     (["seed=1000000"], "seed=1000000 is not valid; it must be an integer in [0, 1000000)"),
     (["optim.actor_lr=0"], "optim.actor_lr=0.0 is not valid"),

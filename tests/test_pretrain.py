@@ -3,6 +3,7 @@ import json
 
 import numpy as np
 import pytest
+import torch
 
 from roep.objects import CATALOG
 from roep.pretrain import MIXED_KINDS, PROP_RADIUS, PROPS, PretrainScenes, render_frames
@@ -77,6 +78,22 @@ def test_the_command_records_its_scenes_and_recall(tmp_path):
     last = provenance["validation"][-1]
     assert set(last["object_recall_by_category"]) == {"large", "medium", "small"}
     assert all(0.0 <= v <= 1.0 for v in [last["object_recall"], last["phantom_frames"], *last["object_recall_by_category"].values()])
+    saved = torch.load(out, weights_only=True)
+    assert saved["classifier"]["weight"].shape == (len(CATALOG) + 1, 128, 1, 1)  # kept for fusion=detect_named
+    # --classifier-for: only a classifier is fitted, on other frames, and the backbone is saved as it was
+    refit = tmp_path / "refit.pt"
+    proc = run_cli("-m", "roep.pretrain", "--classifier-for", str(out), "--frames", "16", "--val-frames", "8",
+                   "--epochs", "1", "--batch", "8", "--resolution", "32", "--scenes", "mixed", "--out", str(refit),
+                   timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    again = torch.load(refit, weights_only=True)
+    assert again["backbone"].keys() == saved["backbone"].keys()
+    assert all(torch.equal(again["backbone"][k], saved["backbone"][k]) for k in saved["backbone"])
+    assert not torch.equal(again["classifier"]["weight"], saved["classifier"]["weight"])
+    refit_provenance = json.loads(refit.with_suffix(".json").read_text())
+    assert refit_provenance["classifier_for"] == str(out) and refit_provenance["seed"] != provenance["seed"]
+    proc = run_cli("-m", "roep.pretrain", "--classifier-for", str(tmp_path / "none.pt"), "--out", str(tmp_path / "y.pt"))
+    assert proc.returncode == 2 and proc.stderr.strip() == f"error: --classifier-for {tmp_path / 'none.pt'}: no such file"
 
 
 @pytest.mark.parametrize("option, value, choices", [("--scenes", "kitchen", "one, mixed"),

@@ -66,9 +66,11 @@ class ROEPLoss(LossModule):
         keeps the last), recomputed from the stored features."""
         agent, mask = self.agent, steps["mask"]  # [B, T]
         b, t = mask.shape
-        word = agent.embedding.module(steps["query"][:, 0])
+        query = steps["query"][:, 0]
+        word = agent.embedding.module(query)
         visual = torch.zeros(b, t, agent.visual_dim, device=mask.device)
-        visual[mask] = agent.visual(steps["features"][mask], word.unsqueeze(1).expand(b, t, -1)[mask])
+        visual[mask] = agent.visual(steps["features"][mask], word.unsqueeze(1).expand(b, t, -1)[mask],
+                                    query.unsqueeze(1).expand(b, t)[mask])
         memory = agent.initial_memory(b)
         memories = []
         for i in range(t):

@@ -101,8 +101,8 @@ class Agent(nn.Module):
         self.greedy_moves = greedy_moves  # only acting without sampling (evaluation) reads it
         self.backbone = TensorDictModule(Backbone(weights, input_size, autocast), in_keys=["pixels"],
                                          out_keys=["features"])
-        head = perception_head(fusion, dropout, WORD_DIM)
-        head_inputs = ["features"] if fusion == "concat" else ["features", "word"]
+        head = perception_head(fusion, dropout, WORD_DIM, self.backbone.module.pretrained_classifier)
+        head_inputs = {"concat": ["features"], "detect_named": ["features", "word", "query"]}.get(fusion, ["features", "word"])
         self.head = TensorDictModule(head, in_keys=head_inputs, out_keys=["visual"])
         self.visual_dim = head.out_dim
         self.embedding = TensorDictModule(nn.Embedding(len(NAMES), WORD_DIM), in_keys=["query"], out_keys=["word"])
@@ -136,9 +136,11 @@ class Agent(nn.Module):
         """Acting policy: perception, memory, prediction and a move rule (the learned actor by default)."""
         return TensorDictSequential(self.perceive(), self.predictor, self.baseline, mover or self.actor)
 
-    def visual(self, features: torch.Tensor, word: torch.Tensor) -> torch.Tensor:
-        """The perception head on stored backbone features (the word matters unless fusion=concat)."""
-        return self.head.module(features, word)
+    def visual(self, features: torch.Tensor, word: torch.Tensor, query: torch.Tensor) -> torch.Tensor:
+        """The perception head on stored backbone features (the word matters unless fusion=concat, the
+        query's index where fusion=detect_named)."""
+        inputs = {"features": features, "word": word, "query": query}
+        return self.head.module(*(inputs[key] for key in self.head.in_keys))
 
     def reset_move_policy(self) -> None:
         """Re-initialise the action head and the baseline: a policy that earlier stages taught never

@@ -71,7 +71,7 @@ class Backbone(nn.Module):
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(RANDOM_SEED)
             net = resnet18(weights=None)
-        self.weights_used = self._load(net, weights)
+        self.weights_used, self.pretrained_classifier = self._load(net, weights)
         self.input_size = int(input_size)
         # perception.autocast: the frozen convolutions in float16 on a GPU (bfloat16 on the CPU);
         # the features come out in float32 either way
@@ -86,25 +86,26 @@ class Backbone(nn.Module):
         self.memo: FeatureMemo | None = None  # set while models are evaluated together (roep.evaluation)
 
     @staticmethod
-    def _load(net: nn.Module, weights: str) -> str:
+    def _load(net: nn.Module, weights: str) -> tuple[str, dict | None]:
+        """What was loaded, and the pretraining's per-cell classifier where the file keeps one."""
         if weights == "random":
-            return "random"
+            return "random", None
         if weights in ("imagenet", "auto"):
             try:
                 net.load_state_dict(_imagenet_state_dict())
-                return "imagenet"
+                return "imagenet", None
             except WeightsUnavailable as exc:
                 if weights == "imagenet":
                     raise
                 log.warning("%s. perception.weights=auto: using a fixed-seed RANDOM backbone instead", exc)
-                return "random"
-        state = torch.load(weights, map_location="cpu", weights_only=True)
-        state = state.get("backbone", state)
+                return "random", None
+        saved = torch.load(weights, map_location="cpu", weights_only=True)
+        state = saved.get("backbone", saved)
         missing, unexpected = net.load_state_dict(state, strict=False)
         needed = [k for k in missing if k.split(".")[0] in ("conv1", "bn1", "layer1", "layer2")]
         if needed or unexpected:
             raise ValueError(f"backbone weights {weights}: missing {needed[:3]}, unexpected {unexpected[:3]}")
-        return f"file:{describe_file(weights)}"
+        return f"file:{describe_file(weights)}", saved.get("classifier")
 
     def train(self, mode: bool = True):
         return super().train(False)  # frozen: batch-norm statistics never change
@@ -213,22 +214,33 @@ class DetectorHead(nn.Module):
     fusion="detect_where" (where=True) adds where each map peaks: its soft-argmax, an (x, y) in
     [-1, 1] across the view. Pooling alone says what is in view but not where, and which way to
     circle the table depends on where the occluder stands (BENCHMARKS.md, "Which side to look from").
+
+    fusion="detect_named" (named=the backbone's pretraining classifier) adds one more map, with its
+    peak and where: the frozen classifier's log-probability that each cell shows the queried object.
+    The classifier learnt from every pixel's segmentation label; the query detectors learn only from
+    the existence answer, and confuse small objects with one another (BENCHMARKS.md, session 16).
     """
 
     def __init__(self, dropout: float = 0.18, word_dim: int = 10, queried: int = 16, generic: int = 48,
-                 where: bool = False):
+                 where: bool = False, named: dict | None = None):
         super().__init__()
-        self.queried, self.where = queried, where
-        self.out_dim = (queried + generic) * (3 if where else 1)
+        self.queried, self.where, self.named = queried, where or named is not None, named is not None
+        self.out_dim = (queried + generic + self.named) * (3 if self.where else 1)
         self.dropout = nn.Dropout(dropout)
         self.detectors = nn.Linear(word_dim, queried * (FEATURE_CHANNELS + 1))  # weights and bias per map
         self.generic = nn.Conv2d(FEATURE_CHANNELS, generic, 1)
+        if self.named:  # buffers: saved with the model, never trained
+            self.register_buffer("named_weight", named["weight"].detach().flatten(1).clone())  # classes x channels
+            self.register_buffer("named_bias", named["bias"].detach().clone())
 
-    def forward(self, features: torch.Tensor, word: torch.Tensor) -> torch.Tensor:
+    def forward(self, features: torch.Tensor, word: torch.Tensor, query: torch.Tensor | None = None) -> torch.Tensor:
         x = self.dropout(features)
         detectors = self.detectors(word).view(*word.shape[:-1], self.queried, FEATURE_CHANNELS + 1)
         scores = torch.einsum("...kc,...chw->...khw", detectors[..., :-1], x) + detectors[..., -1:, None]
-        maps = torch.cat([scores, F.elu(self.generic(x))], dim=-3).flatten(-2)
+        maps = [scores, F.elu(self.generic(x))]
+        if self.named:
+            maps.append(self.named_map(features, query))
+        maps = torch.cat(maps, dim=-3).flatten(-2)
         pooled = maps.amax(-1)
         if not self.where:
             return pooled
@@ -240,10 +252,30 @@ class DetectorHead(nn.Module):
                          dim=-1)
 
 
-def perception_head(fusion: str = "concat", dropout: float = 0.18, word_dim: int = 10) -> nn.Module:
-    """The trainable head for `fusion` (one of FUSIONS); its `out_dim` is the visual vector's size."""
+    def named_map(self, features: torch.Tensor, query: torch.Tensor) -> torch.Tensor:
+        """[..., 1, h, w]: log p(the queried object | cell) by the frozen classifier (class 0: none)."""
+        if query is None:
+            raise ValueError("fusion=detect_named reads the query word's index: pass query")
+        logits = torch.einsum("nc,...chw->...nhw", self.named_weight, features) + self.named_bias[:, None, None]
+        logp = logits.log_softmax(-3).clamp(min=-NAMED_FLOOR)
+        index = (query.long() + 1).reshape(*query.shape, 1, 1, 1).expand(*query.shape, 1, *logp.shape[-2:])
+        return logp.gather(-3, index)
+
+
+NAMED_FLOOR = 20.0  # log-probabilities below -20 read as -20: the map's scale stays that of a feature
+
+
+def perception_head(fusion: str = "concat", dropout: float = 0.18, word_dim: int = 10,
+                    classifier: dict | None = None) -> nn.Module:
+    """The trainable head for `fusion` (one of FUSIONS); its `out_dim` is the visual vector's size.
+    detect_named needs `classifier`, the backbone file's pretraining classifier (Backbone.pretrained_classifier)."""
     if fusion not in FUSIONS:
         raise ValueError(f"unknown fusion {fusion!r}; valid: {', '.join(FUSIONS)}")
+    if fusion == "detect_named":
+        if classifier is None:
+            raise ValueError("perception.fusion=detect_named needs a backbone file that keeps its pretraining "
+                             "classifier (python -m roep.pretrain saves it; --classifier-for adds one to an older file)")
+        return DetectorHead(dropout, word_dim, where=True, named=classifier)
     if fusion in ("detect", "detect_where"):
         return DetectorHead(dropout, word_dim, where=fusion == "detect_where")
     return PerceptionHead(dropout, fusion, word_dim)
