@@ -19,6 +19,7 @@ GREEDY_MOVES = ("argmax", "move_or_stop")
 WEIGHT_CHOICES = ("auto", "imagenet", "random")  # roep.modules.perception.Backbone, or a file
 ADVANTAGES = ("baseline", "stop")  # roep.losses: R - b(m_t), the paper's; R - r_stop(t), ours
 REWARDS = ("paper", "probability", "clipped_linear")  # roep.losses.internal_reward
+MOVE_STATES = ("training", "acting")  # roep.losses: what the move policy learns on: the prediction's states (dropout) or as acted
 PREDICTION_LOSSES = ("final", "every_step")  # roep.losses: after the last view (the paper's), or after each
 FRAMINGS = ("square", "table")  # roep.scenes.geometry: the whole view, or the band that holds the table
 BUILTIN_LEARNERS = ("reinforce",)  # roep.learner.LEARNERS, which a user may extend

@@ -67,6 +67,10 @@ class ProfileConfig:
     # where the existence prediction is supervised (roep.losses): final = after the last view (the
     # paper's); every_step = after every view, so the memory learns to answer from any number of them
     prediction_loss: str = "final"
+    # what the move policy and its baseline learn on: "training", the states of the prediction's forward
+    # pass (the head's dropout on, as the paper's detached memory) | "acting", the states they acted on
+    # (no dropout; roep.losses.ROEPLoss)
+    move_states: str = "training"
     # the learning rule (roep.learner.LEARNERS): what a stage collects, which losses and optimiser steps
     learner: str = "reinforce"
     # stage -> share of its episodes acted with random moves, which train only the prediction (via the
@@ -214,7 +218,7 @@ def validate(cfg) -> None:
     # no torch here (roep.choices; only detect_named opens its weights file): a bad value is answered before
     # torch's import, about 3 s
     from roep.choices import (ADVANTAGES, BUILTIN_LEARNERS, FRAMINGS, FUSIONS, GREEDY_MOVES, MOVE_INPUTS, POLICIES,
-                              PREDICTION_LOSSES, REWARDS, check_weights,
+                              MOVE_STATES, PREDICTION_LOSSES, REWARDS, check_weights,
                               keeps_classifier)
     from roep.devices import check_device, check_workers
 
@@ -249,6 +253,7 @@ def validate(cfg) -> None:
     _choice("profile.advantage", p.advantage, ADVANTAGES)
     _choice("profile.reward", p.reward, REWARDS)
     _choice("profile.prediction_loss", p.prediction_loss, PREDICTION_LOSSES)
+    _choice("profile.move_states", p.move_states, MOVE_STATES)
     if p.learner not in BUILTIN_LEARNERS:  # a learning rule of one's own, registered in roep.learner
         from roep.learner import LEARNERS
 

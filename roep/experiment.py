@@ -369,7 +369,7 @@ class Experiment:
             "imitation_steps": int(profile.imitation_steps) if learned else 0,
             "teacher_seen_pixels": teacher_seen(profile).pixels,  # the teacher's and the imitation targets' floor
             "advantage": str(profile.advantage), "reward": str(profile.reward),
-            "prediction_loss": str(profile.prediction_loss),
+            "prediction_loss": str(profile.prediction_loss), "move_states": str(profile.move_states),
             **where_it_runs(self.device, self.workers), "autocast": bool(cfg.perception.autocast),
         }
 

@@ -114,7 +114,7 @@ class ReinforceLearner(Learner):
         self.teaching = agent.policy(mover("oracle", agent, self.seen)) if self.teacher > 0 else None
         self.loss_fn = ROEPLoss(agent, alpha=stage.alpha, beta=stage.beta, train_actor=policy_name == "learned",
                                 entropy=stage.entropy, advantage=profile.advantage, reward=profile.reward,
-                                prediction=profile.prediction_loss)
+                                prediction=profile.prediction_loss, move_states=profile.move_states)
         self.replay = (PredictionReplay(ROEPLoss(agent, train_actor=False, prediction=profile.prediction_loss),
                                         profile.replay_capacity,
                                         profile.episodes_per_update, profile.replay_updates, agent.device)
@@ -187,7 +187,7 @@ class ReinforceLearner(Learner):
         if self.imitation_steps == 0:
             return
         with torch.no_grad():
-            states = self.loss_fn.states(episodes["steps"])
+            states = self.loss_fn.policy_states(episodes["steps"])
         for _ in range(self.imitation_steps):
             self.optimizer.zero_grad()
             self.loss_fn.imitation(episodes, targets, states).backward()

@@ -321,6 +321,26 @@ def test_detector_head_with_where_says_where_each_map_peaks():
     assert (moved[:, 10:20][strong] < xs[strong] - 1).all()
 
 
+def test_move_policy_learns_on_the_states_it_acted_on(env):
+    """move_states=acting: in training (dropout on) the loss scores the very move probabilities the
+    agent acted with (eval mode); move_states=training, the paper's, scores those of the dropout pass."""
+    torch.manual_seed(0)
+    agent = Agent("random", input_size=RES, fusion="detect_where", move_input="memory_visual").eval()
+    episodes = collect_episodes(env, agent.policy(), agent.initial_memory(6), keep=("move_log_prob",))
+    steps, mask = episodes["steps"], episodes["steps", "mask"]
+    agent.train()
+    for move_states, same in (("acting", True), ("training", False)):
+        loss_fn = ROEPLoss(agent, move_states=move_states)
+        logits = loss_fn.move_logits(loss_fn.policy_states(steps)).masked_fill(~steps["action_mask"], float("-inf"))
+        acted = torch.log_softmax(logits, -1).gather(-1, steps["move"].unsqueeze(-1)).squeeze(-1)
+        assert torch.allclose(acted[mask], steps["move_log_prob"][mask], atol=1e-5) == same, move_states
+        assert agent.training and agent.head.module.training  # the mode is restored
+        losses = loss_fn(episodes)
+        assert torch.isfinite(losses["loss_actor"]) and torch.isfinite(losses["loss_baseline"])
+    with pytest.raises(ValueError, match="move_states='clean' is not valid; valid choices: training, acting"):
+        ROEPLoss(agent, move_states="clean")
+
+
 def test_named_head_adds_the_pretrained_classifier_s_score_of_the_queried_object(named_weights, env):
     """fusion=detect_named: detect_where's maps plus one, the frozen pretraining classifier's
     log-probability that each cell shows the queried object (peak and where). It depends on the

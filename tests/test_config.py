@@ -94,6 +94,7 @@ def test_evaluate_config_matches_dataclass():
     (["perception.fusion=sum"], "perception.fusion='sum' is not valid; valid choices: concat, film, detect"),
     (["perception.fusion=detect_named"], "perception.fusion=detect_named needs a backbone file that keeps its "
                                          "pretraining classifier; perception.weights="),
+    (["profile.move_states=clean"], "profile.move_states='clean' is not valid; valid choices: training, acting"),
     (["profile.move_input=view"], "perception.move_input='view' is not valid; valid choices: memory, memory_visual"),
     (["seed=1000000"], "seed=1000000 is not valid; it must be an integer in [0, 1000000)"),
     (["optim.actor_lr=0"], "optim.actor_lr=0.0 is not valid"),

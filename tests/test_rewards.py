@@ -161,7 +161,7 @@ def test_more_imitation_steps_fit_the_teacher_closer_and_train_the_move_policy_o
 
     agent, _, taught = taught_episodes(smoke_run, small_renderer)
     stage = OmegaConf.create({"alpha": 1.0, "beta": 1.0, "entropy": 0.0})
-    profile = OmegaConf.create({"advantage": "baseline", "reward": "paper", "prediction_loss": "final",
+    profile = OmegaConf.create({"advantage": "baseline", "reward": "paper", "prediction_loss": "final", "move_states": "training",
                                 "replay_updates": 0, "episodes_per_update": 32, "resolution": 32,
                                 "teacher_seen_pixels": None})
     optim = OmegaConf.create({"lr": 1e-3, "actor_lr": 5e-3})

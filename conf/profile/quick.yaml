@@ -30,6 +30,7 @@ entropy: 0.0  # entropy bonus of the move policy, relative to REINFORCE (the pap
 advantage: baseline  # what REINFORCE scores a move against: baseline (the paper's b(m_t)) | stop (ours: the reward stopping there would have earned)
 reward: paper  # the move policy's return: paper (+-1 for a right / wrong answer) | probability | clipped_linear (the predictor's probability of the right answer, above chance: IRRL, Li et al. 2023); each + 1/(T+2)
 prediction_loss: final  # where the existence prediction is supervised: final (after the last view, the paper's) | every_step (after each view)
+move_states: training  # what the move policy and its baseline learn on: training (the prediction's states, with the head's dropout: the paper's) | acting (ours: the states they acted on, no dropout)
 learner: reinforce  # the learning rule (roep.learner.LEARNERS): reinforce = the paper's REINFORCE + cross-entropy, with the options above
 actor_lr: 5.0e-3  # the move policy's and its baseline's learning rate (null: lr, as in the paper)
 fresh_actor_stages: [L3]  # stages whose move policy is re-initialised first (the paper: none)

@@ -17,6 +17,11 @@ return the move policy and its baseline learn from, each with the paper's latenc
 paper, +1 / -1 for a right / wrong answer; probability, the predictor's probability of the right
 answer; clipped_linear, that probability above chance (max(p - 1/2, 0)). The predictor's reward is
 internal: early in a stage it is noisy, and the hard +-1 passes all of that noise to the policy.
+
+move_states= (not in the paper) sets what the move policy and its baseline learn on: training, the
+states of the prediction's forward pass (the head's dropout on), or acting, the states they acted on
+(eval mode: no dropout), so that REINFORCE scores the very probabilities that chose the moves and the
+imitation fits the policy to the inputs it acts on.
 """
 from __future__ import annotations
 
@@ -25,7 +30,7 @@ import torch.nn.functional as F
 from tensordict import TensorDict, TensorDictBase
 from torchrl.objectives import LossModule
 
-from roep.choices import ADVANTAGES, PREDICTION_LOSSES, REWARDS
+from roep.choices import ADVANTAGES, MOVE_STATES, PREDICTION_LOSSES, REWARDS
 from roep.env.roep_env import STOP, episode_reward
 from roep.modules.agent import Agent
 
@@ -51,15 +56,16 @@ class ROEPLoss(LossModule):
 
     def __init__(self, agent: Agent, alpha: float = 1e-2, beta: float = 1.0, train_actor: bool = True,
                  entropy: float = 0.0, advantage: str = "baseline", reward: str = "paper",
-                 prediction: str = "final"):
+                 prediction: str = "final", move_states: str = "training"):
         super().__init__()
         for name, value, choices in (("advantage", advantage, ADVANTAGES), ("reward", reward, REWARDS),
-                                     ("prediction", prediction, PREDICTION_LOSSES)):
+                                     ("prediction", prediction, PREDICTION_LOSSES), ("move_states", move_states, MOVE_STATES)):
             if value not in choices:
                 raise ValueError(f"{name}={value!r} is not valid; valid choices: {', '.join(choices)}")
         self.agent = agent
         self.alpha, self.beta, self.train_actor = float(alpha), float(beta), bool(train_actor)
         self.entropy, self.advantage, self.reward, self.prediction = float(entropy), advantage, reward, prediction
+        self.move_states = move_states
 
     def states(self, steps: TensorDictBase) -> TensorDict:
         """Every step's visual vector v_t [B, T, V] (0 on padding) and memory m_t [B, T, 256] (padding
@@ -78,6 +84,19 @@ class ROEPLoss(LossModule):
             memory = torch.where(mask[:, i, None], new, memory)  # finished episodes keep their memory
             memories.append(memory)
         return TensorDict(visual=visual, memory=torch.stack(memories, dim=1), batch_size=[b, t])
+
+    def policy_states(self, steps: TensorDictBase, states: TensorDictBase | None = None) -> TensorDictBase:
+        """What the move policy and its baseline read: the prediction's `states` (computed here where
+        None) under move_states=training; under acting, the states as acted (eval mode, no gradient)."""
+        if self.move_states == "training":
+            return self.states(steps) if states is None else states
+        agent, training = self.agent, self.agent.training
+        agent.eval()
+        try:
+            with torch.no_grad():
+                return self.states(steps)
+        finally:
+            agent.train(training)
 
     def memories(self, steps: TensorDictBase) -> torch.Tensor:
         """m_t of every step [B, T, 256], recomputed from the stored features; padding keeps the last."""
@@ -130,7 +149,7 @@ class ROEPLoss(LossModule):
             advantage = torch.where(steps["move"] != STOP, ret - stop, 0.0)
         else:
             if value is None:
-                value = self.values(self.states(steps))
+                value = self.values(self.policy_states(steps))
             advantage = ret - value
         return ret, torch.where(mask, advantage, 0.0).detach()
 
@@ -142,10 +161,10 @@ class ROEPLoss(LossModule):
                   states: TensorDictBase | None = None) -> torch.Tensor:
         """Cross-entropy of the move policy against `targets` [B, T] (None: the moves the episodes
         made, a teacher's), over their real steps; like REINFORCE it reads a detached memory, so it
-        trains the action head only. `states`: the episodes' states where they are computed already."""
+        trains the action head only. `states`: the episodes' policy_states where they are computed already."""
         steps = episodes["steps"]
         mask = steps["mask"]
-        logits = self.move_logits(self.states(steps) if states is None else states)[mask]
+        logits = self.move_logits(self.policy_states(steps) if states is None else states)[mask]
         logits = logits.masked_fill(~steps["action_mask"][mask], float("-inf"))
         return F.cross_entropy(logits, (steps["move"] if targets is None else targets)[mask])
 
@@ -167,7 +186,8 @@ class ROEPLoss(LossModule):
         zero = torch.zeros((), dtype=loss_prediction.dtype, device=loss_prediction.device)  # fixed move rules and replayed episodes
         if not self.train_actor:
             return out.update(loss_actor=zero, loss_baseline=zero, loss_entropy=zero)
-        logits = self.move_logits(states)
+        acted = self.policy_states(steps, states)
+        logits = self.move_logits(acted)
         logits = logits.masked_fill(~steps["action_mask"], float("-inf"))
         log_probs = torch.log_softmax(logits, -1)
         log_prob = log_probs.gather(-1, steps["move"].unsqueeze(-1)).squeeze(-1)
@@ -176,7 +196,7 @@ class ROEPLoss(LossModule):
         # zero it before the product, or the gradient turns NaN
         real, allowed = log_probs[mask], steps["action_mask"][mask]
         entropy = -(real.exp() * torch.where(allowed, real, 0.0)).sum(-1).mean()
-        value = self.values(states)
+        value = self.values(acted)
         ret, advantage = self.scores(episodes, value)
         loss_actor = -(log_prob * advantage * mask).sum(1).mean()
         loss_baseline = (((ret - value) ** 2) * mask).sum() / mask.sum()
