@@ -179,9 +179,12 @@ def load_agent(checkpoint: str | Path, device="cpu", autocast: bool | None = Non
     state = read_checkpoint(checkpoint)
     p = state["config"]["perception"]
     autocast = p.get("autocast", False) if autocast is None else autocast
+    model = state["model"]
+    named = ({"weight": model["head.module.named_weight"], "bias": model["head.module.named_bias"]}
+             if "head.module.named_weight" in model else None)  # fusion=detect_named's classifier
     agent = Agent(weights="random", input_size=p["input_size"], dropout=p["dropout"], fusion=p["fusion"],
                   autocast=autocast, move_input=p.get("move_input", SETTING_DEFAULTS["perception.move_input"]),
-                  greedy_moves=greedy_moves or checkpoint_greedy_moves(state))
+                  greedy_moves=greedy_moves or checkpoint_greedy_moves(state), classifier=named)
     agent.load_state_dict(state["model"])  # the backbone's weights come with the checkpoint
     agent.backbone.module.weights_used = state["meta"]["backbone_weights"]
     return agent.to(device), state

@@ -9,6 +9,7 @@ from tensordict.nn import InteractionType, set_interaction_type
 
 from roep.env import MAX_MOVES, ROEPEnv
 from roep.env.roep_env import CIRCLE_LEFT, STOP, episode_reward
+from roep.checkpoint import load_agent
 from roep.losses import ROEPLoss
 from roep.modules import Agent, Backbone, MemoryCell, mover
 from roep.modules import perception
@@ -365,6 +366,21 @@ def test_named_head_adds_the_pretrained_classifier_s_score_of_the_queried_object
     assert agent.policy()(td)["visual"].shape == (6, head.out_dim)
     with pytest.raises(ValueError, match="fusion=detect_named needs a backbone file that keeps its pretraining classifier"):
         Agent("random", input_size=RES, fusion="detect_named")
+
+
+def test_a_named_head_s_checkpoint_loads_with_its_own_classifier(named_weights, smoke_run, tmp_path):
+    """load_agent builds a detect_named model from its checkpoint alone (the classifier is saved in it),
+    as evaluation does, and computes the same visual vectors."""
+    state = torch.load(smoke_run / "L2" / "final.pt", weights_only=True)
+    p = state["config"]["perception"]
+    torch.manual_seed(0)
+    agent = Agent(named_weights, input_size=p["input_size"], fusion="detect_named").eval()
+    p["fusion"], state["model"] = "detect_named", agent.state_dict()
+    path = tmp_path / "named.pt"
+    torch.save(state, path)
+    loaded, _ = load_agent(path)
+    features, word, query = torch.randn(3, 128, 4, 4), torch.randn(3, 10), torch.tensor([0, 5, 9])
+    assert torch.equal(loaded.eval().visual(features, word, query), agent.visual(features, word, query))
 
 
 def test_channels_last_backbone_computes_the_default_format_features():

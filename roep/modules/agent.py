@@ -94,14 +94,17 @@ class Agent(nn.Module):
     """All trainable and frozen parts; `policy(mover)` composes them for acting."""
 
     def __init__(self, weights: str = "auto", input_size: int = 224, dropout: float = 0.18, fusion: str = "concat",
-                 autocast: bool = False, move_input: str = "memory", greedy_moves: str = "argmax"):
+                 autocast: bool = False, move_input: str = "memory", greedy_moves: str = "argmax",
+                 classifier: dict | None = None):
         super().__init__()
         if greedy_moves not in GREEDY:
             raise ValueError(f"greedy_moves={greedy_moves!r} is not valid; valid choices: {', '.join(GREEDY)}")
         self.greedy_moves = greedy_moves  # only acting without sampling (evaluation) reads it
         self.backbone = TensorDictModule(Backbone(weights, input_size, autocast), in_keys=["pixels"],
                                          out_keys=["features"])
-        head = perception_head(fusion, dropout, WORD_DIM, self.backbone.module.pretrained_classifier)
+        # fusion=detect_named's frozen classifier: the weights file's (a checkpoint passes its own)
+        classifier = self.backbone.module.pretrained_classifier if classifier is None else classifier
+        head = perception_head(fusion, dropout, WORD_DIM, classifier)
         head_inputs = {"concat": ["features"], "detect_named": ["features", "word", "query"]}.get(fusion, ["features", "word"])
         self.head = TensorDictModule(head, in_keys=head_inputs, out_keys=["visual"])
         self.visual_dim = head.out_dim
