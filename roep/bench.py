@@ -76,7 +76,7 @@ def bench_networks(input_size: int, weights: str, batch: int = 32, frame: tuple[
     same backbone's forward + backward if it were trained, and of each head option's forward + backward,
     on the backbone's input for frames of `frame` = (height, width) (None: square)."""
     from roep.modules.agent import WORD_DIM
-    from roep.modules.perception import FEATURE_CHANNELS, FUSIONS, Backbone, perception_head
+    from roep.modules.perception import FEATURE_CHANNELS, FUSIONS, Backbone, head_inputs, perception_head
     from roep.objects import NAMES
 
     backbone = Backbone(weights, input_size)
@@ -95,13 +95,13 @@ def bench_networks(input_size: int, weights: str, batch: int = 32, frame: tuple[
         trained.body(scaled).mean().backward()
 
     train_s = _timed(backbone_step, 5)
-    features, word = features.clone(), torch.randn(batch, WORD_DIM)
-    query = torch.randint(len(NAMES), (batch,))
+    given = {"features": features.clone(), "word": torch.randn(batch, WORD_DIM),
+             "query": torch.randint(len(NAMES), (batch,))}
     classifier = {"weight": torch.randn(len(NAMES) + 1, FEATURE_CHANNELS, 1, 1), "bias": torch.zeros(len(NAMES) + 1)}
     heads = {}
     for fusion in FUSIONS:
         head = perception_head(fusion, 0.18, WORD_DIM, classifier)
-        inputs = (features, word, query) if fusion == "detect_named" else (features, word)
+        inputs = [given[key] for key in head_inputs(fusion)]
 
         def head_step():
             head.zero_grad()

@@ -37,7 +37,8 @@ from tqdm import tqdm
 
 from roep.choices import FRAMINGS
 from roep.io import atomic_path, atomic_write_text
-from roep.modules.perception import FEATURE_CHANNELS, IMAGENET_MEAN, IMAGENET_STD, RANDOM_SEED
+from roep.modules.perception import (BACKBONE_PARTS, FEATURE_CHANNELS, IMAGENET_MEAN, IMAGENET_STD, RANDOM_SEED,
+                                    load_backbone_file)
 from roep.objects import CATALOG, CATEGORIES, NAMES
 from roep.objects.primitives import box, upright_cylinder
 from roep.scenes import SceneSampler
@@ -45,7 +46,6 @@ from roep.scenes.geometry import NUM_VIEWS, TABLE_RADIUS, camera_pose
 from roep.scenes.holdout import CROSS_PAIRS
 from roep.scenes.sampler import GAP
 
-BACKBONE_PARTS = ("conv1", "bn1", "layer1", "layer2")
 STRIDE = 8  # layer2 downsamples by 8
 PRETRAIN_SEED = 424242  # far from the training and test seeds
 CLASSIFIER_SEED = PRETRAIN_SEED + 100  # --classifier-for: frames the backbone was not trained on
@@ -181,11 +181,7 @@ class SegmentationNet(nn.Module):
 
     def load_backbone(self, path: Path) -> None:
         """A saved backbone (the file's "backbone" part), frozen: only the classifier learns."""
-        state = torch.load(path, map_location="cpu", weights_only=True)
-        missing, unexpected = self.resnet.load_state_dict(state.get("backbone", state), strict=False)
-        needed = [k for k in missing if k.split(".")[0] in BACKBONE_PARTS]
-        if needed or unexpected:
-            raise ValueError(f"backbone weights {path}: missing {needed[:3]}, unexpected {unexpected[:3]}")
+        load_backbone_file(self.resnet, path)
         self.resnet.requires_grad_(False)
 
     def train(self, mode: bool = True):

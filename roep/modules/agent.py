@@ -28,7 +28,7 @@ from roep.env import ANSWERS, MOVES
 from roep.env.roep_env import STOP
 from roep.objects import NAMES
 
-from .perception import VISUAL_DIM, Backbone, perception_head
+from .perception import VISUAL_DIM, Backbone, head_inputs, perception_head
 
 WORD_DIM = 10
 MEMORY_DIM = 256
@@ -105,8 +105,7 @@ class Agent(nn.Module):
         # fusion=detect_named's frozen classifier: the weights file's (a checkpoint passes its own)
         classifier = self.backbone.module.pretrained_classifier if classifier is None else classifier
         head = perception_head(fusion, dropout, WORD_DIM, classifier)
-        head_inputs = {"concat": ["features"], "detect_named": ["features", "word", "query"]}.get(fusion, ["features", "word"])
-        self.head = TensorDictModule(head, in_keys=head_inputs, out_keys=["visual"])
+        self.head = TensorDictModule(head, in_keys=head_inputs(fusion), out_keys=["visual"])
         self.visual_dim = head.out_dim
         self.embedding = TensorDictModule(nn.Embedding(len(NAMES), WORD_DIM), in_keys=["query"], out_keys=["word"])
         self.memory = TensorDictModule(MemoryCell(head.out_dim), in_keys=["visual", "word", "memory"],

@@ -59,6 +59,20 @@ def describe_file(path) -> str:
     return f"{name} (sha256 {hashlib.sha256(path.read_bytes()).hexdigest()[:12]})"
 
 
+BACKBONE_PARTS = ("conv1", "bn1", "layer1", "layer2")  # the ResNet18 modules a backbone file must hold
+
+
+def load_backbone_file(net: nn.Module, path) -> dict:
+    """Load a backbone file (its "backbone" part, or the whole file: ResNet18 keys, at least up to
+    layer2) into the ResNet18 `net`; returns the file's contents."""
+    saved = torch.load(path, map_location="cpu", weights_only=True)
+    missing, unexpected = net.load_state_dict(saved.get("backbone", saved), strict=False)
+    needed = [k for k in missing if k.split(".")[0] in BACKBONE_PARTS]
+    if needed or unexpected:
+        raise ValueError(f"backbone weights {path}: missing {needed[:3]}, unexpected {unexpected[:3]}")
+    return saved
+
+
 class Backbone(nn.Module):
     """ResNet18 stem + layer1 + layer2, frozen and always in eval mode: pixels -> 128 x h/8 x s/8 (s the
     input size, h = s for square frames, s x its aspect for table frames)."""
@@ -99,12 +113,7 @@ class Backbone(nn.Module):
                     raise
                 log.warning("%s. perception.weights=auto: using a fixed-seed RANDOM backbone instead", exc)
                 return "random", None
-        saved = torch.load(weights, map_location="cpu", weights_only=True)
-        state = saved.get("backbone", saved)
-        missing, unexpected = net.load_state_dict(state, strict=False)
-        needed = [k for k in missing if k.split(".")[0] in ("conv1", "bn1", "layer1", "layer2")]
-        if needed or unexpected:
-            raise ValueError(f"backbone weights {weights}: missing {needed[:3]}, unexpected {unexpected[:3]}")
+        saved = load_backbone_file(net, weights)
         return f"file:{describe_file(weights)}", saved.get("classifier")
 
     def train(self, mode: bool = True):
@@ -224,8 +233,8 @@ class DetectorHead(nn.Module):
     def __init__(self, dropout: float = 0.18, word_dim: int = 10, queried: int = 16, generic: int = 48,
                  where: bool = False, named: dict | None = None):
         super().__init__()
-        self.queried, self.where, self.named = queried, where or named is not None, named is not None
-        self.out_dim = (queried + generic + self.named) * (3 if self.where else 1)
+        self.queried, self.where, self.named = queried, where, named is not None
+        self.out_dim = (queried + generic + self.named) * (3 if where else 1)
         self.dropout = nn.Dropout(dropout)
         self.detectors = nn.Linear(word_dim, queried * (FEATURE_CHANNELS + 1))  # weights and bias per map
         self.generic = nn.Conv2d(FEATURE_CHANNELS, generic, 1)
@@ -263,6 +272,11 @@ class DetectorHead(nn.Module):
 
 
 NAMED_FLOOR = 20.0  # log-probabilities below -20 read as -20: the map's scale stays that of a feature
+
+
+def head_inputs(fusion: str) -> list[str]:
+    """The keys the head for `fusion` reads, in order (the word unless concat, the query's index for detect_named)."""
+    return {"concat": ["features"], "detect_named": ["features", "word", "query"]}.get(fusion, ["features", "word"])
 
 
 def perception_head(fusion: str = "concat", dropout: float = 0.18, word_dim: int = 10,
