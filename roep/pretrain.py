@@ -270,13 +270,15 @@ def main(argv=None) -> int:
         print(f"error: --classifier-for {args.classifier_for}: no such file", file=sys.stderr)
         return 2
     start = time.time()
-    net = SegmentationNet()
-    if args.classifier_for is not None:
-        net.load_backbone(args.classifier_for)
     seed = PRETRAIN_SEED if args.classifier_for is None else CLASSIFIER_SEED
     torch.manual_seed(seed)
     frames, labels, kinds = render_frames(args.frames + args.val_frames, args.resolution, seed, args.scenes,
                                           framing=args.framing)
+    # after the seed: the classifier's initialisation and the batches' order are the seed's, as they
+    # were when the committed backbones were trained (their provenance commands reproduce them)
+    net = SegmentationNet()
+    if args.classifier_for is not None:
+        net.load_backbone(args.classifier_for)
     train_x, train_y = frames[: args.frames], labels[: args.frames]
     val_x, val_y, val_kinds = frames[args.frames:], labels[args.frames:], kinds[args.frames:]
     opt = torch.optim.Adam([p for p in net.parameters() if p.requires_grad], lr=args.lr)

@@ -96,6 +96,22 @@ def test_the_command_records_its_scenes_and_recall(tmp_path):
     assert proc.returncode == 2 and proc.stderr.strip() == f"error: --classifier-for {tmp_path / 'none.pt'}: no such file"
 
 
+def test_a_pretraining_depends_on_its_seed_alone(tmp_path):
+    """The caller's random state must not leak into the network's initialisation or the batches' order,
+    or the provenance command would not reproduce the weights it describes."""
+    from roep.pretrain import main
+
+    saved = []
+    for caller_seed in (1, 2):
+        torch.manual_seed(caller_seed)
+        out = tmp_path / f"caller{caller_seed}.pt"
+        assert main(["--frames", "16", "--val-frames", "8", "--epochs", "1", "--batch", "8", "--resolution", "32",
+                     "--out", str(out)]) == 0
+        saved.append(torch.load(out, weights_only=True))
+    for part in ("backbone", "classifier"):
+        assert all(torch.equal(saved[0][part][k], saved[1][part][k]) for k in saved[0][part])
+
+
 @pytest.mark.parametrize("option, value, choices", [("--scenes", "kitchen", "one, mixed"),
                                                      ("--schedule", "step", "constant, cosine")])
 def test_an_unknown_choice_is_refused_in_one_line(tmp_path, option, value, choices):
