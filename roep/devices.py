@@ -84,8 +84,12 @@ def device_name(device) -> str:
 
 
 def where_it_runs(device, workers: int) -> dict:
-    """What results record of where a run ran: the device, its name and the renderer processes."""
-    return {"device": str(device), "device_name": device_name(device), "render_workers": int(workers)}
+    """What results record of where a run ran: the device, its name, the renderer processes and torch's
+    CPU threads (a CPU run repeats bit for bit only at the same thread count)."""
+    import torch
+
+    return {"device": str(device), "device_name": device_name(device), "render_workers": int(workers),
+            "torch_threads": torch.get_num_threads()}
 
 
 def available_devices() -> list[str]:

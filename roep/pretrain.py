@@ -36,6 +36,7 @@ from torch import nn
 from tqdm import tqdm
 
 from roep.choices import FRAMINGS
+from roep.devices import cpu_name
 from roep.io import atomic_path, atomic_write_text
 from roep.modules.perception import (BACKBONE_PARTS, FEATURE_CHANNELS, IMAGENET_MEAN, IMAGENET_STD, RANDOM_SEED,
                                     load_backbone_file)
@@ -327,6 +328,7 @@ def main(argv=None) -> int:
         "lr": args.lr, "schedule": args.schedule, "batch": args.batch, "object_weight": args.object_weight,
         "background_weight": args.background_weight,
         "seconds": round(time.time() - start, 1), "torch": torch.__version__, "machine": platform.machine(),
+        "device_name": cpu_name(), "torch_threads": torch.get_num_threads(),  # what a rerun must match to repeat it
         "validation": history, "kept_epoch": best[1],
     }
     atomic_write_text(args.out.with_suffix(".json"), json.dumps(provenance, indent=2) + "\n")

@@ -75,6 +75,7 @@ def test_the_command_records_its_scenes_and_recall(tmp_path):
     provenance = json.loads(out.with_suffix(".json").read_text())
     assert "same category" in provenance["scenes"] and "--scenes mixed" in provenance["command"]
     assert provenance["schedule"] == "cosine"
+    assert provenance["torch_threads"] >= 1 and "cores" in provenance["device_name"]  # what a rerun must match
     last = provenance["validation"][-1]
     assert set(last["object_recall_by_category"]) == {"large", "medium", "small"}
     assert all(0.0 <= v <= 1.0 for v in [last["object_recall"], last["phantom_frames"], *last["object_recall_by_category"].values()])

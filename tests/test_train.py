@@ -62,6 +62,7 @@ def test_single_stage_after_the_curriculum(curriculum, tmp_path):
         result = json.loads((run_dir / "L3" / "results.json").read_text())
         assert result["episodes"] == 16 and result["init_from"] == str(run_dir / "L2" / "final.pt")
         assert result["device"] == "cpu" and result["render_workers"] == workers and result["device_name"]
+        assert result["torch_threads"] >= 1  # a CPU run repeats bit for bit only at the same thread count
         assert result["framing"] == "square"
         finals.append(torch.load(run_dir / "L3" / "final.pt", weights_only=True)["model"])
     assert all(torch.equal(finals[0][k], finals[1][k]) for k in finals[0])
