@@ -36,7 +36,7 @@ from torch import nn
 from tqdm import tqdm
 
 from roep.choices import FRAMINGS
-from roep.devices import cpu_name
+from roep.devices import where_it_runs
 from roep.io import atomic_path, atomic_write_text
 from roep.modules.perception import (BACKBONE_PARTS, FEATURE_CHANNELS, IMAGENET_MEAN, IMAGENET_STD, RANDOM_SEED,
                                     load_backbone_file)
@@ -275,8 +275,8 @@ def main(argv=None) -> int:
     torch.manual_seed(seed)
     frames, labels, kinds = render_frames(args.frames + args.val_frames, args.resolution, seed, args.scenes,
                                           framing=args.framing)
-    # after the seed: the classifier's initialisation and the batches' order are the seed's, as they
-    # were when the committed backbones were trained (their provenance commands reproduce them)
+    # after the seed: the classifier's initialisation and the batches' order are the seed's, so the
+    # provenance (its command, and where it ran, thread count included) names all the weights depend on
     net = SegmentationNet()
     if args.classifier_for is not None:
         net.load_backbone(args.classifier_for)
@@ -328,7 +328,7 @@ def main(argv=None) -> int:
         "lr": args.lr, "schedule": args.schedule, "batch": args.batch, "object_weight": args.object_weight,
         "background_weight": args.background_weight,
         "seconds": round(time.time() - start, 1), "torch": torch.__version__, "machine": platform.machine(),
-        "device_name": cpu_name(), "torch_threads": torch.get_num_threads(),  # what a rerun must match to repeat it
+        **where_it_runs("cpu", 1),  # the CPU and torch's threads: what a rerun must match to repeat it
         "validation": history, "kept_epoch": best[1],
     }
     atomic_write_text(args.out.with_suffix(".json"), json.dumps(provenance, indent=2) + "\n")
