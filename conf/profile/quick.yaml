@@ -1,6 +1,6 @@
 # The CPU reproduction (10 to 30 minutes per curriculum here): 160 x 96 frames framed to the table,
 # the project's own pretrained backbone (weights/*.json says how it was made), our query-conditioned
-# detector head that also says where, and a move policy that reads the view beside the memory and
+# detector head that also says where and what the backbone's own classifier names there, and a move policy that reads the view beside the memory and
 # imitates the oracle in L3 and L4 (BENCHMARKS.md, sessions 10-12), and decides to look before
 # deciding where (session 15); every change of the paper's protocol is a value here and is written to
 # each results.json.
@@ -11,10 +11,14 @@ resolution: 160  # frame width in pixels
 framing: table
 input_size: 160
 # pretrained on table frames of single objects, same-category pairs and objects behind props, 16,000
-# frames x 10 epochs at a cosine rate (python -m roep.pretrain ... --framing table --scenes mixed
-# --schedule cosine; weights/backbone_mixed_table160_long.json; BENCHMARKS.md, sessions 9 and 13)
-perception_weights: weights/backbone_mixed_table160_long.pt
-fusion: detect_where  # ours: query-conditioned linear detectors, max-pooled, and where each peaks in the view (roep.modules.perception)
+# frames x 10 epochs at a cosine rate, its classifier saved with it (python -m roep.pretrain ... --framing
+# table --scenes mixed --schedule cosine; weights/backbone_mixed_table160_long_cls.json; BENCHMARKS.md,
+# sessions 9, 13 and 17)
+perception_weights: weights/backbone_mixed_table160_long_cls.pt
+# ours: query-conditioned linear detectors, max-pooled, where each peaks in the view, and the frozen
+# pretraining classifier's score for the asked object there (roep.modules.perception; BENCHMARKS.md,
+# sessions 16-18)
+fusion: detect_named
 move_input: memory_visual  # what the move policy and its baseline read: memory (m_t, the paper's) | memory_visual (ours: m_t beside this view's v_t)
 lr: 1.0e-3
 episodes: {L1: 4096, L2: 4096, L3: 6144, L4: 6144}
