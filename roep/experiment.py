@@ -329,7 +329,8 @@ class Experiment:
                     old.unlink()
         bar.close()
         progress["seconds"] = time.time() - start
-        last = progress["last"]
+        # a stage acted wholly by the teacher (or by exploration) has no window of its own policy's episodes
+        last = progress["last"] or {"accuracy": None, "moves": None, "return": None}
         # no replay in final.pt: the next stage starts its own, and a finished stage is never resumed
         self._save(out / "final.pt", agent, learner, env, progress, meta, replay=False)
         result = {**meta, "episodes": progress["episodes"], "explored_episodes": progress["explored"],
@@ -341,8 +342,9 @@ class Experiment:
         if cfg.prune_checkpoints:  # they only serve to resume this stage, which is now finished
             for path in checkpoints_newest_first(out):
                 path.unlink()
-        log.info("%s: %d episodes in %.0f s, last accuracy %.3f, moves %.2f", name, progress["episodes"],
-                 progress["seconds"], last["accuracy"], last["moves"])
+        own = (f"last accuracy {last['accuracy']:.3f}, moves {last['moves']:.2f}" if progress["last"]
+               else "none of them its own policy's (taught or explored)")
+        log.info("%s: %d episodes in %.0f s, %s", name, progress["episodes"], progress["seconds"], own)
         return result
 
     def _meta(self, name: str, stage: DictConfig, agent: Agent, init: Path | None) -> dict:

@@ -1,7 +1,7 @@
 """Pretrain the perception backbone on the project's own rendered frames.
 
     python -m roep.pretrain --frames 16000 --epochs 10 --resolution 160 --framing table --scenes mixed \
-        --schedule cosine --out weights/backbone_mixed_table160_long.pt   (the quick profile's, docs/training.md)
+        --schedule cosine --out weights/backbone_mixed_table160_long_cls.pt   (the quick profile's, docs/training.md)
 
 ImageNet weights cannot be had on every machine, and a frozen random ResNet18 learns the task very
 slowly (REFERENCE.md section 10). The renderer gives free labels instead: its segmentation says

@@ -107,6 +107,19 @@ def test_teacher_episodes_act_by_the_oracle_and_are_not_logged(curriculum, tmp_p
     assert logged == [24]  # 0-16 the teacher's, 16-24 the policy's own, 24-32 explored
 
 
+def test_a_stage_acted_wholly_by_the_teacher_finishes(tmp_path):
+    """profile.teacher covering a whole stage: no episode is the policy's own, so there is no training
+    accuracy to report (null), and the stage still saves its model and results."""
+    run_dir = tmp_path / "taught"
+    proc = run_cli(*SMOKE, "+stage=L1", "stage.episodes=32", "profile.teacher={L1: 32}", f"run_dir={run_dir}")
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    result = json.loads((run_dir / "L1" / "results.json").read_text())
+    assert result["taught_episodes"] == 32 and result["episodes"] == 32
+    assert result["train_accuracy"] is None and result["train_moves"] is None and result["train_return"] is None
+    assert (run_dir / "L1" / "final.pt").is_file()
+    assert "none of them its own policy's" in proc.stderr + proc.stdout
+
+
 def test_actor_warmup_keeps_a_fresh_move_policy_still(curriculum, tmp_path):
     """profile.actor_warmup: in a fresh-actor stage the move policy is not updated for that many
     episodes (its REINFORCE term is 0 in the log), then it learns."""
