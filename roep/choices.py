@@ -6,6 +6,10 @@ value is answered at once.
 """
 from __future__ import annotations
 
+import collections
+import io
+import pickle
+import zipfile
 from pathlib import Path
 
 POLICIES = ("learned", "passive", "random", "exhaustive", "oracle")  # roep.modules.policies
@@ -33,13 +37,38 @@ def profile_greedy_moves(name: str) -> str:
     return OmegaConf.load(path).get("greedy_moves", GREEDY_MOVES[0]) if path.is_file() else GREEDY_MOVES[0]
 
 
-def keeps_classifier(weights: str) -> bool:
-    """Whether a backbone weights file also keeps its pretraining classifier (roep.pretrain)."""
-    if not Path(str(weights)).is_file():
-        return False
-    import torch
+class _Anything:
+    """Stands for whatever torch object a checkpoint's pickle names (tensors, storages): never built."""
 
-    return "classifier" in torch.load(weights, map_location="cpu", weights_only=True)
+    def __init__(self, *args, **kwargs):
+        pass
+
+    def __setstate__(self, state):
+        pass
+
+
+class _TopLevel(pickle.Unpickler):
+    """Unpickles a torch checkpoint's structure without torch: plain containers, stand-ins for the rest."""
+
+    def find_class(self, module, name):
+        return getattr(collections, name) if module == "collections" else _Anything
+
+    def persistent_load(self, pid):
+        return None
+
+
+def keeps_classifier(weights: str) -> bool:
+    """Whether a backbone weights file also keeps its pretraining classifier (roep.pretrain). Reads only
+    the file's pickled structure, so validating a config needs no torch."""
+    path = Path(str(weights))
+    if not path.is_file() or not zipfile.is_zipfile(path):
+        return False
+    with zipfile.ZipFile(path) as archive:
+        found = [n for n in archive.namelist() if n.endswith("/data.pkl") and n.count("/") == 1]
+        if not found:
+            return False
+        saved = _TopLevel(io.BytesIO(archive.read(found[0]))).load()
+    return isinstance(saved, dict) and "classifier" in saved
 
 
 def check_weights(weights: str) -> str:

@@ -31,7 +31,9 @@ def test_yaml_matches_dataclass(group, schema):
 @pytest.mark.parametrize("profile", ["smoke", "quick", "paper"])
 @pytest.mark.parametrize("policy", ["learned", "passive", "random", "exhaustive"])
 def test_every_combination_composes_and_validates(profile, policy):
-    cfg = make(f"profile={profile}", f"policy={policy}", "perception.weights=random")
+    # a random backbone where the profile's head can take one (detect_named reads its file's classifier)
+    own = make(f"profile={profile}").perception.fusion == "detect_named"
+    cfg = make(f"profile={profile}", f"policy={policy}", *([] if own else ["perception.weights=random"]))
     obj = OmegaConf.to_object(cfg)
     assert isinstance(obj, TrainConfig) and isinstance(obj.stages["L3"], StageConfig)
     assert [s.level for s in obj.stages.values()] == ["L1", "L2", "L3", "L4"]

@@ -120,3 +120,20 @@ def test_an_unknown_choice_is_refused_in_one_line(tmp_path, option, value, choic
     assert proc.returncode == 2
     assert proc.stderr.strip() == f"error: {option} {value!r} is not valid; valid choices: {choices}"
     assert not (tmp_path / "x.pt").exists()
+
+
+def test_whether_a_file_keeps_its_classifier_is_read_without_torch(tmp_path):
+    """roep.choices.keeps_classifier (what validating fusion=detect_named asks before torch is imported)
+    agrees with torch.load on every shipped weights file, and says no to anything that is not one."""
+    from conftest import ROOT
+    from roep.choices import keeps_classifier
+
+    files = sorted((ROOT / "weights").glob("*.pt"))
+    answers = {f.name: keeps_classifier(str(f)) for f in files}
+    assert answers == {f.name: "classifier" in torch.load(f, map_location="cpu", weights_only=True) for f in files}
+    assert True in answers.values() and False in answers.values()
+    torch.save({"backbone": {"w": torch.zeros(2)}, "classifier": {"weight": torch.ones(3)}}, tmp_path / "with.pt")
+    torch.save({"backbone": {"w": torch.zeros(2)}}, tmp_path / "without.pt")
+    (tmp_path / "text.pt").write_text("not a checkpoint")
+    assert [keeps_classifier(str(tmp_path / n)) for n in ("with.pt", "without.pt", "text.pt", "absent.pt")] == \
+        [True, False, False, False]
