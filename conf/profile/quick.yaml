@@ -40,7 +40,10 @@ actor_lr: 5.0e-3  # the move policy's and its baseline's learning rate (null: lr
 fresh_actor_stages: [L3]  # stages whose move policy is re-initialised first (the paper: none)
 actor_warmup: 2048  # episodes of such a stage before its move policy learns (the paper: none)
 explore: {L1: 0.0, L2: 0.0, L3: 0.5, L4: 0.25}  # stage -> share of episodes acted with random moves, for the prediction only (the paper: none)
-teacher: {L1: 0, L2: 0, L3: 2048, L4: 0}  # stage -> episodes at its start acted by the oracle, which the move policy imitates (ground truth in training; the paper: none)
+# stage -> episodes at its start acted by the oracle, which the move policy imitates (ground truth in
+# training; the paper: none). All of L1 and L2, where everything is in view and the oracle stops at
+# once: with detect_named the move policy learnt there to always move six times (BENCHMARKS.md, session 18)
+teacher: {L1: 4096, L2: 4096, L3: 2048, L4: 0}
 teacher_seen_pixels: null  # pixels of a partly hidden object that the teacher and the imitation targets count as seeing it (null: evaluate.py's seen_pixels)
 imitation: {L1: 0.0, L2: 0.0, L3: 1.0, L4: 1.0}  # stage -> weight of imitating the oracle's move at every state the policy's own episodes reach (the paper: none)
 imitation_steps: 0  # extra steps of the imitation loss alone on each imitated batch (the move policy only; 0: none)
