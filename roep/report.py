@@ -219,7 +219,8 @@ def read_scalar(stage_dir: Path, key: str) -> pd.DataFrame:
 
 def training_curves(runs: dict[str, Path], out: Path, stages=STAGE_SETS) -> Path:
     """Accuracy and mean moves against training episodes (the paper's Fig. 3): one colour per stage,
-    one line style per run (label -> run folder, e.g. each seed's curriculum)."""
+    one line style per run (label -> run folder, e.g. each seed's curriculum). A stage acted wholly by
+    the teacher logs none of its policy's episodes: it keeps its place on the axis, shaded."""
     plt = pyplot()
     fig, (acc_ax, moves_ax, agree_ax) = plt.subplots(1, 3, figsize=(15, 3.8))
     colours = {stage: f"C{k}" for k, stage in enumerate(stages)}
@@ -229,6 +230,14 @@ def training_curves(runs: dict[str, Path], out: Path, stages=STAGE_SETS) -> Path
             acc, moves = read_scalar(run_dir / stage, "accuracy"), read_scalar(run_dir / stage, "moves")
             agree = read_scalar(run_dir / stage, "table_agreement")
             if acc.empty:
+                results = run_dir / stage / "results.json"
+                taught = json.loads(results.read_text())["taught_episodes"] if results.is_file() else 0
+                if taught and style == "-":
+                    for ax in (acc_ax, moves_ax, agree_ax):
+                        ax.axvspan(offset, offset + taught, color="0.93", lw=0)
+                    moves_ax.text(offset + taught / 2, 0.5, f"{stage}: acted by\nthe oracle", ha="center",
+                                  va="center", fontsize=7, color="0.4", transform=moves_ax.get_xaxis_transform())
+                offset += taught
                 continue
             if not agree.empty:
                 agree_ax.plot(offset + agree["episodes"], agree["table_agreement"], style, color=colours[stage])

@@ -44,3 +44,26 @@ def test_tables_from_the_rows():
     assert table.loc[0, "accuracy sd"] == pytest.approx(7.0711, abs=1e-3) and table.loc[0, "paper moves"] == 0.71
     cells = breakdown_table(rows, ["L4"])
     assert cells.loc[0, "small/yes"] == pytest.approx(60.0) and cells.loc[0, "seen 0 px"] == pytest.approx(50.0)
+
+
+def test_a_stage_acted_by_the_teacher_keeps_its_place_in_the_training_curves(tmp_path, monkeypatch):
+    """A stage with no logged window of its own (all its episodes the teacher's) is drawn as a shaded
+    span of its length, so the next stage's curve starts after it, not at 0."""
+    import json
+
+    import roep.report as report
+
+    run = tmp_path / "run"
+    (run / "L1").mkdir(parents=True)
+    (run / "L1" / "results.json").write_text(json.dumps({"taught_episodes": 64}))
+    scalars = run / "L2" / "logs" / "scalars"
+    scalars.mkdir(parents=True)
+    for key, values in (("accuracy", (0.8, 0.9)), ("moves", (0.0, 0.0))):
+        (scalars / f"{key}.csv").write_text("".join(f"{e},{v}\n" for e, v in zip((16, 32), values)))
+    drawn = {}
+    monkeypatch.setattr(report, "save_figure", lambda fig, out, dpi=100: drawn.setdefault("fig", fig) and out)
+    report.training_curves({"seed 0": run}, tmp_path / "curves.png", stages=("L1", "L2"))
+    accuracy_axis = drawn["fig"].axes[0]
+    (line,) = [line for line in accuracy_axis.get_lines() if line.get_label().startswith("L2")]
+    assert list(line.get_xdata()) == [64 + 16, 64 + 32]
+    assert len(accuracy_axis.patches) == 1  # L1's shaded span
