@@ -7,7 +7,9 @@ from roep.checkpoint import load_agent
 
 from conftest import ROOT, run_cli
 
-EPISODES = 1536  # about 30 seconds of training here (2 cores)
+# quick's L1 is acted by the oracle (profile.teacher): one view per episode; 1024 of them train here in
+# about 170 s beside other work and reach 0.94 on the episodes below (session 18)
+EPISODES = 1024
 TEST_SEED = 987_654  # far from the training seeds (1000 * seed + stage)
 TEST_EPISODES = 500
 # Chance is 0.5; a 500-episode estimate has a standard deviation of at most 0.022, so 0.8 is far
