@@ -215,9 +215,9 @@ def _count(name: str, value: Any, alternative: str = "") -> None:
 
 def validate(cfg) -> None:
     """Check every value that would fail later, cheaply: no rendering, no model building."""
-    # no torch here (roep.choices; only detect_named opens its weights file): a bad value is answered before
+    # no torch here (roep.choices; only the classifier's heads open their weights file): a bad value is answered before
     # torch's import, about 3 s
-    from roep.choices import (ADVANTAGES, BUILTIN_LEARNERS, FRAMINGS, FUSIONS, GREEDY_MOVES, MOVE_INPUTS, POLICIES,
+    from roep.choices import (ADVANTAGES, BUILTIN_LEARNERS, CLASSIFIER_FUSIONS, FRAMINGS, FUSIONS, GREEDY_MOVES, MOVE_INPUTS, POLICIES,
                               MOVE_STATES, PREDICTION_LOSSES, REWARDS, check_weights,
                               keeps_classifier)
     from roep.devices import check_device, check_workers
@@ -284,9 +284,9 @@ def validate(cfg) -> None:
         check_weights(cfg.perception.weights)
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
-    if cfg.perception.fusion == "detect_named" and not keeps_classifier(cfg.perception.weights):
-        raise ConfigError(f"perception.fusion=detect_named needs a backbone file that keeps its pretraining classifier; "
-                          f"perception.weights={cfg.perception.weights!r} has none (python -m roep.pretrain "
+    if cfg.perception.fusion in CLASSIFIER_FUSIONS and not keeps_classifier(cfg.perception.weights):
+        raise ConfigError(f"perception.fusion={cfg.perception.fusion} needs a backbone file that keeps its pretraining "
+                          f"classifier; perception.weights={cfg.perception.weights!r} has none (python -m roep.pretrain "
                           f"--classifier-for FILE adds one)")
     if cfg.run_dir is not None and not str(cfg.run_dir).strip():
         raise ConfigError(f"run_dir={cfg.run_dir!r} is not valid; give a directory (or leave it out: Hydra's)")

@@ -10,6 +10,7 @@ from tensordict.nn import InteractionType, set_interaction_type
 from roep.env import MAX_MOVES, ROEPEnv
 from roep.env.roep_env import CIRCLE_LEFT, STOP, episode_reward
 from roep.checkpoint import load_agent
+from roep.choices import CLASSIFIER_FUSIONS
 from roep.losses import ROEPLoss
 from roep.modules import Agent, Backbone, MemoryCell, mover
 from roep.modules import perception
@@ -40,7 +41,7 @@ def named_weights(tmp_path_factory):
 
 
 def weights_for(fusion, named_weights):
-    return named_weights if fusion == "detect_named" else "random"
+    return named_weights if fusion in CLASSIFIER_FUSIONS else "random"
 
 
 @pytest.fixture()
@@ -275,7 +276,7 @@ def test_film_fusion_conditions_the_visual_vector_on_the_query(env):
     assert not torch.allclose(first, second)
     plain = Agent("random", input_size=RES)
     assert plain.head.in_keys == ["features"] and agent.head.in_keys == ["features", "word"]
-    with pytest.raises(ValueError, match="unknown fusion 'sum'; valid: concat, film, detect, detect_where, detect_named"):
+    with pytest.raises(ValueError, match="unknown fusion 'sum'; valid: concat, film, detect, detect_where, detect_named, detect_inventory"):
         Agent("random", input_size=RES, fusion="sum")
 
 
@@ -368,14 +369,37 @@ def test_named_head_adds_the_pretrained_classifier_s_score_of_the_queried_object
         Agent("random", input_size=RES, fusion="detect_named")
 
 
-def test_a_named_head_s_checkpoint_loads_with_its_own_classifier(named_weights, smoke_run, tmp_path):
-    """load_agent builds a detect_named model from its checkpoint alone (the classifier is saved in it),
-    as evaluation does, and computes the same visual vectors."""
+def test_inventory_head_adds_what_the_classifier_names_anywhere_in_view(named_weights):
+    """fusion=detect_inventory: detect_named's vector, then for each catalogue object the frozen
+    classifier's highest probability in any cell, whatever is asked: it tells one object in view from
+    two, which max-pooled maps cannot."""
+    torch.manual_seed(0)
+    named = Agent(named_weights, input_size=RES, fusion="detect_named").eval().head.module
+    torch.manual_seed(0)
+    head = Agent(named_weights, input_size=RES, fusion="detect_inventory").eval().head.module
+    assert head.out_dim == named.out_dim + len(NAMES)
+    saved = torch.load(named_weights, weights_only=True)["classifier"]
+    features = torch.randn(2, 128, 5, 7)
+    query, word = torch.tensor([3, 11]), torch.randn(2, 10)
+    visual = head(features, word, query)
+    assert torch.allclose(visual[:, :named.out_dim], named(features, word, query), atol=1e-6)
+    probs = (torch.einsum("nc,bchw->bnhw", saved["weight"].flatten(1), features)
+             + saved["bias"][:, None, None]).softmax(1)
+    assert torch.allclose(visual[:, named.out_dim:], probs[:, 1:].flatten(2).amax(-1), atol=1e-5)
+    assert torch.equal(head(features, torch.randn(2, 10), query + 1)[:, named.out_dim:], visual[:, named.out_dim:])
+    with pytest.raises(ValueError, match="fusion=detect_inventory needs a backbone file that keeps its pretraining classifier"):
+        Agent("random", input_size=RES, fusion="detect_inventory")
+
+
+@pytest.mark.parametrize("fusion", CLASSIFIER_FUSIONS)
+def test_a_named_head_s_checkpoint_loads_with_its_own_classifier(fusion, named_weights, smoke_run, tmp_path):
+    """load_agent builds a model whose head reads the classifier from its checkpoint alone (the
+    classifier is saved in it), as evaluation does, and computes the same visual vectors."""
     state = torch.load(smoke_run / "L2" / "final.pt", weights_only=True)
     p = state["config"]["perception"]
     torch.manual_seed(0)
-    agent = Agent(named_weights, input_size=p["input_size"], fusion="detect_named").eval()
-    p["fusion"], state["model"] = "detect_named", agent.state_dict()
+    agent = Agent(named_weights, input_size=p["input_size"], fusion=fusion).eval()
+    p["fusion"], state["model"] = fusion, agent.state_dict()
     path = tmp_path / "named.pt"
     torch.save(state, path)
     loaded, _ = load_agent(path)

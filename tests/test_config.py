@@ -6,6 +6,7 @@ from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
 from conftest import ROOT
+from roep.choices import CLASSIFIER_FUSIONS
 from roep.config import (ConfigError, LoggerConfig, PolicyConfig, ProfileConfig, StageConfig, TrainConfig, register,
                          validate)
 
@@ -32,7 +33,7 @@ def test_yaml_matches_dataclass(group, schema):
 @pytest.mark.parametrize("policy", ["learned", "passive", "random", "exhaustive"])
 def test_every_combination_composes_and_validates(profile, policy):
     # a random backbone where the profile's head can take one (detect_named reads its file's classifier)
-    own = make(f"profile={profile}").perception.fusion == "detect_named"
+    own = make(f"profile={profile}").perception.fusion in CLASSIFIER_FUSIONS
     cfg = make(f"profile={profile}", f"policy={policy}", *([] if own else ["perception.weights=random"]))
     obj = OmegaConf.to_object(cfg)
     assert isinstance(obj, TrainConfig) and isinstance(obj.stages["L3"], StageConfig)
@@ -96,6 +97,8 @@ def test_evaluate_config_matches_dataclass():
     (["perception.fusion=sum"], "perception.fusion='sum' is not valid; valid choices: concat, film, detect"),
     (["perception.fusion=detect_named"], "perception.fusion=detect_named needs a backbone file that keeps its "
                                          "pretraining classifier; perception.weights="),
+    (["perception.fusion=detect_inventory"], "perception.fusion=detect_inventory needs a backbone file that keeps "
+                                             "its pretraining classifier; perception.weights="),
     (["profile.move_states=clean"], "profile.move_states='clean' is not valid; valid choices: training, acting"),
     (["profile.move_input=view"], "perception.move_input='view' is not valid; valid choices: memory, memory_visual"),
     (["seed=1000000"], "seed=1000000 is not valid; it must be an integer in [0, 1000000)"),

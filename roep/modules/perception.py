@@ -18,7 +18,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from roep.choices import FUSIONS, check_weights
+from roep.choices import CLASSIFIER_FUSIONS, FUSIONS, check_weights
 
 log = logging.getLogger(__name__)
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
@@ -228,13 +228,23 @@ class DetectorHead(nn.Module):
     peak and where: the frozen classifier's log-probability that each cell shows the queried object.
     The classifier learnt from every pixel's segmentation label; the query detectors learn only from
     the existence answer, and confuse small objects with one another (BENCHMARKS.md, session 16).
+
+    fusion="detect_inventory" (inventory=True) adds, beside detect_named's maps, what the view shows by
+    name: for each catalogue object the classifier's highest probability in any cell. Max-pooled maps
+    say that something is in view, not how many things: with two objects in view nothing can hide
+    behind either (a scene holds two at most), with one large one the queried object may (BENCHMARKS.md,
+    session 19).
     """
 
     def __init__(self, dropout: float = 0.18, word_dim: int = 10, queried: int = 16, generic: int = 48,
-                 where: bool = False, named: dict | None = None):
+                 where: bool = False, named: dict | None = None, inventory: bool = False):
         super().__init__()
-        self.queried, self.where, self.named = queried, where, named is not None
+        if inventory and named is None:
+            raise ValueError("the inventory reads the pretraining classifier: pass named")
+        self.queried, self.where, self.named, self.inventory = queried, where, named is not None, inventory
         self.out_dim = (queried + generic + self.named) * (3 if where else 1)
+        if inventory:
+            self.out_dim += named["bias"].numel() - 1  # one per catalogue object (class 0: none)
         self.dropout = nn.Dropout(dropout)
         self.detectors = nn.Linear(word_dim, queried * (FEATURE_CHANNELS + 1))  # weights and bias per map
         self.generic = nn.Conv2d(FEATURE_CHANNELS, generic, 1)
@@ -248,25 +258,31 @@ class DetectorHead(nn.Module):
         scores = torch.einsum("...kc,...chw->...khw", detectors[..., :-1], x) + detectors[..., -1:, None]
         maps = [scores, F.elu(self.generic(x))]
         if self.named:
-            maps.append(self.named_map(features, query))
+            logp = self.named_logp(features)
+            maps.append(self.named_map(logp, query))
         maps = torch.cat(maps, dim=-3).flatten(-2)
         pooled = maps.amax(-1)
-        if not self.where:
-            return pooled
-        h, w = x.shape[-2:]
-        weights = maps.softmax(-1)
-        ys, xs = torch.meshgrid(torch.linspace(-1, 1, h, device=x.device), torch.linspace(-1, 1, w, device=x.device),
-                                indexing="ij")
-        return torch.cat([pooled, weights @ xs.flatten().to(weights.dtype), weights @ ys.flatten().to(weights.dtype)],
-                         dim=-1)
+        if self.where:
+            h, w = x.shape[-2:]
+            weights = maps.softmax(-1)
+            ys, xs = torch.meshgrid(torch.linspace(-1, 1, h, device=x.device),
+                                    torch.linspace(-1, 1, w, device=x.device), indexing="ij")
+            pooled = torch.cat([pooled, weights @ xs.flatten().to(weights.dtype),
+                                weights @ ys.flatten().to(weights.dtype)], dim=-1)
+        if self.inventory:
+            pooled = torch.cat([pooled, logp[..., 1:, :, :].flatten(-2).amax(-1).exp()], dim=-1)
+        return pooled
 
+    def named_logp(self, features: torch.Tensor) -> torch.Tensor:
+        """[..., classes, h, w]: the frozen classifier's log-probabilities per cell (class 0: none)."""
+        logits = torch.einsum("nc,...chw->...nhw", self.named_weight, features) + self.named_bias[:, None, None]
+        return logits.log_softmax(-3).clamp(min=-NAMED_FLOOR)
 
-    def named_map(self, features: torch.Tensor, query: torch.Tensor) -> torch.Tensor:
-        """[..., 1, h, w]: log p(the queried object | cell) by the frozen classifier (class 0: none)."""
+    @staticmethod
+    def named_map(logp: torch.Tensor, query: torch.Tensor) -> torch.Tensor:
+        """[..., 1, h, w]: log p(the queried object | cell) by the frozen classifier."""
         if query is None:
             raise ValueError("fusion=detect_named reads the query word's index: pass query")
-        logits = torch.einsum("nc,...chw->...nhw", self.named_weight, features) + self.named_bias[:, None, None]
-        logp = logits.log_softmax(-3).clamp(min=-NAMED_FLOOR)
         index = (query.long() + 1).reshape(*query.shape, 1, 1, 1).expand(*query.shape, 1, *logp.shape[-2:])
         return logp.gather(-3, index)
 
@@ -275,8 +291,11 @@ NAMED_FLOOR = 20.0  # log-probabilities below -20 read as -20: the map's scale s
 
 
 def head_inputs(fusion: str) -> list[str]:
-    """The keys the head for `fusion` reads, in order (the word unless concat, the query's index for detect_named)."""
-    return {"concat": ["features"], "detect_named": ["features", "word", "query"]}.get(fusion, ["features", "word"])
+    """The keys the head for `fusion` reads, in order (the word unless concat, the query's index where the
+    head reads the pretraining classifier)."""
+    if fusion in CLASSIFIER_FUSIONS:
+        return ["features", "word", "query"]
+    return ["features"] if fusion == "concat" else ["features", "word"]
 
 
 def perception_head(fusion: str = "concat", dropout: float = 0.18, word_dim: int = 10,
@@ -285,11 +304,11 @@ def perception_head(fusion: str = "concat", dropout: float = 0.18, word_dim: int
     detect_named needs `classifier`, the backbone file's pretraining classifier (Backbone.pretrained_classifier)."""
     if fusion not in FUSIONS:
         raise ValueError(f"unknown fusion {fusion!r}; valid: {', '.join(FUSIONS)}")
-    if fusion == "detect_named":
+    if fusion in CLASSIFIER_FUSIONS:
         if classifier is None:
-            raise ValueError("perception.fusion=detect_named needs a backbone file that keeps its pretraining "
+            raise ValueError(f"perception.fusion={fusion} needs a backbone file that keeps its pretraining "
                              "classifier (python -m roep.pretrain saves it; --classifier-for adds one to an older file)")
-        return DetectorHead(dropout, word_dim, where=True, named=classifier)
+        return DetectorHead(dropout, word_dim, where=True, named=classifier, inventory=fusion == "detect_inventory")
     if fusion in ("detect", "detect_where"):
         return DetectorHead(dropout, word_dim, where=fusion == "detect_where")
     return PerceptionHead(dropout, fusion, word_dim)

@@ -16,7 +16,9 @@ learning to use it.
 
 Below the table, the same for whether to look at all: the share of the episodes whose first action
 (move or stop) agrees with the reasoning table (`table_agreement`), beside a linear probe of the move
-policy's input at the start (m_0 beside v_0) for "the table says move".
+policy's input at the start (m_0 beside v_0) for "the table says move", and of the same with the
+inventory of the start view added where the model's head reads the pretraining classifier (for each
+catalogue object its highest probability in any cell, what fusion=detect_inventory adds to v_t).
 """
 from __future__ import annotations
 
@@ -41,14 +43,16 @@ PROBE_STEPS, PROBE_LR, PROBE_DECAY = 500, 0.05, 1e-3
 
 def start_memories(checkpoint: str, level: str, episodes: int, batch: int = 100):
     """m_0 and v_0 of each test episode, the move policy's probabilities there, the model's own first move,
-    and the best first sides (None: no look needed)."""
+    the best first sides (None: no look needed) and the start view's inventory (None without the classifier)."""
     agent, state = load_agent(checkpoint)
     agent.eval()
     profile = state["config"]["profile"]
     seen = SEEN.at(profile["resolution"])
     env = ROEPEnv(level, batch_size=batch, seed=seed_of_test_set(level), query_pixels=False,
                   renderer=make_renderer(**camera_settings(profile)), **camera_settings(profile))
-    memories, visuals, probabilities, first, sides = [], [], [], [], []
+    memories, visuals, probabilities, first, sides, inventories = [], [], [], [], [], []
+    head = agent.head.module
+    named = hasattr(head, "named_logp") and head.named
     for _ in range(episodes // batch):
         with set_interaction_type(InteractionType.DETERMINISTIC):  # as evaluate.py acts
             played = collect_episodes(env, agent.policy(), agent.initial_memory(batch))
@@ -58,9 +62,12 @@ def start_memories(checkpoint: str, level: str, episodes: int, batch: int = 100)
             memories.append(states["memory"])
             visuals.append(states["visual"])
             probabilities.append(torch.softmax(loss.move_logits(states), -1))
+            if named:
+                inventories.append(head.named_logp(played["steps", "features"][:, 0])[:, 1:].flatten(2).amax(-1).exp())
         first += played["steps", "move"][:, 0].tolist()
         sides += [best_first_moves(*query_and_scene(played, i), seen) for i in range(batch)]
-    return torch.cat(memories), torch.cat(visuals), torch.cat(probabilities), first, sides
+    return (torch.cat(memories), torch.cat(visuals), torch.cat(probabilities), first, sides,
+            torch.cat(inventories) if named else None)
 
 
 def probe(x: torch.Tensor, y: torch.Tensor, seed: int = 0) -> float:
@@ -91,7 +98,7 @@ def main(argv=None) -> None:
     print("| --- | --- | --- | --- | --- | --- | --- | --- |")
     looks = []
     for checkpoint in args.checkpoints:
-        memory, visual, probabilities, first, sides = start_memories(checkpoint, args.level, args.episodes)
+        memory, visual, probabilities, first, sides, inventory = start_memories(checkpoint, args.level, args.episodes)
         need = [i for i, s in enumerate(sides) if s is not None]
         ties = sum(len(sides[i]) == 2 for i in need)
         one = [i for i in need if len(sides[i]) == 1]
@@ -109,10 +116,12 @@ def main(argv=None) -> None:
               f"| {share['m']:.2f} | {share['v']:.2f} | {start[CIRCLE_LEFT]} | {start[CIRCLE_RIGHT]} |")
         needed = torch.tensor([float(s is not None) for s in sides])
         agree = np.mean([(first[i] != STOP) == bool(needed[i]) for i in range(len(first))])
-        looks.append(f"| {checkpoint} | {needed.mean():.2f} | {agree:.3f} | {probe(torch.cat([memory, visual], -1), needed):.3f} |")
+        start = torch.cat([memory, visual], -1)
+        with_inventory = "-" if inventory is None else f"{probe(torch.cat([start, inventory], -1), needed):.3f}"
+        looks.append(f"| {checkpoint} | {needed.mean():.2f} | {agree:.3f} | {probe(start, needed):.3f} | {with_inventory} |")
     print(f"\n| model | {args.level} episodes that need a look | its own first actions agree with the table "
-          "| linear probe of (m_0, v_0) -> look needed |")
-    print("| --- | --- | --- | --- |")
+          "| linear probe of (m_0, v_0) -> look needed | of (m_0, v_0, inventory) |")
+    print("| --- | --- | --- | --- | --- |")
     print("\n".join(looks))
 
 
