@@ -270,7 +270,7 @@ class DetectorHead(nn.Module):
             pooled = torch.cat([pooled, weights @ xs.flatten().to(weights.dtype),
                                 weights @ ys.flatten().to(weights.dtype)], dim=-1)
         if self.inventory:
-            pooled = torch.cat([pooled, logp[..., 1:, :, :].flatten(-2).amax(-1).exp()], dim=-1)
+            pooled = torch.cat([pooled, self.named_inventory(logp)], dim=-1)
         return pooled
 
     def named_logp(self, features: torch.Tensor) -> torch.Tensor:
@@ -279,10 +279,16 @@ class DetectorHead(nn.Module):
         return logits.log_softmax(-3).clamp(min=-NAMED_FLOOR)
 
     @staticmethod
+    def named_inventory(logp: torch.Tensor) -> torch.Tensor:
+        """[..., objects]: each catalogue object's highest probability in any cell (fusion=detect_inventory)."""
+        return logp[..., 1:, :, :].flatten(-2).amax(-1).exp()
+
+    @staticmethod
     def named_map(logp: torch.Tensor, query: torch.Tensor) -> torch.Tensor:
         """[..., 1, h, w]: log p(the queried object | cell) by the frozen classifier."""
         if query is None:
-            raise ValueError("fusion=detect_named reads the query word's index: pass query")
+            raise ValueError("the classifier's heads (fusion=detect_named, detect_inventory) read the query word's "
+                             "index: pass query")
         index = (query.long() + 1).reshape(*query.shape, 1, 1, 1).expand(*query.shape, 1, *logp.shape[-2:])
         return logp.gather(-3, index)
 
@@ -301,7 +307,8 @@ def head_inputs(fusion: str) -> list[str]:
 def perception_head(fusion: str = "concat", dropout: float = 0.18, word_dim: int = 10,
                     classifier: dict | None = None) -> nn.Module:
     """The trainable head for `fusion` (one of FUSIONS); its `out_dim` is the visual vector's size.
-    detect_named needs `classifier`, the backbone file's pretraining classifier (Backbone.pretrained_classifier)."""
+    detect_named and detect_inventory need `classifier`, the backbone file's pretraining classifier
+    (Backbone.pretrained_classifier)."""
     if fusion not in FUSIONS:
         raise ValueError(f"unknown fusion {fusion!r}; valid: {', '.join(FUSIONS)}")
     if fusion in CLASSIFIER_FUSIONS:

@@ -52,7 +52,7 @@ def start_memories(checkpoint: str, level: str, episodes: int, batch: int = 100)
                   renderer=make_renderer(**camera_settings(profile)), **camera_settings(profile))
     memories, visuals, probabilities, first, sides, inventories = [], [], [], [], [], []
     head = agent.head.module
-    named = hasattr(head, "named_logp") and head.named
+    named = getattr(head, "named", False)  # a head that reads the pretraining classifier
     for _ in range(episodes // batch):
         with set_interaction_type(InteractionType.DETERMINISTIC):  # as evaluate.py acts
             played = collect_episodes(env, agent.policy(), agent.initial_memory(batch))
@@ -63,7 +63,7 @@ def start_memories(checkpoint: str, level: str, episodes: int, batch: int = 100)
             visuals.append(states["visual"])
             probabilities.append(torch.softmax(loss.move_logits(states), -1))
             if named:
-                inventories.append(head.named_logp(played["steps", "features"][:, 0])[:, 1:].flatten(2).amax(-1).exp())
+                inventories.append(head.named_inventory(head.named_logp(played["steps", "features"][:, 0])))
         first += played["steps", "move"][:, 0].tolist()
         sides += [best_first_moves(*query_and_scene(played, i), seen) for i in range(batch)]
     return (torch.cat(memories), torch.cat(visuals), torch.cat(probabilities), first, sides,
