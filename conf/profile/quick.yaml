@@ -1,9 +1,9 @@
 # The CPU reproduction (10 to 30 minutes per curriculum here): 160 x 96 frames framed to the table,
 # the project's own pretrained backbone (weights/*.json says how it was made), our query-conditioned
-# detector head that also says where and what the backbone's own classifier names there, and a move policy that reads the view beside the memory and
-# imitates the oracle in L3 and L4 (BENCHMARKS.md, sessions 10-12), and decides to look before
-# deciding where (session 15); every change of the paper's protocol is a value here and is written to
-# each results.json.
+# detector head that also says where, what the backbone's own classifier names there and which objects
+# it names anywhere in view, and a move policy that reads the view beside the memory, imitates the
+# oracle in L3 and L4 (BENCHMARKS.md, sessions 10-12) and decides to look before deciding where
+# (session 15); every change of the paper's protocol is a value here and is written to each results.json.
 name: quick
 resolution: 160  # frame width in pixels
 # ours: only the band of rows that holds the table (roep.scenes.geometry): 160 x 96 px, 0.94 of a square
@@ -15,10 +15,11 @@ input_size: 160
 # table --scenes mixed --schedule cosine; weights/backbone_mixed_table160_long_cls.json; BENCHMARKS.md,
 # sessions 9, 13 and 17)
 perception_weights: weights/backbone_mixed_table160_long_cls.pt
-# ours: query-conditioned linear detectors, max-pooled, where each peaks in the view, and the frozen
-# pretraining classifier's score for the asked object there (roep.modules.perception; BENCHMARKS.md,
-# sessions 16-18)
-fusion: detect_named
+# ours: query-conditioned linear detectors, max-pooled, where each peaks in the view, the frozen
+# pretraining classifier's score for the asked object there, and its highest score for each catalogue
+# object anywhere in view, so that the move policy can count what it sees (roep.modules.perception;
+# BENCHMARKS.md, sessions 16-20)
+fusion: detect_inventory
 move_input: memory_visual  # what the move policy and its baseline read: memory (m_t, the paper's) | memory_visual (ours: m_t beside this view's v_t)
 lr: 1.0e-3
 episodes: {L1: 4096, L2: 4096, L3: 6144, L4: 6144}
