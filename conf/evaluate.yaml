@@ -17,6 +17,7 @@ device: auto  # auto (CUDA when present) | cpu | cuda | cuda:N
 workers: 1  # renderer processes: N | auto
 autocast: null  # null: the backbone's precision as trained; true | false
 greedy_moves: null  # how a learned move policy acts: null (its profile's) | argmax | move_or_stop
+stop_when_sure: null  # stop where the predictor is surer of its answer than this: null (its profile's) | a probability in [0.5, 1.0] (1.0: never)
 
 hydra:
   run:

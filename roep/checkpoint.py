@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from roep.choices import GREEDY_MOVES, profile_greedy_moves
+from roep.choices import ACTING_DEFAULTS, profile_acting
 from roep.errors import CheckpointError, ConfigError, first_line
 from roep.io import atomic_path
 from roep.scenes import LEVELS
@@ -39,7 +39,7 @@ MOVE_POLICY_PARTS = ("actor.", "baseline.")  # their parameters in the agent's s
 RESUME_KEYS = MODEL_KEYS + ("seed", "holdout", "policy.name", "profile.name", "profile.resolution", "profile.framing")
 # what checkpoints written before the setting used
 SETTING_DEFAULTS = {"profile.framing": "square", "profile.move_input": "memory", "perception.move_input": "memory",
-                    "profile.greedy_moves": GREEDY_MOVES[0]}
+                    **{f"profile.{key}": default for key, default in ACTING_DEFAULTS.items()}}
 
 
 def plain_numpy_state(state: tuple) -> dict:
@@ -170,10 +170,11 @@ def first_difference(saved, current, prefix: str = "") -> str | None:
     return None
 
 
-def load_agent(checkpoint: str | Path, device="cpu", autocast: bool | None = None, greedy_moves: str | None = None):
+def load_agent(checkpoint: str | Path, device="cpu", autocast: bool | None = None, greedy_moves: str | None = None,
+               stop_when_sure: float | None = None):
     """The agent saved in `checkpoint` (built with the perception settings of its run) on `device`,
-    and the file's contents; autocast None: the backbone's precision as trained; greedy_moves None:
-    its run's rule of acting greedily (checkpoint_greedy_moves)."""
+    and the file's contents; autocast None: the backbone's precision as trained; greedy_moves and
+    stop_when_sure None: its run's way of acting greedily (checkpoint_acting)."""
     from roep.modules import Agent
 
     state = read_checkpoint(checkpoint)
@@ -184,17 +185,20 @@ def load_agent(checkpoint: str | Path, device="cpu", autocast: bool | None = Non
              if "head.module.named_weight" in model else None)  # fusion=detect_named's classifier
     agent = Agent(weights="random", input_size=p["input_size"], dropout=p["dropout"], fusion=p["fusion"],
                   autocast=autocast, move_input=p.get("move_input", SETTING_DEFAULTS["perception.move_input"]),
-                  greedy_moves=greedy_moves or checkpoint_greedy_moves(state), classifier=named)
+                  greedy_moves=greedy_moves or checkpoint_acting(state)["greedy_moves"],
+                  stop_when_sure=checkpoint_acting(state)["stop_when_sure"] if stop_when_sure is None else stop_when_sure,
+                  classifier=named)
     agent.load_state_dict(state["model"])  # the backbone's weights come with the checkpoint
     agent.backbone.module.weights_used = state["meta"]["backbone_weights"]
     return agent.to(device), state
 
 
-def checkpoint_greedy_moves(state: dict) -> str:
-    """The greedy move rule of a checkpoint's run; where the run predates the setting, its profile's as
-    it is now: the rule changes no training, so such a run is one trained under that rule."""
+def checkpoint_acting(state: dict) -> dict:
+    """{greedy_moves, stop_when_sure}: how a checkpoint's run acts greedily; a setting the run predates
+    is its profile's as it is now: neither changes training, so such a run is one trained under it."""
     profile = state["config"]["profile"]
-    return profile["greedy_moves"] if "greedy_moves" in profile else profile_greedy_moves(profile["name"])
+    now = profile_acting(profile["name"])
+    return {key: profile[key] if key in profile else now[key] for key in ACTING_DEFAULTS}
 
 
 def checkpoints_newest_first(stage_dir: Path) -> list[Path]:

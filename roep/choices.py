@@ -21,6 +21,9 @@ MOVE_INPUTS = ("memory", "memory_visual")
 # actions (the paper's, and what runs before the setting used), or stop unless moving (either side)
 # is likelier than stopping, then the likelier side
 GREEDY_MOVES = ("argmax", "move_or_stop")
+# profile.stop_when_sure: acting greedily, stop wherever the predictor's probability of its own answer
+# exceeds this; 1.0 never does (the paper's, and what runs before the setting used)
+NEVER_SURE = 1.0
 WEIGHT_CHOICES = ("auto", "imagenet", "random")  # roep.modules.perception.Backbone, or a file
 ADVANTAGES = ("baseline", "stop")  # roep.losses: R - b(m_t), the paper's; R - r_stop(t), ours
 REWARDS = ("paper", "probability", "clipped_linear")  # roep.losses.internal_reward
@@ -30,12 +33,18 @@ FRAMINGS = ("square", "table")  # roep.scenes.geometry: the whole view, or the b
 BUILTIN_LEARNERS = ("reinforce",)  # roep.learner.LEARNERS, which a user may extend
 
 
-def profile_greedy_moves(name: str) -> str:
-    """profile.greedy_moves of the profile `name` as conf/profile/ says now (argmax for another name)."""
+# how the learned move policy acts greedily, and what runs before each setting used
+ACTING_DEFAULTS = {"greedy_moves": GREEDY_MOVES[0], "stop_when_sure": NEVER_SURE}
+
+
+def profile_acting(name: str) -> dict:
+    """{greedy_moves, stop_when_sure} of the profile `name` as conf/profile/ says now (ACTING_DEFAULTS
+    where it says nothing, or for another name)."""
     from omegaconf import OmegaConf
 
     path = Path(__file__).resolve().parents[1] / "conf" / "profile" / f"{name}.yaml"
-    return OmegaConf.load(path).get("greedy_moves", GREEDY_MOVES[0]) if path.is_file() else GREEDY_MOVES[0]
+    found = OmegaConf.load(path) if path.is_file() else {}
+    return {key: found.get(key, default) for key, default in ACTING_DEFAULTS.items()}
 
 
 class _Anything:

@@ -94,6 +94,9 @@ class ProfileConfig:
     # actions (the paper's), or move_or_stop (ours: stop unless both moves together are likelier);
     # training samples its moves, so this changes no training
     greedy_moves: str = "argmax"
+    # acting greedily, stop wherever the predictor's probability of its own answer exceeds this (ours,
+    # BENCHMARKS.md session 20); 1.0: never (the paper's). Changes no training either
+    stop_when_sure: float = 1.0
 
 
 @dataclass
@@ -174,6 +177,7 @@ class EvaluateConfig:
     workers: Any = 1  # renderer processes: an integer >= 1, or auto
     autocast: Optional[bool] = None  # the backbone in half precision; null: as the checkpoint was trained
     greedy_moves: Optional[str] = None  # how a learned move policy acts: argmax | move_or_stop; null: its profile's
+    stop_when_sure: Optional[float] = None  # stop where the predictor is surer than this (1.0: never); null: its profile's
 
 
 def register() -> None:
@@ -211,6 +215,12 @@ def _count(name: str, value: Any, alternative: str = "") -> None:
     """An integer >= 0; `alternative` says what else the value may be."""
     if not isinstance(value, int) or isinstance(value, bool) or value < 0:
         raise ConfigError(f"{name}={value!r} is not valid; it must be an integer >= 0{alternative}")
+
+
+def _sure(name: str, value: Any) -> None:
+    """A probability the predictor must exceed to stop a greedy episode (roep.modules.agent.StopWhenSure)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.5 <= value <= 1.0:
+        raise ConfigError(f"{name}={value!r} is not valid; it must be a probability in [0.5, 1.0] (1.0: never)")
 
 
 def validate(cfg) -> None:
@@ -274,6 +284,7 @@ def validate(cfg) -> None:
         _count("profile.teacher_seen_pixels", p.teacher_seen_pixels, " (or null: evaluate.py's seen_pixels)")
     _count("profile.imitation_steps", p.imitation_steps)
     _choice("profile.greedy_moves", p.greedy_moves, GREEDY_MOVES)
+    _sure("profile.stop_when_sure", p.stop_when_sure)
     for name, weight in cfg.profile.imitation.items():
         _choice("profile.imitation", name, STAGE_ORDER)
         if not weight >= 0:
@@ -317,6 +328,8 @@ def validate_evaluation(cfg) -> "Path":
     _positive("batch", cfg.batch)
     if cfg.greedy_moves is not None:
         _choice("greedy_moves", cfg.greedy_moves, GREEDY_MOVES)
+    if cfg.stop_when_sure is not None:
+        _sure("stop_when_sure", cfg.stop_when_sure)
     if not 0 < cfg.seen_share <= 1:
         raise ConfigError(f"seen_share={cfg.seen_share!r} is not valid; it must be in (0, 1]")
     _count("seen_pixels", cfg.seen_pixels)

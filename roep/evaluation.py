@@ -22,7 +22,8 @@ from tensordict import TensorDict
 from tensordict.nn import InteractionType, set_interaction_type
 from tqdm import tqdm
 
-from roep.checkpoint import SETTING_DEFAULTS, load_agent, resolve_checkpoint
+from roep.checkpoint import load_agent, resolve_checkpoint
+from roep.choices import ACTING_DEFAULTS
 from roep.env import ROEPEnv, camera_settings
 from roep.env.roep_env import STOP
 from roep.io import atomic_write_text
@@ -259,14 +260,15 @@ def eval_path(checkpoint: str | Path, policy: str | None, trained_policy: str | 
     return Path(checkpoint).parent / ("eval.json" if own else f"eval_{policy}.json")
 
 
-def is_fresh(evaluation: Path, checkpoint: str | Path, greedy_moves: str | None = None) -> bool:
+def is_fresh(evaluation: Path, checkpoint: str | Path, acting: dict | None = None) -> bool:
     """An evaluation file written after its checkpoint (an older one belongs to an earlier model) and,
-    where `greedy_moves` is given, with that greedy move rule (argmax where the file predates it)."""
+    where `acting` is given ({greedy_moves, stop_when_sure}, roep.choices.ACTING_DEFAULTS), acting so
+    (a setting the file predates as that setting's default)."""
     checkpoint = Path(checkpoint)
     if not (evaluation.is_file() and checkpoint.is_file() and evaluation.stat().st_mtime >= checkpoint.stat().st_mtime):
         return False
-    return greedy_moves is None or greedy_moves == json.loads(evaluation.read_text()).get(
-        "greedy_moves", SETTING_DEFAULTS["profile.greedy_moves"])
+    found = json.loads(evaluation.read_text()) if acting else {}
+    return all(found.get(key, ACTING_DEFAULTS[key]) == value for key, value in (acting or {}).items())
 
 
 def partial_path(evaluation: Path) -> Path:
@@ -279,7 +281,12 @@ def _same_evaluation(p: dict) -> dict:
     """What a kept test set must share with this evaluation to count as part of it."""
     return {"checkpoint": str(p["checkpoint"]), "policy": p["policy"], "test_episodes": p["episodes"],
             "seen": [p["seen"].share, p["seen"].pixels, p["seen"].of_largest], "device": p["device"],
-            "autocast": p["agent"].backbone.module.autocast, "greedy_moves": p["agent"].greedy_moves}
+            "autocast": p["agent"].backbone.module.autocast, **acting(p["agent"])}
+
+
+def acting(agent) -> dict:
+    """How `agent` acts greedily ({greedy_moves, stop_when_sure}), as eval.json records it."""
+    return {"greedy_moves": agent.greedy_moves, "stop_when_sure": agent.stop_when_sure}
 
 
 def _kept_test_sets(p: dict) -> dict:
@@ -307,14 +314,15 @@ def evaluate_checkpoint(checkpoint: str | Path, test_sets=None, episodes: int | 
                         policy: str | None = None, batch: int = 50, progress: bool = True,
                         seen: Seen = SEEN, **where) -> tuple[dict, Path]:
     """Evaluate a checkpoint on its test sets; writes and returns eval.json (atomically). `where`:
-    evaluate_checkpoints' device, workers, autocast and greedy_moves."""
+    evaluate_checkpoints' device, workers, autocast, greedy_moves and stop_when_sure."""
     return evaluate_checkpoints([EvalJob(checkpoint, test_sets, policy)], episodes, batch, progress, seen,
                                 **where)[0]
 
 
 def evaluate_checkpoints(jobs: list[EvalJob], episodes: int | None = None, batch: int = 50,
                          progress: bool = True, seen: Seen = SEEN, device="auto", workers=1,
-                         autocast: bool | None = None, greedy_moves: str | None = None) -> list[tuple[dict, Path]]:
+                         autocast: bool | None = None, greedy_moves: str | None = None,
+                         stop_when_sure: float | None = None) -> list[tuple[dict, Path]]:
     """Evaluate several checkpoints, each as evaluate_checkpoint would; those that meet the same test
     set play it together and share its frames and features (the numbers are those of separate runs,
     the time is not). Each eval.json records the seconds its own episodes took. `seen` (its share and
@@ -322,7 +330,8 @@ def evaluate_checkpoints(jobs: list[EvalJob], episodes: int | None = None, batch
     for the oracle and the reasoning metrics alike; eval.json records it. The models run on
     `device` (roep.devices), `workers` processes render (roep.env.workers), and autocast (None: as
     each checkpoint was trained) sets the backbone's precision; eval.json records all three, and
-    `greedy_moves` (None: each checkpoint's profile's), how a learned move policy acts. Each
+    `greedy_moves` and `stop_when_sure` (None: each checkpoint's profile's), how a learned move policy
+    acts. Each
     finished test set is kept in eval.partial.json until eval.json is written, so an interrupted
     evaluation plays only the test sets it had not finished (the same numbers: each model's episodes
     do not depend on who plays beside it)."""
@@ -336,7 +345,7 @@ def evaluate_checkpoints(jobs: list[EvalJob], episodes: int | None = None, batch
     prepared = []
     for job in jobs:  # every check before the first frame
         checkpoint = resolve_checkpoint(job.checkpoint)
-        agent, state = load_agent(checkpoint, device, autocast, greedy_moves)
+        agent, state = load_agent(checkpoint, device, autocast, greedy_moves, stop_when_sure)
         state = {key: state[key] for key in ("config", "meta", "episodes")}  # not an old file's replay
         cfg = state["config"]
         trained = cfg["policy"]["name"]
@@ -396,7 +405,7 @@ def write_eval(p: dict, results: dict, seconds: float, where: dict) -> tuple[dic
               "stage_episodes": int(state["episodes"]), "test_episodes": p["episodes"],
               "seen_share": p["seen"].share, "seen_pixels": p["seen"].pixels,
               "seen_of_largest": p["seen"].of_largest,
-              **where, "autocast": p["agent"].backbone.module.autocast, "greedy_moves": p["agent"].greedy_moves,
+              **where, "autocast": p["agent"].backbone.module.autocast, **acting(p["agent"]),
               "seconds": round(seconds, 1),
               "test_sets": {name: results[name] for name in p["names"]}}
     out = p["out"]

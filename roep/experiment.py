@@ -40,6 +40,7 @@ from roep.checkpoint import (
     save_checkpoint,
     set_rng_state,
 )
+from roep.choices import ACTING_DEFAULTS
 from roep.config import STAGE_ORDER, validate
 from roep.devices import resolve_device, resolve_workers, where_it_runs
 from roep.env import ROEPEnv, camera_settings
@@ -149,7 +150,8 @@ class Experiment:
     def build_agent(self) -> Agent:
         p = self.cfg.perception
         agent = Agent(weights=p.weights, input_size=p.input_size, dropout=p.dropout, fusion=p.fusion,
-                      autocast=p.autocast, move_input=p.move_input, greedy_moves=self.cfg.profile.greedy_moves)
+                      autocast=p.autocast, move_input=p.move_input, greedy_moves=self.cfg.profile.greedy_moves,
+                      stop_when_sure=self.cfg.profile.stop_when_sure)
         return agent.to(self.device)
 
     def build_learner(self, agent: Agent, stage: DictConfig, meta: dict) -> Learner:
@@ -227,12 +229,12 @@ class Experiment:
         from roep.evaluation import eval_path, evaluate_checkpoint, is_fresh
 
         done = eval_path(final, None)
-        rule = self.cfg.profile.greedy_moves
-        if self.cfg.resume and is_fresh(done, final, rule):
+        acting = {key: self.cfg.profile[key] for key in ACTING_DEFAULTS}
+        if self.cfg.resume and is_fresh(done, final, acting):
             log.info("evaluation of %s: kept (%s)", final, done)
             return
         test_sets = list(self.cfg.test_sets) if self.cfg.test_sets else None
-        report, out = evaluate_checkpoint(final, test_sets, device=self.device, workers=self.workers, greedy_moves=rule)
+        report, out = evaluate_checkpoint(final, test_sets, device=self.device, workers=self.workers, **acting)
         summary = ", ".join(f"{k} {100 * v['accuracy']:.1f}% / {v['moves']:.2f} moves"
                             for k, v in report["test_sets"].items())
         log.info("evaluated %s: %s -> %s", final, summary, out)

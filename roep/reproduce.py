@@ -19,7 +19,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from roep.choices import GREEDY_MOVES, profile_greedy_moves
+from roep.choices import ACTING_DEFAULTS, NEVER_SURE, profile_acting
 from roep.io import atomic_write_text
 from roep.report import (
     GENERALIZATION_SETS,
@@ -54,13 +54,13 @@ class Step:
     done: list[Path]  # the files that prove it finished
     args: list[str] = field(default_factory=list)  # python train.py arguments, a documented command
     evaluations: list = field(default_factory=list)  # roep.evaluation.EvalJob, one per done file
-    greedy_moves: str | None = None  # the profile's greedy move rule, which the evaluations use
+    acting: dict | None = None  # how the profile's learned policies act greedily, as the evaluations do
 
     def finished(self) -> bool:
-        if self.evaluations:  # an evaluation older than its model, or by another greedy move rule, is redone
+        if self.evaluations:  # an evaluation older than its model, or that acted otherwise, is redone
             from roep.evaluation import is_fresh
 
-            return all(is_fresh(out, job.checkpoint, self.greedy_moves) for job, out in zip(self.evaluations, self.done))
+            return all(is_fresh(out, job.checkpoint, self.acting) for job, out in zip(self.evaluations, self.done))
         return all(path.is_file() for path in self.done)
 
 
@@ -72,7 +72,7 @@ class Layout:
         self.device, self.workers = device, workers  # where every step runs (roep.devices, roep.env.workers)
         # how the learned policies act in the evaluation: the profile's rule as it is now, since it
         # changes no training (runs trained before the setting are evaluated by it too)
-        self.greedy_moves = profile_greedy_moves(profile)
+        self.acting = profile_acting(profile)
 
     def run_dir(self, policy: str = "learned", holdout: str = "none", seed: int = 0) -> Path:
         return self.outputs / self.profile / f"{policy}-holdout_{holdout}-seed{seed}"
@@ -104,14 +104,15 @@ def plan(layout: Layout) -> list[Step]:
              ["train.py", "-m", *common, f"holdout={','.join(HOLDOUTS)}", f"seed={','.join(map(str, SEEDS))}"]),
         Step("evaluate every model (stage models, oracle, baselines, holdout models), sharing frames",
              [eval_path(job.checkpoint, job.policy) for job in evaluations], evaluations=evaluations,
-             greedy_moves=layout.greedy_moves),
+             acting=layout.acting),
     ]
 
 
 def command(job, layout: Layout) -> str:
     sets = f" test_sets=[{','.join(job.test_sets)}]" if job.test_sets else ""
     return (f"python evaluate.py checkpoint={job.checkpoint}{sets}" + (f" mover={job.policy}" if job.policy else "")
-            + f" device={layout.device} workers={layout.workers} greedy_moves={layout.greedy_moves}")
+            + f" device={layout.device} workers={layout.workers}"
+            + "".join(f" {key}={value}" for key, value in layout.acting.items()))
 
 
 def evaluate_together(step: Step, prefix: str, layout: Layout) -> int:
@@ -119,11 +120,11 @@ def evaluate_together(step: Step, prefix: str, layout: Layout) -> int:
     from roep.errors import UsageError
     from roep.evaluation import evaluate_checkpoints, is_fresh
 
-    todo = [job for job, out in zip(step.evaluations, step.done) if not is_fresh(out, job.checkpoint, step.greedy_moves)]
+    todo = [job for job, out in zip(step.evaluations, step.done) if not is_fresh(out, job.checkpoint, step.acting)]
     for job in todo:
         print(f"{prefix}   = {command(job, layout)}", flush=True)
     try:
-        evaluate_checkpoints(todo, device=layout.device, workers=layout.workers, greedy_moves=layout.greedy_moves)
+        evaluate_checkpoints(todo, device=layout.device, workers=layout.workers, **layout.acting)
     except UsageError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -192,8 +193,9 @@ def report(layout: Layout, started: float, report_only: bool = False) -> dict:
         "profile": profile,
         "backbone_weights": any_eval["backbone_weights"] if any_eval else None,
         "test_episodes": any_eval["test_episodes"] if any_eval else None,
-        # how the learned move policies acted (profile.greedy_moves; argmax in evaluations that predate it)
-        "greedy_moves": any_eval.get("greedy_moves", GREEDY_MOVES[0]) if any_eval else None,
+        # how the learned move policies acted (profile.greedy_moves and stop_when_sure; the defaults in
+        # evaluations that predate them)
+        **{key: any_eval.get(key, default) if any_eval else None for key, default in ACTING_DEFAULTS.items()},
         "runs": per_run,
         "total_training_seconds": round(sum(r["training_seconds"] for r in per_run.values()), 1),
         "total_evaluation_seconds": round(sum(r["evaluation_seconds"] for r in per_run.values()), 1),
@@ -209,7 +211,9 @@ def report(layout: Layout, started: float, report_only: bool = False) -> dict:
         if kept is not None:
             meta["this_invocation_seconds"] = kept
     header = [f"profile `{profile}`; backbone weights `{meta['backbone_weights']}`; learned move policies act by "
-              f"`{meta['greedy_moves']}` (profile.greedy_moves)",
+              f"`{meta['greedy_moves']}` (profile.greedy_moves)"
+              + ("" if meta["stop_when_sure"] in (None, NEVER_SURE) else
+                 f" and stop where the predictor is surer than {meta['stop_when_sure']} (profile.stop_when_sure)"),
               f"test episodes per test set: {meta['test_episodes']} (fixed test seeds, the same for every model)",
               "accuracy in %, 95% CI is the Wilson interval; moves: mean moves per episode; "
               "paper: the published figure"]

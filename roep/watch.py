@@ -143,10 +143,15 @@ def main(argv=None) -> int:
     parser.add_argument("--gif", type=Path, help="also write the episode as an animated GIF")
     parser.add_argument("--greedy-moves", help=f"how the move policy acts: {' | '.join(GREEDY_MOVES)} "
                                                "(default: the checkpoint's profile.greedy_moves)")
+    parser.add_argument("--stop-when-sure", type=float, help="stop where the predictor is surer of its answer than "
+                                                             "this, in [0.5, 1.0] (1.0: never; default: the "
+                                                             "checkpoint's profile.stop_when_sure)")
     args = parser.parse_args(argv)
     try:  # every check before the model is loaded or a frame rendered
         if args.greedy_moves is not None and args.greedy_moves not in GREEDY_MOVES:
             raise ValueError(f"--greedy-moves {args.greedy_moves!r} is not valid; valid choices: {', '.join(GREEDY_MOVES)}")
+        if args.stop_when_sure is not None and not 0.5 <= args.stop_when_sure <= 1.0:
+            raise ValueError(f"--stop-when-sure {args.stop_when_sure!r} is not valid; it must be in [0.5, 1.0] (1.0: never)")
         if args.query is not None and args.query not in CATALOG:
             raise ValueError(f"unknown object {args.query!r} for --query; valid objects: {', '.join(NAMES)}")
         if args.scene:
@@ -160,7 +165,8 @@ def main(argv=None) -> int:
             scene, source = drawn_scene(args.level, args.seed, args.query), f"{args.level} seed {args.seed}"
         from roep.checkpoint import load_agent, resolve_checkpoint
 
-        agent, state = load_agent(resolve_checkpoint(args.checkpoint), greedy_moves=args.greedy_moves)
+        agent, state = load_agent(resolve_checkpoint(args.checkpoint), greedy_moves=args.greedy_moves,
+                                  stop_when_sure=args.stop_when_sure)
     except (ValueError, UsageError) as exc:  # our checks; a bad or unsafe checkpoint
         print(f"error: {exc}", file=sys.stderr)
         return 2

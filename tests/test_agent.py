@@ -95,6 +95,29 @@ def test_action_mask_and_greedy_moves(agent, env):
         assert torch.equal(out["move"], out["move_logits"].argmax(-1))
 
 
+def test_stop_when_sure_stops_greedy_episodes_only_where_the_predictor_is_sure(env):
+    """profile.stop_when_sure: acting greedily, a step whose answer is likelier than the value stops;
+    one below it acts by the greedy rule; sampled moves (training) are never changed; 1.0 adds nothing."""
+    from roep.modules.agent import StopWhenSure
+
+    assert len(Agent("random", input_size=RES, fusion="detect").actor.module) == 2  # no gate at 1.0
+    gate = StopWhenSure(0.9)
+    moves = torch.tensor([[2.0, 1.0, 0.0], [2.0, 1.0, 0.0]])
+    answers = torch.tensor([[3.0, 0.0], [0.5, 0.0]])  # p = 0.95 and 0.62 of the likelier answer
+    with set_interaction_type(InteractionType.DETERMINISTIC):
+        gated = gate(moves, answers)
+    assert gated[0].argmax().item() == STOP and torch.equal(gated[1], moves[1])
+    with set_interaction_type(InteractionType.RANDOM):
+        assert torch.equal(gate(moves, answers), moves)
+    torch.manual_seed(0)
+    agent = Agent("random", input_size=RES, fusion="detect", greedy_moves="move_or_stop", stop_when_sure=0.5).eval()
+    td = env.reset().set("memory", agent.initial_memory(6))
+    with set_interaction_type(InteractionType.DETERMINISTIC):
+        assert (agent.policy()(td.clone())["move"] == STOP).all()  # every answer is likelier than 0.5
+    with pytest.raises(ValueError, match=r"stop_when_sure=0.3 is not valid; it must be in \[0.5, 1.0\]"):
+        Agent("random", input_size=RES, fusion="detect", stop_when_sure=0.3)
+
+
 @pytest.mark.parametrize("fusion,advantage,move_input", [(f, "baseline", "memory") for f in perception.FUSIONS]
                          + [("detect", "stop", "memory"), ("detect_where", "baseline", "memory_visual"),
                             ("detect", "stop", "memory_visual")])

@@ -115,6 +115,8 @@ def test_evaluate_config_matches_dataclass():
     (["profile.teacher_seen_pixels=-1"], "profile.teacher_seen_pixels=-1 is not valid; it must be an integer >= 0"),
     (["profile.imitation_steps=-2"], "profile.imitation_steps=-2 is not valid; it must be an integer >= 0"),
     (["profile.greedy_moves=sample"], "profile.greedy_moves='sample' is not valid; valid choices: argmax, move_or_stop"),
+    (["profile.stop_when_sure=1.5"], "profile.stop_when_sure=1.5 is not valid; it must be a probability in [0.5, 1.0] "
+                                     "(1.0: never)"),
     (["profile.explore={L3: 0.5}", "profile.replay_updates=0"], "profile.explore.L3=0.5 needs profile.replay_updates >= 1"),
     (["test_sets=[L2-holdout]"], "unknown test set 'L2-holdout'"),
     (["profile.learner=ppo"], "profile.learner='ppo' is not valid; valid choices: reinforce"),

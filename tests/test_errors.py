@@ -47,6 +47,8 @@ CASES = [
     (["evaluate.py", "checkpoint=/no/such.pt", "episodes=1.5"], "episodes=1.5 is not valid: Value '1.5'"),
     (["evaluate.py", "checkpoint=README.md", "greedy_moves=max"],
      "greedy_moves='max' is not valid; valid choices: argmax, move_or_stop"),
+    (["evaluate.py", "checkpoint=README.md", "stop_when_sure=0.2"],
+     "stop_when_sure=0.2 is not valid; it must be a probability in [0.5, 1.0] (1.0: never)"),
     (["evaluate.py", "checkpoint=README.md", "seen_share=0"], "seen_share=0.0 is not valid; it must be in (0, 1]"),
     (["evaluate.py", "checkpoint=README.md", "seen_pixels=-3"], "seen_pixels=-3 is not valid; it must be an integer >= 0"),
     (["evaluate.py", "checkpoint=README.md", "seen_of_largest=2"], "seen_of_largest=2.0 is not valid; it must be in [0, 1]"),

@@ -334,23 +334,31 @@ def test_the_greedy_move_rule_is_recorded_and_another_one_evaluates_again(smoke_
     assert load_agent(copy)[0].greedy_moves == "argmax"  # the smoke profile's
     report, out = evaluation.evaluate_checkpoint(copy, ["L3"], progress=False, greedy_moves="move_or_stop")
     assert report["greedy_moves"] == "move_or_stop" == json.loads(out.read_text())["greedy_moves"]
-    assert evaluation.is_fresh(out, copy, "move_or_stop") and evaluation.is_fresh(out, copy)
-    assert not evaluation.is_fresh(out, copy, "argmax")
+    assert evaluation.is_fresh(out, copy, {"greedy_moves": "move_or_stop"}) and evaluation.is_fresh(out, copy)
+    assert not evaluation.is_fresh(out, copy, {"greedy_moves": "argmax"})
     argmax, _ = evaluation.evaluate_checkpoint(copy, ["L3"], progress=False)
-    assert argmax["greedy_moves"] == "argmax" and evaluation.is_fresh(out, copy, "argmax")
+    assert argmax["greedy_moves"] == "argmax" and evaluation.is_fresh(out, copy, {"greedy_moves": "argmax"})
     assert argmax["test_sets"]["L3"]["moves"] <= report["test_sets"]["L3"]["moves"]
+    # stop_when_sure: recorded the same way; a sure predictor stops episodes the rule alone goes on with
+    assert argmax["stop_when_sure"] == 1.0 and evaluation.is_fresh(out, copy, {"stop_when_sure": 1.0})
+    sure, _ = evaluation.evaluate_checkpoint(copy, ["L3"], progress=False, stop_when_sure=0.5)
+    assert sure["stop_when_sure"] == 0.5 and not evaluation.is_fresh(out, copy, {"stop_when_sure": 1.0})
+    assert sure["test_sets"]["L3"]["moves"] == 0  # at 0.5 the predictor is always sure enough, so it never looks
 
 
-def test_a_run_that_predates_the_greedy_rule_acts_by_its_profiles_rule_now():
-    """The rule changes no training, so a checkpoint without profile.greedy_moves is one trained under
-    its profile's rule as conf/profile/ says now (argmax for a profile of one's own)."""
+def test_a_run_that_predates_the_greedy_settings_acts_by_its_profiles_settings_now():
+    """They change no training, so a checkpoint without profile.greedy_moves or stop_when_sure is one
+    trained under its profile's values as conf/profile/ says now (the defaults for a profile of one's own)."""
     from omegaconf import OmegaConf
 
     from conftest import ROOT
-    from roep.checkpoint import checkpoint_greedy_moves
+    from roep.checkpoint import checkpoint_acting
 
     for name in ("quick", "smoke", "paper"):
-        now = OmegaConf.load(ROOT / "conf" / "profile" / f"{name}.yaml").greedy_moves
-        assert checkpoint_greedy_moves({"config": {"profile": {"name": name}}}) == now
-    assert checkpoint_greedy_moves({"config": {"profile": {"name": "mine"}}}) == "argmax"
-    assert checkpoint_greedy_moves({"config": {"profile": {"name": "quick", "greedy_moves": "argmax"}}}) == "argmax"
+        now = OmegaConf.load(ROOT / "conf" / "profile" / f"{name}.yaml")
+        assert checkpoint_acting({"config": {"profile": {"name": name}}}) == {
+            "greedy_moves": now.greedy_moves, "stop_when_sure": now.stop_when_sure}
+    assert checkpoint_acting({"config": {"profile": {"name": "mine"}}}) == {"greedy_moves": "argmax",
+                                                                              "stop_when_sure": 1.0}
+    kept = {"name": "quick", "greedy_moves": "argmax", "stop_when_sure": 0.9}
+    assert checkpoint_acting({"config": {"profile": kept}}) == {"greedy_moves": "argmax", "stop_when_sure": 0.9}

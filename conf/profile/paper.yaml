@@ -32,3 +32,4 @@ teacher_seen_pixels: null  # pixels of a partly hidden object that the teacher a
 imitation: {L1: 0.0, L2: 0.0, L3: 0.0, L4: 0.0}  # stage -> weight of imitating the oracle's move at every state the policy's own episodes reach (the paper: none)
 imitation_steps: 0  # extra steps of the imitation loss alone on each imitated batch (the move policy only; 0: none)
 greedy_moves: argmax  # how the learned move policy acts in evaluation: argmax (the paper's) | move_or_stop (ours: stop unless both moves together are likelier)
+stop_when_sure: 1.0  # acting greedily, stop where the predictor is surer of its answer than this: 1.0 never (the paper's)

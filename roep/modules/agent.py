@@ -20,10 +20,11 @@ from tensordict.nn import (
     TensorDictModule,
     TensorDictSequential,
 )
+from tensordict.nn.probabilistic import interaction_type
 from torch import nn
 from torchrl.modules import MaskedCategorical
 
-from roep.choices import GREEDY_MOVES, MOVE_INPUTS
+from roep.choices import GREEDY_MOVES, MOVE_INPUTS, NEVER_SURE
 from roep.env import ANSWERS, MOVES
 from roep.env.roep_env import STOP
 from roep.objects import NAMES
@@ -77,6 +78,25 @@ class MoveOrStop(MaskedCategorical):
 
 GREEDY = {"argmax": MaskedCategorical, "move_or_stop": MoveOrStop}  # profile.greedy_moves -> the distribution
 assert tuple(GREEDY) == GREEDY_MOVES
+RULED_OUT = -1e4  # the logit of a move that StopWhenSure rules out
+
+
+class StopWhenSure(nn.Module):
+    """Acting greedily (evaluation), stop wherever the predictor's probability of its own answer exceeds
+    `sure` (profile.stop_when_sure): a look cannot change an answer it is that sure of. Sampled moves
+    (training) are left as they are."""
+
+    def __init__(self, sure: float):
+        super().__init__()
+        self.sure = sure
+
+    def forward(self, move_logits: torch.Tensor, answer_logits: torch.Tensor) -> torch.Tensor:
+        if interaction_type() not in (InteractionType.DETERMINISTIC, InteractionType.MODE):
+            return move_logits
+        sure = answer_logits.softmax(-1).amax(-1, keepdim=True) > self.sure
+        stop_only = torch.full_like(move_logits, RULED_OUT)
+        stop_only[..., STOP] = 0.0
+        return torch.where(sure, stop_only, move_logits)
 
 
 def move_keys(move_input: str) -> list[str]:
@@ -95,11 +115,14 @@ class Agent(nn.Module):
 
     def __init__(self, weights: str = "auto", input_size: int = 224, dropout: float = 0.18, fusion: str = "concat",
                  autocast: bool = False, move_input: str = "memory", greedy_moves: str = "argmax",
-                 classifier: dict | None = None):
+                 stop_when_sure: float = NEVER_SURE, classifier: dict | None = None):
         super().__init__()
         if greedy_moves not in GREEDY:
             raise ValueError(f"greedy_moves={greedy_moves!r} is not valid; valid choices: {', '.join(GREEDY)}")
-        self.greedy_moves = greedy_moves  # only acting without sampling (evaluation) reads it
+        if not 0.5 <= stop_when_sure <= NEVER_SURE:
+            raise ValueError(f"stop_when_sure={stop_when_sure!r} is not valid; it must be in [0.5, 1.0] (1.0: never)")
+        # only acting without sampling (evaluation) reads them
+        self.greedy_moves, self.stop_when_sure = greedy_moves, stop_when_sure
         self.backbone = TensorDictModule(Backbone(weights, input_size, autocast), in_keys=["pixels"],
                                          out_keys=["features"])
         # fusion=detect_named's frozen classifier: the weights file's (a checkpoint passes its own)
@@ -116,8 +139,11 @@ class Agent(nn.Module):
         )
         self.move_keys = move_keys(move_input)
         move_dim = MEMORY_DIM + (head.out_dim if "visual" in self.move_keys else 0)
+        gate = ([TensorDictModule(StopWhenSure(stop_when_sure), in_keys=["move_logits", "answer_logits"],
+                                  out_keys=["move_logits"])] if stop_when_sure < NEVER_SURE else [])
         self.actor = ProbabilisticTensorDictSequential(
             TensorDictModule(action_head(move_dim), in_keys=self.move_keys, out_keys=["move_logits"]),
+            *gate,
             ProbabilisticTensorDictModule(
                 in_keys={"logits": "move_logits", "mask": "action_mask"}, out_keys=["move"],
                 distribution_class=GREEDY[greedy_moves], return_log_prob=True, log_prob_key="move_log_prob",
