@@ -9,6 +9,8 @@ env_fps      observations per second of ROEPEnv stepping random moves, batched a
 backbone_ms  frozen backbone, inference, per image (batched as in training), channels-last as the
              code runs it; backbone_ms_contiguous: the same with the default memory format (before);
              backbone_train_ms: the same backbone trained instead of frozen, forward + backward
+oracle_ms    the ground-truth oracle acting on one L4 scene from the start view until it stops (what
+             the teacher, the imitation targets and the reasoning metrics pay per episode, on the CPU)
 head_ms      the profile's trainable perception head (perception.fusion), forward + backward, per
              image; head_ms_by_fusion: every head option, in the same run
 train_eps    training episodes per second of the profile's L4 stage, end to end (a fresh agent), on the
@@ -69,6 +71,29 @@ def bench_env(renderer, batch: int, steps: int = 40) -> float:
         action = TensorDict(move=move, answer=torch.zeros(batch, dtype=torch.int64), batch_size=[batch])
         _, td = env.step_and_maybe_reset(td.update(action))
     return steps * batch / (time.perf_counter() - start)
+
+
+def bench_oracle(resolution: int, scenes: int = 200) -> float:
+    """Milliseconds per L4 scene of the oracle's moves from view 0 until it stops, with empty caches."""
+    from roep.env.roep_env import MAX_MOVES, STOP, VIEW_DELTA
+    from roep.modules import policies
+    from roep.scenes import SceneSampler
+    from roep.scenes.geometry import NUM_VIEWS
+
+    sampler = SceneSampler("L4", seed=2)
+    drawn = [sampler.sample() for _ in range(scenes)]
+    for cached in (policies.silhouette, policies.largest_pixels, policies.visibility):
+        cached.cache_clear()
+    seen = policies.SEEN.at(resolution)
+    start = time.perf_counter()
+    for scene in drawn:
+        view = 0
+        for _ in range(MAX_MOVES):
+            move = policies.oracle_move(scene.query, scene.objects, view, seen)
+            if move == STOP:
+                break
+            view = (view + VIEW_DELTA[move]) % NUM_VIEWS
+    return 1000 * (time.perf_counter() - start) / scenes
 
 
 def bench_networks(input_size: int, weights: str, batch: int = 32, frame: tuple[int, int] | None = None) -> dict:
@@ -178,6 +203,7 @@ def run(profile: str = "quick", train_episodes: int = 256) -> dict:
     render_fps = bench_render(renderer)
     render_segmentation_fps = bench_render(renderer, visible=True)
     env_fps = bench_env(renderer, p.parallel_episodes)
+    oracle_ms = bench_oracle(p.resolution)
     weights = cfg.perception.weights if Path(cfg.perception.weights).is_file() else "random"
     networks = bench_networks(cfg.perception.input_size, weights, frame=(renderer.height, renderer.width))
     heads = networks.pop("heads")
@@ -193,7 +219,7 @@ def run(profile: str = "quick", train_episodes: int = 256) -> dict:
             "batch": int(p.parallel_episodes), "threads": torch.get_num_threads(),
             "render_fps": round(render_fps, 1), "render_segmentation_fps": round(render_segmentation_fps, 1),
             "env_fps": round(env_fps, 1),
-            "env_over_render": round(env_fps / render_fps, 3), **{k: round(v, 2) for k, v in networks.items()},
+            "env_over_render": round(env_fps / render_fps, 3), "oracle_ms": round(oracle_ms, 2), **{k: round(v, 2) for k, v in networks.items()},
             "fusion": cfg.perception.fusion, "head_ms": round(heads[cfg.perception.fusion], 2),
             "head_ms_by_fusion": {k: round(v, 2) for k, v in heads.items()}, "train_eps": round(train_eps, 2),
             "train_episodes": train_episodes, "device": default,

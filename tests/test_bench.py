@@ -6,7 +6,7 @@ import pytest
 from conftest import run_cli
 
 KEYS = ("render_fps", "render_segmentation_fps", "env_fps", "env_over_render", "backbone_ms",
-        "backbone_ms_contiguous", "backbone_train_ms", "head_ms", "train_eps")
+        "backbone_ms_contiguous", "backbone_train_ms", "head_ms", "train_eps", "oracle_ms")
 
 
 def test_bench_json_has_every_key():

@@ -7,7 +7,7 @@ import torch
 from conftest import run_cli
 from roep.config import MAX_SEED, STAGE_ORDER
 from roep.env import ROEPEnv
-from roep.env.roep_env import CIRCLE_LEFT, CIRCLE_RIGHT
+from roep.env.roep_env import CIRCLE_LEFT, CIRCLE_RIGHT, STOP
 from roep.evaluation import (
     TEST_SETS,
     best_first_moves,
@@ -229,6 +229,28 @@ def test_seen_pixels_is_a_floor_counted_in_the_models_frames():
     assert seen_from(alone, [], far, Seen(1.0, never.pixels, sizes[far] / max(sizes) - 1e-6, 160))
 
 
+def test_the_oracles_views_are_decided_on_first_reading_as_if_all_at_once():
+    """visibility() decides a view of a row only when it is read (the oracle mostly reads the view it
+    stands at); whatever the order, each view's answer is seen_from's for that view."""
+    from roep.modules.policies import oracle_move, seen_from, visibility
+    from roep.scenes.geometry import NUM_VIEWS
+
+    sampler, seen = SceneSampler("L4", seed=9), Seen(0.5, 40, 0.8, 160)
+    moved = 0
+    for _ in range(40):
+        scene = sampler.sample()
+        moved += oracle_move(scene.query, scene.objects, 0, seen) != STOP
+        rows = visibility(scene.query, scene.objects, seen)
+        assert len(rows) >= len(scene.objects)
+        for k, (obj, row) in enumerate(zip(scene.objects, rows)):
+            others = [o for j, o in enumerate(scene.objects) if j != k]
+            assert len(row) == NUM_VIEWS and list(row)[::-1] == [row[v] for v in reversed(range(NUM_VIEWS))]
+            assert tuple(row) == tuple(seen_from(obj, others, v, seen) for v in range(NUM_VIEWS))
+        with pytest.raises(IndexError):
+            rows[0][NUM_VIEWS]
+    assert 0 < moved < 40  # scenes where the oracle moves and scenes where it does not
+
+
 def test_seen_defaults_are_the_evaluate_configs():
     from roep.config import EvaluateConfig
 
@@ -239,7 +261,6 @@ def test_seen_defaults_are_the_evaluate_configs():
 def test_first_move_agreement_counts_recorded_first_actions():
     from tensordict import TensorDict
 
-    from roep.env.roep_env import CIRCLE_LEFT, STOP
     from roep.evaluation import first_move_agreement, table_says_move
     from roep.objects import word_index
     from roep.scenes import SceneSampler
@@ -306,7 +327,6 @@ def test_move_or_stop_moves_where_the_wish_to_move_is_split_between_the_sides():
     the moves' probability is split (0.3 / 0.3 / 0.4)."""
     from torchrl.modules import MaskedCategorical
 
-    from roep.env.roep_env import STOP
     from roep.modules.agent import MoveOrStop
 
     probs = torch.tensor([[0.3, 0.3, 0.4], [0.1, 0.2, 0.7], [0.2, 0.5, 0.3]])

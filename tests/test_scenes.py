@@ -98,6 +98,31 @@ def test_visible_fraction_detects_a_hidden_object():
     assert visible_fraction(side, box) == 1.0
 
 
+def test_silhouette_contains_the_points_inside_one_of_its_parts():
+    """Silhouette.contains tests all parts' edges in one product; a point is inside where it is inside
+    one part's convex hull (matplotlib's polygon test as the reference, away from the edges)."""
+    from matplotlib.path import Path
+    from scipy.spatial import ConvexHull
+
+    from roep.scenes.geometry import placed_part_points, project
+
+    rng = np.random.default_rng(0)
+    for name, view in (("cracker_box", 0), ("pitcher", 5), ("desktop_plant", 9), ("marble", 3)):
+        sil = Silhouette(name, 0.05, -0.1, 0.7, view=view)
+        hulls = []
+        for part in placed_part_points(name, 0.05, -0.1, 0.7):
+            uv, _ = project(part, view, 256, "square")
+            hulls.append(Path(uv[ConvexHull(uv).vertices]))
+        points = rng.uniform(sil.lo - 2, sil.hi + 2, size=(4000, 2))
+        inside = sil.contains(points)
+        far_from_edges = np.all([~h.contains_points(points, radius=0.02) | h.contains_points(points, radius=-0.02)
+                                 for h in hulls], axis=0)
+        reference = np.any([h.contains_points(points) for h in hulls], axis=0)
+        assert far_from_edges.mean() > 0.95 and 0 < reference.sum() < len(points)
+        assert np.array_equal(inside[far_from_edges], reference[far_from_edges]), name
+        assert np.array_equal(sil.samples(), sil.samples()) and not sil.samples().flags.writeable
+
+
 def test_seeding_reproduces_and_seeds_differ():
     s1, s2, s3 = SceneSampler("L4", seed=11), SceneSampler("L4", seed=11), SceneSampler("L4", seed=12)
     first = [s1.sample() for _ in range(50)]

@@ -5,6 +5,7 @@ network for prediction, so only the prediction path is trained with them.
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from functools import lru_cache
 
@@ -81,16 +82,36 @@ def seen_from(target, others, view: int, seen: Seen = SEEN) -> bool:
     share = min((visible_fraction(sil, silhouette(tuple(o), view)) for o in others), default=1.0)
     if share < seen.share or not seen.pixels:  # the pixel floor's 12 views only where it can decide
         return share >= seen.share
-    floor = min(seen.pixels, seen.of_largest * largest_pixels(target, seen.resolution))
-    return share * sil.pixels(seen.resolution) >= floor
+    showing = share * sil.pixels(seen.resolution)
+    if showing >= seen.pixels:  # above the floor whatever the most it ever shows
+        return True
+    return showing >= min(seen.pixels, seen.of_largest * largest_pixels(target, seen.resolution))
+
+
+class Sight(Sequence):
+    """Whether each of the 12 views shows one object of a scene, decided for a view when it is first
+    read: the oracle mostly asks about the view it stands at and the next few, not all twelve."""
+
+    def __init__(self, target: tuple, others: tuple, seen: Seen):
+        self.target, self.others, self.seen = target, others, seen
+        self._views: dict[int, bool] = {}
+
+    def __len__(self) -> int:
+        return NUM_VIEWS
+
+    def __getitem__(self, view: int) -> bool:
+        if not 0 <= view < NUM_VIEWS:
+            raise IndexError(view)
+        if view not in self._views:
+            self._views[view] = seen_from(self.target, self.others, view, self.seen)
+        return self._views[view]
 
 
 @lru_cache(maxsize=4096)
-def visibility(query: str, objects: tuple, seen: Seen = SEEN) -> tuple[tuple[bool, ...], ...]:
+def visibility(query: str, objects: tuple, seen: Seen = SEEN) -> tuple[Sight, ...]:
     """For each object of the scene, and then for a probe of the query's size hidden just behind the
-    largest object that is larger than the query (if any), whether each of the 12 views shows it."""
-    rows = [tuple(seen_from(o, [p for p in objects if p is not o], v, seen) for v in range(NUM_VIEWS))
-            for o in objects]
+    largest object that is larger than the query (if any), which of the 12 views show it."""
+    rows = [Sight(o, tuple(p for p in objects if p is not o), seen) for o in objects]
     larger = [o for o in objects if size_rank(o[0]) < size_rank(query)]
     if larger:
         occluder = min(larger, key=lambda o: size_rank(o[0]))
@@ -98,7 +119,7 @@ def visibility(query: str, objects: tuple, seen: Seen = SEEN) -> tuple[tuple[boo
         ray /= np.linalg.norm(ray)
         depth = CATALOG[occluder[0]].footprint_radius + CATALOG[query].footprint_radius + 0.01
         probe = (query, *(np.array(occluder[1:3]) + depth * ray).tolist(), 0.0)
-        rows.append(tuple(seen_from(probe, list(objects), v, seen) for v in range(NUM_VIEWS)))
+        rows.append(Sight(probe, tuple(objects), seen))
     return tuple(rows)
 
 
@@ -107,13 +128,13 @@ def scene_objects(objects: torch.Tensor, poses: torch.Tensor) -> tuple:
     return tuple((NAMES[int(k)], *map(float, p)) for k, p in zip(objects, poses) if k >= 0)
 
 
-def moves_to_see(target: tuple[bool, ...], view: int) -> dict[int, int]:
+def moves_to_see(target: Sequence[bool], view: int) -> dict[int, int]:
     """For circle_right and circle_left, the moves from `view` to the first view that shows `target`."""
     return {move: next(k for k in range(1, NUM_VIEWS) if target[(view + delta * k) % NUM_VIEWS])
             for move, delta in VIEW_DELTA.items()}
 
 
-def oracle_target(query: str, objects: tuple, view: int, seen: Seen = SEEN) -> tuple[bool, ...] | None:
+def oracle_target(query: str, objects: tuple, view: int, seen: Seen = SEEN) -> Sight | None:
     """The views that show what must still be seen before answering, or None to answer now.
 
     The reasoning table with perfect perception: the queried object, while it is on the table and
@@ -133,6 +154,16 @@ def oracle_target(query: str, objects: tuple, view: int, seen: Seen = SEEN) -> t
     return None if target[view] else target
 
 
+def oracle_move(query: str, objects: tuple, view: int, seen: Seen = SEEN) -> int:
+    """The oracle's action from `view`: STOP when nothing is left to see (or no view shows it), else
+    the side that shows it in fewer moves (circle_right on a tie)."""
+    target = oracle_target(query, objects, view, seen)
+    if target is None or not any(target):
+        return STOP
+    steps = moves_to_see(target, view)
+    return CIRCLE_RIGHT if steps[CIRCLE_RIGHT] <= steps[CIRCLE_LEFT] else CIRCLE_LEFT
+
+
 class Oracle(nn.Module):
     """Ground truth from `info`: moves only while the queried object could be hidden from the current
     view, towards the side that shows the hiding place in fewer moves; evaluation only. `seen`: how
@@ -145,14 +176,8 @@ class Oracle(nn.Module):
     def forward(self, query, moves, view, objects, poses):
         out = torch.full_like(moves, STOP)
         for i in range(len(moves)):
-            if moves[i] >= MAX_MOVES:
-                continue
-            v = int(view[i])
-            target = oracle_target(NAMES[int(query[i])], scene_objects(objects[i], poses[i]), v, self.seen)
-            if target is None or not any(target):
-                continue
-            steps = moves_to_see(target, v)
-            out[i] = CIRCLE_RIGHT if steps[CIRCLE_RIGHT] <= steps[CIRCLE_LEFT] else CIRCLE_LEFT
+            if moves[i] < MAX_MOVES:
+                out[i] = oracle_move(NAMES[int(query[i])], scene_objects(objects[i], poses[i]), int(view[i]), self.seen)
         return out
 
 

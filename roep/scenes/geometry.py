@@ -118,7 +118,7 @@ class Silhouette:
 
     def __init__(self, name: str, x: float, y: float, yaw: float, view: int = 0, resolution: int = 256,
                  framing: str = "square"):
-        self.polygons = []
+        equations = []
         parts = placed_part_points(name, x, y, yaw)
         all_uv, _ = project(np.concatenate(parts), view, resolution, framing)  # one projection for every part
         start = 0
@@ -128,17 +128,22 @@ class Silhouette:
                 hull = ConvexHull(uv)
             except QhullError:  # a part seen exactly edge-on has no area
                 continue
-            self.polygons.append(hull.equations)
+            equations.append(hull.equations)
+        # every polygon's edges in one array, so that a point test is one product (see contains)
+        self.edges = np.concatenate(equations) if equations else np.zeros((0, 3))
+        self.polygon_starts = np.cumsum([0] + [len(eq) for eq in equations[:-1]]) if equations else None
         position, _ = camera_pose(view)
         self.distance = float(np.hypot(x - position[0], y - position[1]))
         self.lo, self.hi = all_uv.min(axis=0), all_uv.max(axis=0)
         self.resolution, self.area = resolution, None  # area: in pixels at `resolution`, on first use
+        self._grid_samples = None  # samples(SAMPLE_GRID), on first use: shares and areas both read it
 
     def contains(self, uv: np.ndarray) -> np.ndarray:
-        inside = np.zeros(len(uv), dtype=bool)
-        for eq in self.polygons:
-            inside |= np.all(uv @ eq[:, :2].T + eq[:, 2] <= 1e-9, axis=1)
-        return inside
+        """Whether each point lies inside (or on) one of the polygons: on the inner side of all its edges."""
+        if self.polygon_starts is None:
+            return np.zeros(len(uv), dtype=bool)
+        outside_by = uv @ self.edges[:, :2].T + self.edges[:, 2]  # [points, edges of all polygons]
+        return (np.maximum.reduceat(outside_by, self.polygon_starts, axis=1) <= 1e-9).any(axis=1)
 
     def pixels(self, resolution: int) -> float:
         """The silhouette's area in pixels of a frame `resolution` pixels wide (either framing: the
@@ -148,11 +153,17 @@ class Silhouette:
         return self.area * (resolution / self.resolution) ** 2
 
     def samples(self, n: int = SAMPLE_GRID) -> np.ndarray:
-        """Points of an n x n grid over the bounding box that fall inside the silhouette."""
+        """Points of an n x n grid over the bounding box that fall inside the silhouette (read-only)."""
+        if n == SAMPLE_GRID and self._grid_samples is not None:
+            return self._grid_samples
         us = np.linspace(self.lo[0], self.hi[0], n)
         vs = np.linspace(self.lo[1], self.hi[1], n)
         grid = np.stack(np.meshgrid(us, vs), axis=-1).reshape(-1, 2)
-        return grid[self.contains(grid)]
+        inside = grid[self.contains(grid)]
+        inside.setflags(write=False)
+        if n == SAMPLE_GRID:
+            self._grid_samples = inside
+        return inside
 
 
 def visible_fraction(target: Silhouette, other: Silhouette) -> float:
