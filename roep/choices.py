@@ -16,7 +16,7 @@ POLICIES = ("learned", "passive", "random", "exhaustive", "oracle")  # roep.modu
 FUSIONS = ("concat", "film", "detect", "detect_where", "detect_named", "detect_inventory")  # roep.modules.perception
 CLASSIFIER_FUSIONS = ("detect_named", "detect_inventory")  # the heads that read the backbone file's pretraining classifier
 # roep.modules.agent: what the move policy and its baseline read: the memory m_t (the paper's), or m_t and v_t
-MOVE_INPUTS = ("memory", "memory_visual")
+MOVE_INPUTS = ("memory", "memory_visual", "memory_visual_belief")
 # how the learned move policy acts greedily (roep.modules.agent.GREEDY): the likeliest of its three
 # actions (the paper's, and what runs before the setting used), or stop unless moving (either side)
 # is likelier than stopping, then the likelier side

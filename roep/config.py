@@ -40,7 +40,8 @@ class ProfileConfig:
     perception_weights: str = "auto"
     fusion: str = "concat"  # the perception head (roep.modules.perception.FUSIONS); concat = the paper's
     # what the move policy and its baseline read (roep.choices.MOVE_INPUTS): memory = the paper's m_t;
-    # memory_visual = m_t beside this view's visual vector v_t (ours), both detached
+    # memory_visual = m_t beside this view's visual vector v_t (ours), both detached;
+    # memory_visual_belief = also the predictor's answer logits on m_t (ours), how sure it is now
     move_input: str = "memory"
     lr: float = 1e-4
     actor_lr: Optional[float] = None

@@ -120,7 +120,7 @@ def test_stop_when_sure_stops_greedy_episodes_only_where_the_predictor_is_sure(e
 
 @pytest.mark.parametrize("fusion,advantage,move_input", [(f, "baseline", "memory") for f in perception.FUSIONS]
                          + [("detect", "stop", "memory"), ("detect_where", "baseline", "memory_visual"),
-                            ("detect", "stop", "memory_visual")])
+                            ("detect", "stop", "memory_visual"), ("detect_where", "baseline", "memory_visual_belief")])
 def test_gradient_routing(fusion, advantage, move_input, env, named_weights):
     """Each loss alone reaches exactly the parameters the paper says it trains, whatever the head and
     whatever the move policy reads (the visual vector too is detached for it)."""
@@ -140,12 +140,15 @@ def test_gradient_routing(fusion, advantage, move_input, env, named_weights):
         assert all(p.grad is None for p in agent.backbone.parameters())
 
 
-def test_move_policy_reading_the_visual_vector(env):
-    """move_input=memory_visual: the move policy and its baseline read [m_t, v_t]; the loss recomputes
-    the very move probabilities the agent acted with, and they change with v_t alone."""
+@pytest.mark.parametrize("move_input", ["memory_visual", "memory_visual_belief"])
+def test_move_policy_reading_the_visual_vector(env, move_input):
+    """move_input=memory_visual: the move policy and its baseline read [m_t, v_t] (memory_visual_belief:
+    and the predictor's answer logits); the loss recomputes the very move probabilities the agent acted
+    with, and they change with v_t alone (and with the predictor alone)."""
     torch.manual_seed(0)
-    agent = Agent("random", input_size=RES, fusion="detect_where", move_input="memory_visual").eval()
-    assert agent.actor[0].in_keys == ["memory", "visual"] and agent.baseline.in_keys == ["memory", "visual"]
+    agent = Agent("random", input_size=RES, fusion="detect_where", move_input=move_input).eval()
+    reads = ["memory", "visual"] + (["answer_logits"] if move_input == "memory_visual_belief" else [])
+    assert agent.actor[0].in_keys == reads and agent.baseline.in_keys == reads
     episodes = collect_episodes(env, agent.policy(), agent.initial_memory(6), keep=("move_log_prob",))
     steps, loss_fn = episodes["steps"], ROEPLoss(agent)
     states = loss_fn.states(steps)
@@ -157,7 +160,11 @@ def test_move_policy_reading_the_visual_vector(env):
     blind = states.clone().set("visual", torch.zeros_like(states["visual"]))
     assert not torch.allclose(loss_fn.move_logits(blind)[mask], loss_fn.move_logits(states)[mask])
     assert not torch.allclose(loss_fn.values(blind)[mask], loss_fn.values(states)[mask])
-    with pytest.raises(ValueError, match="move_input='view' is not valid; valid choices: memory, memory_visual"):
+    before = loss_fn.move_logits(states)[mask]
+    with torch.no_grad():
+        agent.predictor[0].module.weight.mul_(3.0)  # surer answers, the same memory
+    assert torch.allclose(loss_fn.move_logits(states)[mask], before) == (move_input == "memory_visual")
+    with pytest.raises(ValueError, match="move_input='view' is not valid; valid choices: memory, memory_visual, memory_visual_belief"):
         Agent("random", input_size=RES, move_input="view")
 
 

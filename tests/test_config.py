@@ -100,7 +100,7 @@ def test_evaluate_config_matches_dataclass():
     (["perception.fusion=detect_inventory"], "perception.fusion=detect_inventory needs a backbone file that keeps "
                                              "its pretraining classifier; perception.weights="),
     (["profile.move_states=clean"], "profile.move_states='clean' is not valid; valid choices: training, acting"),
-    (["profile.move_input=view"], "perception.move_input='view' is not valid; valid choices: memory, memory_visual"),
+    (["profile.move_input=view"], "perception.move_input='view' is not valid; valid choices: memory, memory_visual, memory_visual_belief"),
     (["seed=1000000"], "seed=1000000 is not valid; it must be an integer in [0, 1000000)"),
     (["optim.actor_lr=0"], "optim.actor_lr=0.0 is not valid"),
     (["profile.fresh_actor_stages=[L5]"], "profile.fresh_actor_stages='L5' is not valid; valid choices: L1"),

@@ -2,7 +2,8 @@
 
 L_p, cross-entropy of the existence prediction after the last step, trains the predictor, memory,
 word embedding and perception head. L_a, REINFORCE with the learned baseline, and L_b, the
-baseline's squared error to the return, read a detached memory (and v_t with move_input=memory_visual),
+baseline's squared error to the return, read a detached memory (and v_t with move_input=memory_visual,
+and the predictor's answer logits with memory_visual_belief),
 so they train only the action head and the baseline. The forward pass is recomputed from the stored
 backbone features of the episodes (the frozen backbone is not run again).
 
@@ -104,11 +105,11 @@ class ROEPLoss(LossModule):
 
     def move_logits(self, states: TensorDictBase) -> torch.Tensor:
         """[B, T, moves]: the action head on what it reads (agent.move_keys) of `states`, detached."""
-        return self.agent.actor[0].module(*(states[k] for k in self.agent.move_keys))
+        return self.agent.actor[0].module(*self.agent.move_inputs(states))
 
     def values(self, states: TensorDictBase) -> torch.Tensor:
         """[B, T]: the baseline b on what it reads of `states`, detached."""
-        return self.agent.baseline.module(*(states[k] for k in self.agent.move_keys)).squeeze(-1)
+        return self.agent.baseline.module(*self.agent.move_inputs(states)).squeeze(-1)
 
     @torch.no_grad()
     def stop_rewards(self, episodes: TensorDictBase) -> torch.Tensor:

@@ -6,7 +6,8 @@
     memory -> predictor -> answer_logits -> answer
     memory.detach() -> actor -> move_logits -> move (masked by action_mask)
     memory.detach() -> baseline -> value
-    (move_input=memory_visual, ours: the actor and the baseline read [memory, visual], both detached)
+    (move_input=memory_visual, ours: the actor and the baseline read [memory, visual], both detached;
+     memory_visual_belief: also the predictor's answer_logits, how sure it is of its answer now)
 
 The memory is carried from step to step in the tensordict under "memory" and starts at zero.
 """
@@ -99,11 +100,16 @@ class StopWhenSure(nn.Module):
         return torch.where(sure, stop_only, move_logits)
 
 
+MOVE_KEYS = {"memory": ["memory"], "memory_visual": ["memory", "visual"],
+             "memory_visual_belief": ["memory", "visual", "answer_logits"]}
+assert tuple(MOVE_KEYS) == MOVE_INPUTS
+
+
 def move_keys(move_input: str) -> list[str]:
     """What the move policy and its baseline read (roep.choices.MOVE_INPUTS), in order."""
     if move_input not in MOVE_INPUTS:
         raise ValueError(f"move_input={move_input!r} is not valid; valid choices: {', '.join(MOVE_INPUTS)}")
-    return ["memory"] if move_input == "memory" else ["memory", "visual"]
+    return MOVE_KEYS[move_input]
 
 
 def action_head(in_dim: int = MEMORY_DIM) -> nn.Module:
@@ -138,7 +144,8 @@ class Agent(nn.Module):
             TensorDictModule(Argmax(), in_keys=["answer_logits"], out_keys=["answer"]),
         )
         self.move_keys = move_keys(move_input)
-        move_dim = MEMORY_DIM + (head.out_dim if "visual" in self.move_keys else 0)
+        move_dim = (MEMORY_DIM + (head.out_dim if "visual" in self.move_keys else 0)
+                    + (len(ANSWERS) if "answer_logits" in self.move_keys else 0))
         gate = ([TensorDictModule(StopWhenSure(stop_when_sure), in_keys=["move_logits", "answer_logits"],
                                   out_keys=["move_logits"])] if stop_when_sure < NEVER_SURE else [])
         self.actor = ProbabilisticTensorDictSequential(
@@ -169,6 +176,12 @@ class Agent(nn.Module):
         query's index where fusion=detect_named)."""
         inputs = {"features": features, "word": word, "query": query}
         return self.head.module(*(inputs[key] for key in self.head.in_keys))
+
+    def move_inputs(self, states) -> list[torch.Tensor]:
+        """What the move policy and its baseline read (move_keys) of recomputed `states` (the loss's:
+        memory and visual), the predictor's answer_logits computed from the memory where they read them."""
+        return [self.predictor[0].module(states["memory"]) if key == "answer_logits" and key not in states.keys()
+                else states[key] for key in self.move_keys]
 
     def reset_move_policy(self) -> None:
         """Re-initialise the action head and the baseline: a policy that earlier stages taught never
