@@ -6,7 +6,7 @@ framing: square  # the whole 58-degree view (the paper does not record its camer
 input_size: 224
 perception_weights: auto
 fusion: concat  # the paper's head: two 3x3 convs, average pool, query joined in the memory
-move_input: memory  # what the move policy and its baseline read: memory (m_t, the paper's) | memory_visual (ours: m_t beside this view's v_t)
+move_input: memory  # what the move policy and its baseline read: memory (m_t, the paper's) | memory_visual (ours: m_t beside this view's v_t) | memory_visual_belief (ours: and the predictor's answer logits)
 lr: 1.0e-4
 episodes: {L1: 900000, L2: 900000, L3: 400000, L4: 400000}
 parallel_episodes: 32

@@ -20,7 +20,7 @@ perception_weights: weights/backbone_mixed_table160_long_cls.pt
 # object anywhere in view, so that the move policy can count what it sees (roep.modules.perception;
 # BENCHMARKS.md, sessions 16-20)
 fusion: detect_inventory
-move_input: memory_visual  # what the move policy and its baseline read: memory (m_t, the paper's) | memory_visual (ours: m_t beside this view's v_t)
+move_input: memory_visual  # what the move policy and its baseline read: memory (m_t, the paper's) | memory_visual (ours: m_t beside this view's v_t) | memory_visual_belief (ours: and the predictor's answer logits)
 lr: 1.0e-3
 episodes: {L1: 4096, L2: 4096, L3: 6144, L4: 6144}
 parallel_episodes: 32

@@ -5,7 +5,7 @@ framing: square
 input_size: 32
 perception_weights: random
 fusion: detect
-move_input: memory  # what the move policy and its baseline read: memory (m_t, the paper's) | memory_visual (ours: m_t beside this view's v_t)
+move_input: memory  # what the move policy and its baseline read: memory (m_t, the paper's) | memory_visual (ours: m_t beside this view's v_t) | memory_visual_belief (ours: and the predictor's answer logits)
 lr: 1.0e-3
 episodes: {L1: 32, L2: 32, L3: 32, L4: 32}
 parallel_episodes: 8
