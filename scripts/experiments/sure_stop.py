@@ -8,7 +8,7 @@ probability of its own answer (from the memory after this view) is above C: then
 is the rule alone. Hypothesis: the moves where none is needed come where the predictor is already
 sure (an absent object with both objects in view), the needed looks where it is not (the query may
 hide behind an object). Every (checkpoint, C) plays the same first EPISODES episodes of L2, L3 and
-L4 together, on copies of each checkpoint under outputs/sure_stop/ (its own eval.json stays), each
+L4 together, on copies of each checkpoint under outputs/sure_stop/e<EPISODES>/ (its own eval.json stays), each
 copy's eval.json recording its C.
 """
 import shutil
@@ -34,9 +34,14 @@ def main(argv: list[str]) -> int:
     load_agent = evaluation.load_agent
     evaluation.load_agent = lambda checkpoint, device, autocast, greedy_moves, stop_when_sure: load_agent(
         checkpoint, device, autocast, greedy_moves, next(gates))
+    # each copy named by its run's directory and the two above it (outputs/irrl/seed0/quick -> irrl_seed0_quick)
+    names = {c: "_".join(c.resolve().parent.parent.parts[-3:]) for c in checkpoints}
+    if len(set(names.values())) < len(names):
+        print(f"error: two checkpoints would share a copy's name: {sorted(names.values())}", file=sys.stderr)
+        return 2
     jobs = []
     for checkpoint, sure in runs:
-        copy = Path("outputs/sure_stop") / f"e{episodes}" / f"{checkpoint.parent.parent.name}-c{sure}" / "final.pt"
+        copy = Path("outputs/sure_stop") / f"e{episodes}" / f"{names[checkpoint]}-c{sure}" / "final.pt"
         copy.parent.mkdir(parents=True, exist_ok=True)
         shutil.copy(checkpoint, copy)
         jobs.append(EvalJob(copy, ["L2", "L3", "L4"]))
