@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from roep.choices import ACTING_DEFAULTS, profile_acting
+from roep.choices import ACTING_DEFAULTS, NEVER_SURE, profile_acting
 from roep.errors import CheckpointError, ConfigError, first_line
 from roep.io import atomic_path
 from roep.scenes import LEVELS
@@ -194,11 +194,13 @@ def load_agent(checkpoint: str | Path, device="cpu", autocast: bool | None = Non
 
 
 def checkpoint_acting(state: dict) -> dict:
-    """{greedy_moves, stop_when_sure}: how a checkpoint's run acts greedily; a setting the run predates
-    is its profile's as it is now: neither changes training, so such a run is one trained under it."""
+    """{greedy_moves, stop_when_sure}: how a checkpoint's run acts greedily. Neither changes training.
+    A run that predates greedy_moves acts by its profile's as it is now (results/quick and the shipped
+    model were evaluated so); one that predates stop_when_sure never stops early, as it was evaluated
+    and shipped, so that its recorded figures stay its own (evaluate.py stop_when_sure=C tries the gate)."""
     profile = state["config"]["profile"]
-    now = profile_acting(profile["name"])
-    return {key: profile[key] if key in profile else now[key] for key in ACTING_DEFAULTS}
+    predates = {**profile_acting(profile["name"]), "stop_when_sure": NEVER_SURE}
+    return {key: profile[key] if key in profile else predates[key] for key in ACTING_DEFAULTS}
 
 
 def checkpoints_newest_first(stage_dir: Path) -> list[Path]:

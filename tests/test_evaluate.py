@@ -366,18 +366,20 @@ def test_the_greedy_move_rule_is_recorded_and_another_one_evaluates_again(smoke_
     assert sure["test_sets"]["L3"]["moves"] == 0  # at 0.5 the predictor is always sure enough, so it never looks
 
 
-def test_a_run_that_predates_the_greedy_settings_acts_by_its_profiles_settings_now():
-    """They change no training, so a checkpoint without profile.greedy_moves or stop_when_sure is one
-    trained under its profile's values as conf/profile/ says now (the defaults for a profile of one's own)."""
+def test_a_run_that_predates_the_greedy_settings_acts_as_it_was_evaluated():
+    """A checkpoint without profile.greedy_moves acts by its profile's rule as conf/profile/ says now
+    (the defaults for a profile of one's own); one without stop_when_sure never stops early, as it was
+    evaluated and shipped (quick says 0.99 now)."""
     from omegaconf import OmegaConf
 
     from conftest import ROOT
     from roep.checkpoint import checkpoint_acting
 
+    assert OmegaConf.load(ROOT / "conf" / "profile" / "quick.yaml").stop_when_sure < 1.0
     for name in ("quick", "smoke", "paper"):
         now = OmegaConf.load(ROOT / "conf" / "profile" / f"{name}.yaml")
         assert checkpoint_acting({"config": {"profile": {"name": name}}}) == {
-            "greedy_moves": now.greedy_moves, "stop_when_sure": now.stop_when_sure}
+            "greedy_moves": now.greedy_moves, "stop_when_sure": 1.0}
     assert checkpoint_acting({"config": {"profile": {"name": "mine"}}}) == {"greedy_moves": "argmax",
                                                                               "stop_when_sure": 1.0}
     kept = {"name": "quick", "greedy_moves": "argmax", "stop_when_sure": 0.9}
