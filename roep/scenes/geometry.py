@@ -131,16 +131,16 @@ class Silhouette:
             equations.append(hull.equations)
         # every polygon's edges in one array, so that a point test is one product (see contains)
         self.edges = np.concatenate(equations) if equations else np.zeros((0, 3))
-        self.polygon_starts = np.cumsum([0] + [len(eq) for eq in equations[:-1]]) if equations else None
+        self.polygon_starts = np.cumsum([0] + [len(eq) for eq in equations[:-1]])
         position, _ = camera_pose(view)
         self.distance = float(np.hypot(x - position[0], y - position[1]))
         self.lo, self.hi = all_uv.min(axis=0), all_uv.max(axis=0)
         self.resolution, self.area = resolution, None  # area: in pixels at `resolution`, on first use
-        self._grid_samples = None  # samples(SAMPLE_GRID), on first use: shares and areas both read it
+        self._samples = None  # samples(), on first use: shares and areas both read it
 
     def contains(self, uv: np.ndarray) -> np.ndarray:
         """Whether each point lies inside (or on) one of the polygons: on the inner side of all its edges."""
-        if self.polygon_starts is None:
+        if not len(self.edges):
             return np.zeros(len(uv), dtype=bool)
         outside_by = uv @ self.edges[:, :2].T + self.edges[:, 2]  # [points, edges of all polygons]
         return (np.maximum.reduceat(outside_by, self.polygon_starts, axis=1) <= 1e-9).any(axis=1)
@@ -149,21 +149,19 @@ class Silhouette:
         """The silhouette's area in pixels of a frame `resolution` pixels wide (either framing: the
         table frame keeps the square one's focal length), from the grid of `samples`."""
         if self.area is None:
-            self.area = float(np.prod(self.hi - self.lo)) * len(self.samples(SAMPLE_GRID)) / SAMPLE_GRID ** 2
+            self.area = float(np.prod(self.hi - self.lo)) * len(self.samples()) / SAMPLE_GRID ** 2
         return self.area * (resolution / self.resolution) ** 2
 
-    def samples(self, n: int = SAMPLE_GRID) -> np.ndarray:
-        """Points of an n x n grid over the bounding box that fall inside the silhouette (read-only)."""
-        if n == SAMPLE_GRID and self._grid_samples is not None:
-            return self._grid_samples
-        us = np.linspace(self.lo[0], self.hi[0], n)
-        vs = np.linspace(self.lo[1], self.hi[1], n)
-        grid = np.stack(np.meshgrid(us, vs), axis=-1).reshape(-1, 2)
-        inside = grid[self.contains(grid)]
-        inside.setflags(write=False)
-        if n == SAMPLE_GRID:
-            self._grid_samples = inside
-        return inside
+    def samples(self) -> np.ndarray:
+        """Points of the SAMPLE_GRID x SAMPLE_GRID grid over the bounding box that fall inside the
+        silhouette (computed once, read-only)."""
+        if self._samples is None:
+            us = np.linspace(self.lo[0], self.hi[0], SAMPLE_GRID)
+            vs = np.linspace(self.lo[1], self.hi[1], SAMPLE_GRID)
+            grid = np.stack(np.meshgrid(us, vs), axis=-1).reshape(-1, 2)
+            self._samples = grid[self.contains(grid)]
+            self._samples.setflags(write=False)
+        return self._samples
 
 
 def visible_fraction(target: Silhouette, other: Silhouette) -> float:
