@@ -195,9 +195,9 @@ def load_agent(checkpoint: str | Path, device="cpu", autocast: bool | None = Non
 
 def checkpoint_acting(state: dict) -> dict:
     """{greedy_moves, stop_when_sure}: how a checkpoint's run acts greedily. Neither changes training.
-    A run that predates greedy_moves acts by its profile's as it is now (results/quick and the shipped
-    model were evaluated so); one that predates stop_when_sure never stops early, as it was evaluated
-    and shipped, so that its recorded figures stay its own (evaluate.py stop_when_sure=C tries the gate)."""
+    A run that predates greedy_moves acts by its profile's as it is now (session 15 evaluated session
+    14's runs so); one that predates stop_when_sure never stops early, as such runs were evaluated, so
+    that their recorded figures stay their own (evaluate.py stop_when_sure=C tries the gate)."""
     profile = state["config"]["profile"]
     predates = {**profile_acting(profile["name"]), "stop_when_sure": NEVER_SURE}
     return {key: profile[key] if key in profile else predates[key] for key in ACTING_DEFAULTS}

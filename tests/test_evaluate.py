@@ -368,8 +368,8 @@ def test_the_greedy_move_rule_is_recorded_and_another_one_evaluates_again(smoke_
 
 def test_a_run_that_predates_the_greedy_settings_acts_as_it_was_evaluated():
     """A checkpoint without profile.greedy_moves acts by its profile's rule as conf/profile/ says now
-    (the defaults for a profile of one's own); one without stop_when_sure never stops early, as it was
-    evaluated and shipped (quick says 0.99 now)."""
+    (the defaults for a profile of one's own); one without stop_when_sure never stops early, as such
+    runs were evaluated (quick says 0.99 now)."""
     from omegaconf import OmegaConf
 
     from conftest import ROOT
