@@ -44,6 +44,16 @@ def test_different_seeds_give_different_scenes():
     assert scenes(stage_seed(0, "L4")) == scenes(stage_seed(0, "L4"))
     assert scenes(stage_seed(0, "L4")) != scenes(stage_seed(1, "L4"))
     assert scenes(stage_seed(0, "L4")) != scenes(seed_of_test_set("L4"))
+    assert scenes(seed_of_test_set("L4-validation")) != scenes(seed_of_test_set("L4"))
+
+
+def test_validation_sets_keep_the_test_sets_seeds():
+    # a set added later must not move an earlier one's seed: the committed results name them
+    assert [seed_of_test_set(n) for n in ("L1", "L4", "L3-holdout")] == [10**9, 10**9 + 3, 10**9 + 7]
+    assert check_test_sets(["L4-validation"], "none") == ("L4-validation",)
+    assert check_test_sets(["L2-validation", "L3-holdout"], "21") == ("L2-validation", "L3-holdout")
+    with pytest.raises(ValueError, match="unknown test set 'L5-validation'; valid test sets: L1, L2"):
+        check_test_sets(["L5-validation"], "none")
 
 
 def test_reasoning_table():

@@ -1,7 +1,9 @@
 """The fixed test sets and the holdout draw of a run: which scenes a model is tested on.
 
 Every test set is drawn from its own fixed seed, far from the training seeds, so every model (and
-every baseline) meets the very same episodes: comparisons between models are paired.
+every baseline) meets the very same episodes: comparisons between models are paired. The validation
+sets ("L4-validation") are drawn like the plain ones from seeds of their own: a setting that only
+changes evaluation (profile.stop_when_sure) is chosen on them, and the test sets then report it.
 """
 from __future__ import annotations
 
@@ -14,9 +16,13 @@ TEST_SETS = {
     "L1": ("L1", None), "L2": ("L2", None), "L3": ("L3", None), "L4": ("L4", None),
     "L2-training": ("L2", "train"), "L3-training": ("L3", "train"),
     "L2-holdout": ("L2", "holdout"), "L3-holdout": ("L3", "holdout"),
+    # appended, so that every earlier set keeps its seed (seed_of_test_set)
+    "L1-validation": ("L1", None), "L2-validation": ("L2", None), "L3-validation": ("L3", None),
+    "L4-validation": ("L4", None),
 }
 PLAIN_SETS = ("L1", "L2", "L3", "L4")
 HOLDOUT_SETS = ("L2-training", "L3-training", "L2-holdout", "L3-holdout")
+VALIDATION_SETS = ("L1-validation", "L2-validation", "L3-validation", "L4-validation")
 # Training scenes use seeds 1000 * seed + stage (seed < 10**6, roep.config); test sets live above 10**9.
 TEST_SEED_BASE = 10**9
 
@@ -36,7 +42,7 @@ def default_test_sets(holdout: str) -> tuple[str, ...]:
 
 def check_test_sets(names, holdout: str) -> tuple[str, ...]:
     """Validate test set names for a model trained with `holdout`; one line naming the bad value."""
-    valid = default_test_sets(holdout)
+    valid = default_test_sets(holdout) + VALIDATION_SETS
     for name in names:
         if name not in valid:
             extra = "" if name not in HOLDOUT_SETS else " (the training/holdout sets need a model trained with a holdout)"

@@ -1,6 +1,6 @@
 """Stop once the predictor is sure (profile.stop_when_sure) at several values side by side. Evaluation only.
 
-    python scripts/experiments/sure_stop.py EPISODES C [C ...] -- CHECKPOINT [CHECKPOINT ...]
+    python scripts/experiments/sure_stop.py [--validation] EPISODES C [C ...] -- CHECKPOINT [CHECKPOINT ...]
     e.g. sure_stop.py 1000 1.0 0.99 0.95 0.9 -- outputs/quick/learned-holdout_none-seed0/L4/final.pt
 
 At every step the learned move policy acts by its profile's greedy rule, except where the predictor's
@@ -8,8 +8,9 @@ probability of its own answer (from the memory after this view) is above C: then
 is the rule alone. Hypothesis: the moves where none is needed come where the predictor is already
 sure (an absent object with both objects in view), the needed looks where it is not (the query may
 hide behind an object). Every (checkpoint, C) plays the same first EPISODES episodes of L2, L3 and
-L4 together, on copies of each checkpoint under outputs/sure_stop/e<EPISODES>/ (its own eval.json stays), each
-copy's eval.json recording its C.
+L4 together (--validation: of L2-validation, L3-validation and L4-validation, the sets to choose C on),
+on copies of each checkpoint under outputs/sure_stop/e<EPISODES>[-validation]/ (its own eval.json
+stays), each copy's eval.json recording its C.
 """
 import shutil
 import sys
@@ -20,6 +21,9 @@ from roep.evaluation import EvalJob, evaluate_checkpoints
 
 
 def main(argv: list[str]) -> int:
+    validation = bool(argv) and argv[0] == "--validation"
+    argv = argv[1:] if validation else argv
+    sets = [f"{level}-validation" if validation else level for level in ("L2", "L3", "L4")]
     if "--" not in argv or argv.index("--") < 2 or argv.index("--") == len(argv) - 1:
         print(__doc__, file=sys.stderr)
         return 2
@@ -41,18 +45,21 @@ def main(argv: list[str]) -> int:
         return 2
     jobs = []
     for checkpoint, sure in runs:
-        copy = Path("outputs/sure_stop") / f"e{episodes}" / f"{names[checkpoint]}-c{sure}" / "final.pt"
+        copy = (Path("outputs/sure_stop") / f"e{episodes}{'-validation' if validation else ''}"
+                / f"{names[checkpoint]}-c{sure}" / "final.pt")
         copy.parent.mkdir(parents=True, exist_ok=True)
         shutil.copy(checkpoint, copy)
-        jobs.append(EvalJob(copy, ["L2", "L3", "L4"]))
+        jobs.append(EvalJob(copy, sets))
     reports = evaluate_checkpoints(jobs, episodes=episodes, progress=False)
-    print("| checkpoint | C | L2 acc / moves | L3 | L4 | L2 moves where none is needed | L4 | L3 table_agreement | L4 |")
+    l2, l3, l4 = sets
+    print(f"| checkpoint | C | {l2} acc / moves | {l3} | {l4} | {l2} moves where none is needed | {l4} "
+          f"| {l3} table_agreement | {l4} |")
     print("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     for (checkpoint, sure), (report, _) in zip(runs, reports):
         t = report["test_sets"]
-        cells = [f"{100 * t[n]['accuracy']:.1f} / {t[n]['moves']:.2f}" for n in ("L2", "L3", "L4")]
-        cells += [f"{t[n]['moves_no_move_needed']:.2f}" for n in ("L2", "L4")]
-        cells += [f"{t[n]['table_agreement']:.3f}" for n in ("L3", "L4")]
+        cells = [f"{100 * t[n]['accuracy']:.1f} / {t[n]['moves']:.2f}" for n in sets]
+        cells += [f"{t[n]['moves_no_move_needed']:.2f}" for n in (l2, l4)]
+        cells += [f"{t[n]['table_agreement']:.3f}" for n in (l3, l4)]
         print(f"| {checkpoint} | {sure} | " + " | ".join(cells) + " |", flush=True)
     return 0
 
