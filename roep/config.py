@@ -14,7 +14,7 @@ from omegaconf import MISSING, OmegaConf
 
 from roep.errors import ConfigError
 from roep.scenes import HOLDOUT_SIZES, LEVELS
-from roep.scenes.testsets import TEST_SETS, check_test_sets
+from roep.scenes.testsets import TEST_SETS, VALIDATION_SETS, check_test_sets, default_test_sets, split_validation
 
 STAGE_ORDER = ("L1", "L2", "L3", "L4")
 HOLDOUT_CHOICES = ("none", *map(str, HOLDOUT_SIZES))
@@ -305,6 +305,11 @@ def validate(cfg) -> None:
     if cfg.init_from is not None and not Path(cfg.init_from).is_file():
         raise ConfigError(f"init_from={cfg.init_from!r}: no such checkpoint file")
     check_test_sets(cfg.test_sets or (), cfg.holdout)
+    chosen_on = [name for name in cfg.test_sets or () if name in VALIDATION_SETS]
+    if chosen_on:
+        raise ConfigError(f"test_sets={list(cfg.test_sets)}: {', '.join(chosen_on)} is a validation set, played by "
+                          f"evaluate.py (test_sets=[{chosen_on[0]}]), not after training; valid test sets: "
+                          f"{', '.join(default_test_sets(cfg.holdout))}")
     if not cfg.optim.lr > 0:
         raise ConfigError(f"optim.lr={cfg.optim.lr} is not valid; it must be > 0")
     if cfg.optim.actor_lr is not None and not cfg.optim.actor_lr > 0:
@@ -324,6 +329,7 @@ def validate_evaluation(cfg) -> "Path":
         _choice("mover", cfg.mover, POLICIES)
     for name in cfg.test_sets or ():
         _choice("test_sets", name, TEST_SETS)
+    split_validation(cfg.test_sets or ())
     if cfg.episodes is not None:
         _positive("episodes", cfg.episodes)
     _positive("batch", cfg.batch)

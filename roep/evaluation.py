@@ -33,7 +33,8 @@ from roep.objects import CATALOG, NAMES
 from roep.rollout import collect_episodes
 from roep.errors import UsageError
 from roep.scenes import LEVELS, check_level
-from roep.scenes.testsets import TEST_SETS, check_test_sets, default_test_sets, holdout_pairs, seed_of_test_set
+from roep.scenes.testsets import (TEST_SETS, check_test_sets, default_test_sets, holdout_pairs, seed_of_test_set,
+                                  split_validation)
 
 def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
     """95% confidence interval of a proportion (Wilson score interval; sane near 0 and 1)."""
@@ -253,11 +254,14 @@ def summarize(episodes: TensorDict, seen: Seen = SEEN) -> dict:
     return metrics
 
 
-def eval_path(checkpoint: str | Path, policy: str | None, trained_policy: str | None = None) -> Path:
+def eval_path(checkpoint: str | Path, policy: str | None, trained_policy: str | None = None,
+              validation: bool = False) -> Path:
     """eval.json beside the checkpoint for its own policy (None: the one it was trained with),
-    eval_<policy>.json for another move rule."""
+    eval_<policy>.json for another move rule; eval_validation.json (eval_<policy>_validation.json)
+    for the validation sets, so that choosing a setting on them never replaces the test figures."""
     own = policy is None or policy == trained_policy
-    return Path(checkpoint).parent / ("eval.json" if own else f"eval_{policy}.json")
+    name = "eval" if own else f"eval_{policy}"
+    return Path(checkpoint).parent / f"{name}{'_validation' if validation else ''}.json"
 
 
 def is_fresh(evaluation: Path, checkpoint: str | Path, acting: dict | None = None) -> bool:
@@ -351,13 +355,14 @@ def evaluate_checkpoints(jobs: list[EvalJob], episodes: int | None = None, batch
         trained = cfg["policy"]["name"]
         policy = job.policy or trained
         names = check_test_sets(job.test_sets or default_test_sets(cfg["holdout"]), cfg["holdout"])
+        validation = split_validation(names)
         seen_here = seen.at(cfg["profile"]["resolution"])
         prepared.append(dict(checkpoint=checkpoint, agent=agent, state=state, cfg=cfg, trained=trained, policy=policy,
                              names=names, episodes=episodes or cfg["profile"]["test_episodes"],
                              held=holdout_pairs(cfg["holdout"], cfg["seed"]),
                              camera=tuple(camera_settings(cfg["profile"]).items()), seen=seen_here,
                              acting=agent.policy(mover(policy, agent, seen_here)), device=str(device),
-                             out=eval_path(checkpoint, policy, trained)))
+                             out=eval_path(checkpoint, policy, trained, validation)))
     groups: dict[tuple, list[int]] = {}  # one test set's very episodes -> the jobs that play them
     for j, p in enumerate(prepared):
         for name in p["names"]:

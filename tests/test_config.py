@@ -119,6 +119,7 @@ def test_evaluate_config_matches_dataclass():
                                      "(1.0: never)"),
     (["profile.explore={L3: 0.5}", "profile.replay_updates=0"], "profile.explore.L3=0.5 needs profile.replay_updates >= 1"),
     (["test_sets=[L2-holdout]"], "unknown test set 'L2-holdout'"),
+    (["test_sets=[L4,L4-validation]"], "L4-validation is a validation set, played by evaluate.py"),
     (["profile.learner=ppo"], "profile.learner='ppo' is not valid; valid choices: reinforce"),
     (["run_dir=' '"], "run_dir=' ' is not valid; give a directory"),
 ])

@@ -29,6 +29,8 @@ CASES = [
     (["evaluate.py", "checkpoint=/no/such.pt"], "checkpoint='/no/such.pt': no such checkpoint file"),
     (["evaluate.py", "checkpoint=/no/such.pt", "mover=foo"], "mover='foo' is not valid; valid choices: learned,"),
     (["evaluate.py", "checkpoint=/no/such.pt", "test_sets=[L7]"], "test_sets='L7' is not valid; valid choices: L1,"),
+    (["evaluate.py", "checkpoint=/no/such.pt", "test_sets=[L4,L4-validation]"],
+     "test_sets=['L4', 'L4-validation'] mixes validation and test sets; evaluate L4-validation apart"),
     # Hydra's composition and type errors, checked for every value of a sweep before the first job
     (["train.py", "stages.L2.episodes=1.5"],
      "stages.L2.episodes=1.5 is not valid: Value '1.5' of type 'float' could not be converted to Integer"),

@@ -12,8 +12,10 @@ from roep.evaluation import (
     TEST_SETS,
     best_first_moves,
     check_test_sets,
+    eval_path,
     table_says_move,
     seed_of_test_set,
+    split_validation,
     wilson_interval,
 )
 from roep.experiment import stage_seed
@@ -54,6 +56,13 @@ def test_validation_sets_keep_the_test_sets_seeds():
     assert check_test_sets(["L2-validation", "L3-holdout"], "21") == ("L2-validation", "L3-holdout")
     with pytest.raises(ValueError, match="unknown test set 'L5-validation'; valid test sets: L1, L2"):
         check_test_sets(["L5-validation"], "none")
+    # written apart, so that choosing a setting on them never replaces the test figures
+    assert split_validation(["L3-validation", "L4-validation"]) and not split_validation(["L4"])
+    with pytest.raises(ValueError, match="mixes validation and test sets; evaluate L4-validation apart"):
+        split_validation(["L4", "L4-validation"])
+    assert eval_path("run/L4/final.pt", None, "learned", validation=True).name == "eval_validation.json"
+    assert eval_path("run/L4/final.pt", "oracle", "learned", validation=True).name == "eval_oracle_validation.json"
+    assert eval_path("run/L4/final.pt", "learned", "learned").name == "eval.json"
 
 
 def test_reasoning_table():
@@ -113,6 +122,22 @@ def test_evaluation_is_deterministic_and_paired(smoke_run, tmp_path):
     again = json.loads((copy.parent / "eval.json").read_text())["test_sets"]["L3"]
     assert again == earlier
     assert "L3" in proc.stdout and "accuracy" in proc.stdout and "worst:" in proc.stdout
+
+
+def test_validation_sets_are_written_apart_from_the_test_figures(smoke_run, tmp_path):
+    """A setting chosen on the validation sets (sure_stop.py --validation) never replaces eval.json."""
+    copy = tmp_path / "L4" / "final.pt"
+    copy.parent.mkdir()
+    copy.write_bytes((smoke_run / "L4" / "final.pt").read_bytes())
+    (copy.parent / "eval.json").write_text((smoke_run / "L4" / "eval.json").read_text())
+    test = (copy.parent / "eval.json").read_text()
+    proc = run_cli("evaluate.py", f"checkpoint={copy}", "test_sets=[L4-validation]", "episodes=4", timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert (copy.parent / "eval.json").read_text() == test
+    report = json.loads((copy.parent / "eval_validation.json").read_text())
+    assert list(report["test_sets"]) == ["L4-validation"]
+    assert report["test_sets"]["L4-validation"]["seed"] == seed_of_test_set("L4-validation") != seed_of_test_set("L4")
+    assert report["test_sets"]["L4-validation"]["level"] == "L4"
 
 
 def test_models_played_together_share_frames_and_keep_their_own_episodes(small_renderer):

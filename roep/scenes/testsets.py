@@ -48,3 +48,13 @@ def check_test_sets(names, holdout: str) -> tuple[str, ...]:
             extra = "" if name not in HOLDOUT_SETS else " (the training/holdout sets need a model trained with a holdout)"
             raise ConfigError(f"unknown test set {name!r}{extra}; valid test sets: {', '.join(valid)}")
     return tuple(names)
+
+
+def split_validation(names) -> bool:
+    """Whether `names` are validation sets (True) or test sets (False); one line if they are mixed,
+    since the two are written apart (eval_validation.json beside eval.json)."""
+    validation = [name in VALIDATION_SETS for name in names]
+    if any(validation) and not all(validation):
+        raise ConfigError(f"test_sets={list(names)} mixes validation and test sets; evaluate "
+                          f"{', '.join(n for n in names if n in VALIDATION_SETS)} apart (they go to eval_validation.json)")
+    return bool(names) and all(validation)
