@@ -5,7 +5,7 @@ defaults:
   - _self_
 
 checkpoint: ???
-test_sets: null  # null: L1..L4, plus L2/L3-training and L2/L3-holdout for a model trained with a holdout
+test_sets: null  # null: L1..L4, plus L2/L3-training and L2/L3-holdout for a model trained with a holdout; or L1-validation..L4-validation (alone: eval_validation.json)
 episodes: null  # null: the checkpoint's profile.test_episodes
 mover: null  # null: the policy it was trained with; or learned | passive | random | exhaustive | oracle
 batch: 50
