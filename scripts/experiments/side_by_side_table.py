@@ -1,4 +1,5 @@
-"""The table of scripts/experiments/side_by_side.sh: per seed and option, the final (L4) model on L2, L3, L4.
+"""The table of scripts/experiments/side_by_side.sh: per seed and option, the final (L4) model on L2, L3, L4,
+then each option's mean over its evaluated seeds.
 
     python scripts/experiments/side_by_side_table.py [NAME ...]     (default: every option found)
 
@@ -9,31 +10,48 @@ import os
 import sys
 from pathlib import Path
 
+import pandas as pd
+
 root = Path(__file__).resolve().parents[2]
 out = root / os.environ.get("ROEP_SIDE_OUT", "outputs/irrl")
-rows = []
+SETS = ("L2", "L3", "L4")
+REASONING = [("L2", "table_agreement"), ("L2", "moves_no_move_needed"), ("L4", "table_agreement"),
+             ("L4", "best_side_share"), ("L4", "moves_no_move_needed")]
+
+
+def row(seed: int, name: str, rd: Path) -> dict:
+    r = {"seed": seed, "option": name}
+    for stage in ("L3", "L4"):
+        results = rd / stage / "results.json"
+        r[f"{stage} train moves"] = json.loads(results.read_text())["train_moves"] if results.is_file() else None
+    e = rd / "L4" / "eval.json"
+    if e.is_file():
+        t = json.loads(e.read_text())["test_sets"]
+        for s in SETS:
+            r[f"{s} acc"], r[f"{s} moves"] = 100 * t[s]["accuracy"], t[s]["moves"]
+        for s, key in REASONING:
+            r[f"{s} {key}"] = t[s][key]
+    return r
+
+
 names = sys.argv[1:] or sorted({d.name for d in out.glob("seed*/*") if d.name != "L12"})
-for seed in sorted({int(d.name[4:]) for d in out.glob("seed*")}):
-    for name in names:
-        rd = out / f"seed{seed}" / name
-        if not rd.is_dir():
-            continue
-        cells = [f"seed {seed}", name]
-        for stage in ("L3", "L4"):
-            r = rd / stage / "results.json"
-            cells.append(f"{json.loads(r.read_text())['train_moves']:.2f}" if r.is_file() else "-")
-        e = rd / "L4" / "eval.json"
-        if e.is_file():
-            t = json.loads(e.read_text())["test_sets"]
-            for name in ("L2", "L3", "L4"):
-                cells.append(f"{100 * t[name]['accuracy']:.1f} / {t[name]['moves']:.2f}")
-            l4 = t["L4"]
-            fmt = lambda v: "-" if v is None else f"{v:.2f}"
-            cells += [fmt(l4["table_agreement"]), fmt(l4["best_side_share"]), fmt(l4["moves_no_move_needed"])]
-        rows.append(cells)
-head = ["seed", "option", "L3 train moves", "L4 train moves", "L2 acc / moves", "L3 acc / moves", "L4 acc / moves",
-        "L4 table_agreement", "L4 best_side_share", "L4 moves_no_move_needed"]
+seeds = sorted(int(d.name[4:]) for d in out.glob("seed*"))
+table = pd.DataFrame([row(seed, name, out / f"seed{seed}" / name) for seed in seeds for name in names
+                      if (out / f"seed{seed}" / name).is_dir()])
+if table.empty:
+    sys.exit(f"error: no runs of {', '.join(names)} under {out}")
+done = table.dropna(subset=["L4 acc"]) if "L4 acc" in table else table.iloc[:0]  # evaluated runs only
+mean = done.groupby("option", sort=False).mean(numeric_only=True).reset_index()
+mean["seed"] = "mean of " + done.groupby("option", sort=False)["seed"].apply(
+    lambda s: ",".join(map(str, s))).values
+table = pd.concat([table.astype({"seed": str}).assign(seed=lambda d: "seed " + d["seed"]), mean])
+fmt = lambda v, digits=2: "-" if pd.isna(v) else f"{v:.{digits}f}"
+head = ["seed", "option", "L3 train moves", "L4 train moves"] + [f"{s} acc / moves" for s in SETS] + \
+    [f"{s} {key}" for s, key in REASONING]
 print("| " + " | ".join(head) + " |")
 print("|" + " --- |" * len(head))
-for r in rows:
-    print("| " + " | ".join(r + [""] * (len(head) - len(r))) + " |")
+for _, r in table.iterrows():
+    cells = [r["seed"], r["option"], fmt(r.get("L3 train moves")), fmt(r.get("L4 train moves"))]
+    cells += [f"{fmt(r.get(f'{s} acc'), 1)} / {fmt(r.get(f'{s} moves'))}" for s in SETS]
+    cells += [fmt(r.get(f"{s} {key}")) for s, key in REASONING]
+    print("| " + " | ".join(cells) + " |")
