@@ -4,10 +4,10 @@ side_by_side.sh on one picture, each set its own panel.
     python scripts/experiments/frontier.py OUT.png CONTROL [OPTION ...]
     e.g. frontier.py docs/frontier.png quick everystep keepactor longL4
 
-CONTROL's curve: its own eval.json (its profile's stop_when_sure) and every copy sure_stop.py made of
-its final models on the same 2000 test episodes (outputs/sure_stop/e2000/irrl_seed<S>_<CONTROL>-c<C>);
-each OPTION a point (its eval.json). Only seeds every point has are averaged, and each point's
-seeds are the control's; ROEP_SIDE_OUT=DIR reads the options from DIR (default outputs/irrl).
+Each option's figures: its own eval.json (its profile's stop_when_sure) and every copy sure_stop.py
+made of its final models on the same 2000 test episodes (outputs/sure_stop/e2000/irrl_seed<S>_<NAME>-c<C>),
+a curve where there are several values of C, else a point; CONTROL's is drawn in black. Only seeds
+every point has are averaged; ROEP_SIDE_OUT=DIR reads the options from DIR (default outputs/irrl).
 """
 import json
 import os
@@ -36,14 +36,12 @@ def main(argv: list[str]) -> int:
     png, control, options = Path(argv[0]), argv[1], argv[2:]
     root = Path(os.environ.get("ROEP_SIDE_OUT", "outputs/irrl"))
     rows = []
-    for run in sorted(root.glob(f"seed*/{control}/L4/eval.json")):
-        seed = int(run.parts[-4][4:])
-        rows += read(run, control, seed, json.loads(run.read_text())["stop_when_sure"])
-        for copy in sorted(Path("outputs/sure_stop/e2000").glob(f"{root.name}_seed{seed}_{control}-c*/eval.json")):
-            rows += read(copy, control, seed, float(copy.parent.name.rsplit("-c", 1)[1]))
-    for option in options:
+    for option in [control, *options]:
         for run in sorted(root.glob(f"seed*/{option}/L4/eval.json")):
-            rows += read(run, option, int(run.parts[-4][4:]), json.loads(run.read_text())["stop_when_sure"])
+            seed = int(run.parts[-4][4:])
+            rows += read(run, option, seed, json.loads(run.read_text())["stop_when_sure"])
+            for copy in sorted(Path("outputs/sure_stop/e2000").glob(f"{root.name}_seed{seed}_{option}-c*/eval.json")):
+                rows += read(copy, option, seed, float(copy.parent.name.rsplit("-c", 1)[1]))
     table = pd.DataFrame(rows)
     if table.empty:
         print(f"error: no eval.json of {control} under {root}", file=sys.stderr)
@@ -58,14 +56,17 @@ def main(argv: list[str]) -> int:
     fig, axes = plt.subplots(1, len(SETS), figsize=(4.2 * len(SETS), 3.6))
     for ax, s in zip(axes, SETS):
         here = mean[mean["set"] == s]
-        curve = here[here["option"] == control].sort_values("gate")
-        ax.plot(curve["moves"], curve["accuracy"], "o-", color="k", label=f"{control}, stop_when_sure C")
-        for _, r in curve.iterrows():
-            ax.annotate(f"{r['gate']:g}", (r["moves"], r["accuracy"]), textcoords="offset points", xytext=(4, -10),
-                        fontsize=7)
-        for option in options:
-            p = here[here["option"] == option]
-            ax.plot(p["moves"], p["accuracy"], "s", label=f"{option} (C {p['gate'].iloc[0]:g})" if len(p) else option)
+        for option in [control, *options]:
+            curve = here[here["option"] == option].sort_values("gate")
+            if curve.empty:
+                continue
+            style = dict(color="k") if option == control else {}
+            label = f"{option}, stop_when_sure C" if len(curve) > 1 else f"{option} (C {curve['gate'].iloc[0]:g})"
+            ax.plot(curve["moves"], curve["accuracy"], "o-" if len(curve) > 1 else "s", label=label, **style)
+            if len(curve) > 1:
+                for _, r in curve.iterrows():
+                    ax.annotate(f"{r['gate']:g}", (r["moves"], r["accuracy"]), textcoords="offset points",
+                                xytext=(4, -10), fontsize=7)
         ax.set(title=f"{s}, mean of seeds {','.join(map(str, sorted(seeds)))}", xlabel="moves per episode",
                ylabel="accuracy %")
         ax.grid(alpha=0.3)
