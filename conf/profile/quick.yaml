@@ -52,6 +52,6 @@ imitation_steps: 0  # extra steps of the imitation loss alone on each imitated b
 # where the wish to move is split between the sides (BENCHMARKS.md, session 15). Changes no training
 greedy_moves: move_or_stop  # how the learned move policy acts in evaluation: argmax (the paper's) | move_or_stop
 # ours: acting greedily, stop where the predictor is surer of its answer than this (1.0: never, the
-# paper's); on the reproduction's final models it cuts a third of L4's moves at no accuracy (BENCHMARKS.md,
-# session 20). Changes no training
-stop_when_sure: 0.99
+# paper's); on the reproduction's final models 0.99 cut a third of L4's moves at no accuracy (BENCHMARKS.md,
+# session 20); 0.98 chosen on the validation sets by a rule fixed beforehand (session 23). Changes no training
+stop_when_sure: 0.98
