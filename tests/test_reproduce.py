@@ -97,6 +97,22 @@ def test_figures_and_world_evidence(reproduced):
     assert set(world) == {"L1", "L2", "L3", "L4"} and world["L3"]["scenes"] == 50  # checked against the renderer
 
 
+def test_figures_act_as_the_evaluation_does(reproduced, tmp_path, monkeypatch):
+    """The episodes drawn act by the profile's rule as it is now (Layout.acting), as every evaluation of
+    the reproduction does, not by the rule the run was trained under."""
+    import roep.checkpoint as checkpoint
+    from roep.reproduce import Layout, figures
+
+    layout = Layout("smoke", reproduced[0], tmp_path)
+    layout.acting = {"greedy_moves": "argmax", "stop_when_sure": 0.9}
+    layout.results.mkdir(parents=True)
+    asked, load = {}, checkpoint.load_agent
+    monkeypatch.setattr(checkpoint, "load_agent", lambda path, **kw: asked.update(kw) or load(path, **kw))
+    figures(layout, episodes=4)
+    assert asked == layout.acting
+    assert (layout.results / "episodes.png").is_file() and (layout.results / "episode.gif").is_file()
+
+
 def test_progress_is_printed(reproduced):
     stdout = reproduced[2].stdout
     assert "[reproduce 1/4" in stdout and "curriculum L1 -> L4" in stdout and "holdout sweep" in stdout
