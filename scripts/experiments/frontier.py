@@ -76,7 +76,8 @@ def main(argv: list[str]) -> int:
     tmp = png.with_suffix(".tmp.png")
     fig.savefig(tmp, dpi=120)
     tmp.replace(png)
-    print(mean.sort_values(["set", "option", "gate"]).to_string(index=False, float_format="%.2f"))
+    print(mean.sort_values(["set", "option", "gate"]).to_string(index=False, float_format="%.2f",
+                                                             formatters={"gate": "{:g}".format}))
     print(f"wrote {png}")
     return 0
 
