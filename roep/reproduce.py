@@ -264,8 +264,7 @@ def figures(layout: Layout, episodes: int = 48) -> None:
     main, out = layout.run_dir(), layout.results
     training_curves({f"seed {s}": layout.run_dir(seed=s) for s in SEEDS}, out / "training_curves.png")
     # acting as the evaluation does (the profile's rule as it is now), not as the run was trained to
-    agent, state = load_agent(main / "L4" / "final.pt", greedy_moves=layout.acting["greedy_moves"],
-                              stop_when_sure=layout.acting["stop_when_sure"])
+    agent, state = load_agent(main / "L4" / "final.pt", **layout.acting)
     env = ROEPEnv(TEST_SETS["L4"][0], batch_size=episodes, seed=seed_of_test_set("L4"),
                   **camera_settings(state["config"]["profile"]))
     with torch.inference_mode():

@@ -23,8 +23,10 @@ import pandas as pd  # noqa: E402
 SETS = ("L2", "L3", "L4")
 
 
-def read(eval_json: Path, option: str, seed: int, gate: float) -> list[dict]:
-    t = json.loads(eval_json.read_text())["test_sets"]
+def read(eval_json: Path, option: str, seed: int) -> list[dict]:
+    """One eval.json's rows; its gate is the stop_when_sure it records (sure_stop.py's copies record theirs)."""
+    report = json.loads(eval_json.read_text())
+    t, gate = report["test_sets"], report["stop_when_sure"]
     return [{"option": option, "seed": seed, "gate": gate, "set": s, "episodes": t[s]["episodes"],
              "accuracy": 100 * t[s]["accuracy"], "moves": t[s]["moves"]} for s in SETS if s in t]
 
@@ -39,9 +41,9 @@ def main(argv: list[str]) -> int:
     for option in [control, *options]:
         for run in sorted(root.glob(f"seed*/{option}/L4/eval.json")):
             seed = int(run.parts[-4][4:])
-            rows += read(run, option, seed, json.loads(run.read_text())["stop_when_sure"])
+            rows += read(run, option, seed)
             for copy in sorted(Path("outputs/sure_stop/e2000").glob(f"{root.name}_seed{seed}_{option}-c*/eval.json")):
-                rows += read(copy, option, seed, float(copy.parent.name.rsplit("-c", 1)[1]))
+                rows += read(copy, option, seed)
     table = pd.DataFrame(rows)
     if table.empty:
         print(f"error: no eval.json of {control} under {root}", file=sys.stderr)
