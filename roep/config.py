@@ -88,6 +88,10 @@ class ProfileConfig:
     # stage -> weight of a cross-entropy of the move policy towards the oracle's move at every state its
     # own episodes reach (DAgger-like: the teacher labels where the policy went); none in the paper
     imitation: dict[str, float] = field(default_factory=dict)
+    # stage -> weight of the move policy's REINFORCE term after its warm-up (missing: 1, the paper's);
+    # 0 with imitation: the move policy learns by imitating the oracle alone (DAgger), its baseline
+    # still learns its value
+    reinforce_weight: dict[str, float] = field(default_factory=dict)
     # extra optimiser steps of the imitation cross-entropy alone (the move policy only) on each batch
     # whose moves it imitates, on its states computed once; 0: none (one step per batch, with the rest)
     imitation_steps: int = 0
@@ -286,10 +290,11 @@ def validate(cfg) -> None:
     _count("profile.imitation_steps", p.imitation_steps)
     _choice("profile.greedy_moves", p.greedy_moves, GREEDY_MOVES)
     _sure("profile.stop_when_sure", p.stop_when_sure)
-    for name, weight in cfg.profile.imitation.items():
-        _choice("profile.imitation", name, STAGE_ORDER)
-        if not weight >= 0:
-            raise ConfigError(f"profile.imitation.{name}={weight!r} is not valid; it must be >= 0")
+    for key in ("imitation", "reinforce_weight"):
+        for name, weight in cfg.profile[key].items():
+            _choice(f"profile.{key}", name, STAGE_ORDER)
+            if not weight >= 0:
+                raise ConfigError(f"profile.{key}.{name}={weight!r} is not valid; it must be >= 0")
     _choice("perception.fusion", cfg.perception.fusion, FUSIONS)
     _choice("perception.move_input", cfg.perception.move_input, MOVE_INPUTS)
     try:

@@ -109,6 +109,7 @@ class ReinforceLearner(Learner):
         self.acting = agent.policy(mover(policy_name, agent))
         self.explore, self.warmup, self.teacher = meta["explore"], meta["actor_warmup"], meta["teacher"]
         self.imitation, self.imitation_steps = meta["imitation"], meta["imitation_steps"]
+        self.reinforce_weight = meta.get("reinforce_weight", 1.0)
         self.exploring = agent.policy(mover("random", agent)) if self.explore > 0 else None
         self.seen = teacher_seen(profile)
         self.teaching = agent.policy(mover("oracle", agent, self.seen)) if self.teacher > 0 else None
@@ -163,9 +164,13 @@ class ReinforceLearner(Learner):
         if episodes <= self.warmup:  # the move policy stays as initialised
             zero = torch.zeros((), device=self.agent.device)
             losses.update(loss_actor=zero, loss_entropy=zero)
-        elif self.imitation > 0:  # and towards the oracle's move wherever it went
-            labels = oracle_moves(fresh, self.seen)
-            losses["loss_imitation"] = self.imitation * self.loss_fn.imitation(fresh, labels)
+        else:
+            if self.reinforce_weight != 1.0:
+                losses.update(loss_actor=self.reinforce_weight * losses["loss_actor"],
+                              loss_entropy=self.reinforce_weight * losses["loss_entropy"])
+            if self.imitation > 0:  # and towards the oracle's move wherever it went
+                labels = oracle_moves(fresh, self.seen)
+                losses["loss_imitation"] = self.imitation * self.loss_fn.imitation(fresh, labels)
         self.step(losses, fresh)
         if labels is not None:
             self.imitate_more(fresh, labels)

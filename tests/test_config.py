@@ -112,6 +112,7 @@ def test_evaluate_config_matches_dataclass():
     (["profile.teacher={L3: -1}"], "profile.teacher.L3=-1 is not valid; it must be an integer >= 0"),
     (["+profile.teacher.L5=8"], "profile.teacher='L5' is not valid; valid choices: L1"),
     (["profile.imitation={L4: -0.5}"], "profile.imitation.L4=-0.5 is not valid; it must be >= 0"),
+    (["profile.reinforce_weight={L3: -1.0}"], "profile.reinforce_weight.L3=-1.0 is not valid; it must be >= 0"),
     (["profile.teacher_seen_pixels=-1"], "profile.teacher_seen_pixels=-1 is not valid; it must be an integer >= 0"),
     (["profile.imitation_steps=-2"], "profile.imitation_steps=-2 is not valid; it must be an integer >= 0"),
     (["profile.greedy_moves=sample"], "profile.greedy_moves='sample' is not valid; valid choices: argmax, move_or_stop"),

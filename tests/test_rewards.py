@@ -180,3 +180,36 @@ def test_more_imitation_steps_fit_the_teacher_closer_and_train_the_move_policy_o
     actor = {f"actor.{k}" for k in more.actor.state_dict()}
     changed = [k for k, v in more.state_dict().items() if not torch.equal(v, plain.state_dict()[k])]
     assert changed and set(changed) <= actor, changed
+
+
+def test_reinforce_weight_scales_the_policy_gradient_and_zero_leaves_imitation_alone(played):
+    """profile.reinforce_weight: the move policy's REINFORCE term is scaled by the stage's weight; at 0
+    an update on its own episodes leaves the move policy as it was, unless it imitates the oracle
+    (DAgger), and its baseline learns either way."""
+    from omegaconf import OmegaConf
+
+    from roep.learner import ReinforceLearner
+
+    agent, episodes = played
+    stage = OmegaConf.create({"alpha": 1.0, "beta": 1.0, "entropy": 0.0})
+    profile = OmegaConf.create({"advantage": "baseline", "reward": "paper", "prediction_loss": "final", "move_states": "training",
+                                "replay_updates": 0, "episodes_per_update": 32, "resolution": 32,
+                                "teacher_seen_pixels": None})
+    optim = OmegaConf.create({"lr": 1e-3, "actor_lr": 5e-3})
+
+    def update(weight: float, imitation: float):
+        model = copy.deepcopy(agent)
+        meta = {"explore": 0.0, "actor_warmup": 0, "teacher": 0, "imitation": imitation, "imitation_steps": 0,
+                "reinforce_weight": weight}
+        learner = ReinforceLearner(model, stage, profile, optim, "learned", meta)
+        torch.manual_seed(0)  # the same dropout in every update
+        learner.update(episodes, len(episodes))
+        moved = lambda module, new: any(not torch.equal(v, new.state_dict()[k]) for k, v in module.state_dict().items())
+        return learner.losses, moved(agent.actor, model.actor), moved(agent.baseline, model.baseline)
+
+    full, half = update(1.0, 0.0)[0], update(0.5, 0.0)[0]
+    assert full["loss_actor"] != 0 and torch.allclose(half["loss_actor"], 0.5 * full["loss_actor"])
+    losses, actor_moved, baseline_moved = update(0.0, 0.0)
+    assert losses["loss_actor"] == 0 and not actor_moved and baseline_moved
+    losses, actor_moved, _ = update(0.0, 1.0)
+    assert losses["loss_actor"] == 0 and losses["loss_imitation"] > 0 and actor_moved

@@ -1,8 +1,9 @@
 """Where a model's wrong answers come from: each test episode by what the move policy did.
 
-    python scripts/experiments/misses.py CHECKPOINT [CHECKPOINT ...] [--level L3] [--episodes 1000]
+    python scripts/experiments/misses.py CHECKPOINT [CHECKPOINT ...] [--level L3] [--episodes 1000] [--stop-when-sure C]
 
-The same test episodes as evaluate.py (the level's fixed test seed, greedy moves and answers). Each
+The same test episodes as evaluate.py (the level's fixed test seed, greedy moves and answers; the
+checkpoint's own gate unless --stop-when-sure gives one, 1.0: never). Each
 episode falls in one row, by the reasoning table (`table_says_move`, at evaluate.py's seen rule for the
 checkpoint's frames) and what the policy did:
   no look needed, stopped     the table says answer now, and the policy did
@@ -29,8 +30,8 @@ from roep.modules.policies import SEEN
 from roep.scenes.testsets import seed_of_test_set
 
 
-def classify(checkpoint: str, level: str, episodes: int) -> pd.DataFrame:
-    agent, state = load_agent(checkpoint)
+def classify(checkpoint: str, level: str, episodes: int, stop_when_sure: float | None = None) -> pd.DataFrame:
+    agent, state = load_agent(checkpoint, stop_when_sure=stop_when_sure)
     profile = state["config"]["profile"]
     seen = SEEN.at(profile["resolution"])
     env = ROEPEnv(level, batch_size=100, seed=seed_of_test_set(level),
@@ -60,9 +61,10 @@ def main() -> None:
     parser.add_argument("checkpoints", nargs="+")
     parser.add_argument("--level", default="L3")
     parser.add_argument("--episodes", type=int, default=1000)
+    parser.add_argument("--stop-when-sure", type=float, default=None, help="the gate (default: the checkpoint's)")
     args = parser.parse_args()
     for checkpoint in args.checkpoints:
-        frame = classify(checkpoint, args.level, args.episodes)
+        frame = classify(checkpoint, args.level, args.episodes, args.stop_when_sure)
         wrong = (~frame["right"]).sum()
         table = frame.groupby(["did", "query"]).agg(episodes=("right", "size"), accuracy=("right", "mean"),
                                                     moves=("moves", "mean"))
