@@ -39,6 +39,7 @@ MOVE_POLICY_PARTS = ("actor.", "baseline.")  # their parameters in the agent's s
 RESUME_KEYS = MODEL_KEYS + ("seed", "holdout", "policy.name", "profile.name", "profile.resolution", "profile.framing")
 # what checkpoints written before the setting used
 SETTING_DEFAULTS = {"profile.framing": "square", "profile.move_input": "memory", "perception.move_input": "memory",
+                    "profile.reinforce_weight": {"L1": 1.0, "L2": 1.0, "L3": 1.0, "L4": 1.0},
                     **{f"profile.{key}": default for key, default in ACTING_DEFAULTS.items()}}
 
 

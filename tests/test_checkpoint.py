@@ -100,3 +100,7 @@ def test_first_difference_counts_a_setting_a_run_predates_as_what_it_did_then():
         == "perception.move_input"
     assert first_difference(saved, {**saved, "profile": {"teacher": {"L3": 2048}}}) == "profile.teacher.L3"
     assert first_difference(saved, {**saved, "seed": 1}) == "seed"
+    every_stage = {"L1": 1.0, "L2": 1.0, "L3": 1.0, "L4": 1.0}  # the paper's REINFORCE everywhere
+    assert first_difference(saved, {**saved, "profile": {"teacher": {}, "reinforce_weight": every_stage}}) is None
+    assert first_difference(saved, {**saved, "profile": {"teacher": {}, "reinforce_weight": {**every_stage, "L3": 0.0}}}) \
+        == "profile.reinforce_weight"

@@ -30,14 +30,19 @@ from roep.modules.policies import SEEN
 from roep.scenes.testsets import seed_of_test_set
 
 
+def test_episodes(agent, profile: dict, level: str, episodes: int, policy=None, desc: str = "", keep=()):
+    """The first `episodes` episodes of the level's test set, played greedily by `policy` (default: the
+    agent's own move policy) in the checkpoint's frames."""
+    env = ROEPEnv(level, batch_size=100, seed=seed_of_test_set(level),
+                  renderer=make_renderer(**camera_settings(profile)), **camera_settings(profile))
+    return run_episodes(agent, policy or agent.policy(), env, episodes, desc=f"{level} {desc}", keep=keep)
+
+
 def classify(checkpoint: str, level: str, episodes: int, stop_when_sure: float | None = None) -> pd.DataFrame:
     agent, state = load_agent(checkpoint, stop_when_sure=stop_when_sure)
     profile = state["config"]["profile"]
     seen = SEEN.at(profile["resolution"])
-    env = ROEPEnv(level, batch_size=100, seed=seed_of_test_set(level),
-                  renderer=make_renderer(**camera_settings(profile)), **camera_settings(profile))
-    played = run_episodes(agent, agent.policy(), env, episodes, desc=f"{level} {checkpoint}",
-                          keep=(SEEN_PIXELS[1:],))
+    played = test_episodes(agent, profile, level, episodes, desc=checkpoint, keep=(SEEN_PIXELS[1:],))
     pixels = torch.where(played["steps", "mask"], played[SEEN_PIXELS], -1).max(1).values
     rows = []
     for i in range(len(played)):
