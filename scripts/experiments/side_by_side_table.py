@@ -1,5 +1,7 @@
 """The table of scripts/experiments/side_by_side.sh: per seed and option, the final (L4) model on L2, L3, L4,
-then each option's mean over its evaluated seeds.
+then each option's mean over its evaluated seeds, with the gate each was evaluated by (stop_when_sure, from
+its eval.json: an arm evaluated before the profile's gate changed keeps its old one; sure_stop.py plays
+any arm at another).
 
     python scripts/experiments/side_by_side_table.py [NAME ...]     (default: every option found)
 
@@ -26,7 +28,8 @@ def row(seed: int, name: str, rd: Path) -> dict:
         r[f"{stage} train moves"] = json.loads(results.read_text())["train_moves"] if results.is_file() else None
     e = rd / "L4" / "eval.json"
     if e.is_file():
-        t = json.loads(e.read_text())["test_sets"]
+        report = json.loads(e.read_text())
+        r["gate"], t = report.get("stop_when_sure"), report["test_sets"]
         for s in SETS:
             r[f"{s} acc"], r[f"{s} moves"] = 100 * t[s]["accuracy"], t[s]["moves"]
         for s, key in REASONING:
@@ -46,12 +49,16 @@ mean["seed"] = "mean of " + done.groupby("option", sort=False)["seed"].apply(
     lambda s: ",".join(map(str, s))).values
 table = pd.concat([table.astype({"seed": str}).assign(seed=lambda d: "seed " + d["seed"]), mean])
 fmt = lambda v, digits=2: "-" if pd.isna(v) else f"{v:.{digits}f}"
-head = ["seed", "option", "L3 train moves", "L4 train moves"] + [f"{s} acc / moves" for s in SETS] + \
+head = ["seed", "option", "gate", "L3 train moves", "L4 train moves"] + [f"{s} acc / moves" for s in SETS] + \
     [f"{s} {key}" for s, key in REASONING]
 print("| " + " | ".join(head) + " |")
 print("|" + " --- |" * len(head))
 for _, r in table.iterrows():
-    cells = [r["seed"], r["option"], fmt(r.get("L3 train moves")), fmt(r.get("L4 train moves"))]
+    cells = [r["seed"], r["option"], fmt(r.get("gate"), 3), fmt(r.get("L3 train moves")), fmt(r.get("L4 train moves"))]
     cells += [f"{fmt(r.get(f'{s} acc'), 1)} / {fmt(r.get(f'{s} moves'))}" for s in SETS]
     cells += [fmt(r.get(f"{s} {key}")) for s, key in REASONING]
     print("| " + " | ".join(cells) + " |")
+gates = done.groupby("option", sort=False)["gate"].unique() if "gate" in done else pd.Series(dtype=object)
+if len({g for values in gates for g in values}) > 1:
+    print("\nnote: evaluated with different gates (stop_when_sure): "
+          + "; ".join(f"{name} {', '.join(map(str, values))}" for name, values in gates.items()), file=sys.stderr)
