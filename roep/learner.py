@@ -161,16 +161,16 @@ class ReinforceLearner(Learner):
     def update(self, fresh: TensorDictBase, episodes: int) -> None:
         self.agent.train()
         losses, labels = self.loss_fn(fresh), None
-        if episodes <= self.warmup:  # the move policy stays as initialised
+        warm = episodes <= self.warmup  # the move policy stays as initialised
+        if warm or self.reinforce_weight == 0:  # no REINFORCE term, not even a zero gradient
             zero = torch.zeros((), device=self.agent.device)
             losses.update(loss_actor=zero, loss_entropy=zero)
-        else:
-            if self.reinforce_weight != 1.0:
-                losses.update(loss_actor=self.reinforce_weight * losses["loss_actor"],
-                              loss_entropy=self.reinforce_weight * losses["loss_entropy"])
-            if self.imitation > 0:  # and towards the oracle's move wherever it went
-                labels = oracle_moves(fresh, self.seen)
-                losses["loss_imitation"] = self.imitation * self.loss_fn.imitation(fresh, labels)
+        elif self.reinforce_weight != 1.0:
+            losses.update(loss_actor=self.reinforce_weight * losses["loss_actor"],
+                          loss_entropy=self.reinforce_weight * losses["loss_entropy"])
+        if not warm and self.imitation > 0:  # and towards the oracle's move wherever it went
+            labels = oracle_moves(fresh, self.seen)
+            losses["loss_imitation"] = self.imitation * self.loss_fn.imitation(fresh, labels)
         self.step(losses, fresh)
         if labels is not None:
             self.imitate_more(fresh, labels)

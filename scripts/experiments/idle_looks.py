@@ -3,8 +3,9 @@ model moves there, and whether its moves pay for its own predictor.
 
     python scripts/experiments/idle_looks.py CHECKPOINT [CHECKPOINT ...] [--level L4] [--episodes 2000] [--stop-when-sure C]
 
-The same test episodes as evaluate.py, played twice with the same predictor: by the checkpoint's move
-policy (its own gate unless --stop-when-sure gives one) and passively (answer from the start view).
+The same test episodes as evaluate.py, played twice with the same predictor and the same frames: by
+the checkpoint's move policy (its own gate unless --stop-when-sure gives one) and passively (answer
+from the start view).
 For each episode where the table (`table_says_move`, at evaluate.py's seen rule) says answer now,
 by the query's category and what the start view holds (with both objects seen, their categories): the share where the policy moved, its moves,
 its accuracy, and the passive accuracy on the same episodes (over all of them, and over those where
@@ -13,11 +14,9 @@ table calls unneeded pays for this predictor. Printed per checkpoint and over al
 """
 from __future__ import annotations
 
-import argparse
-
 import pandas as pd
 
-from misses import test_episodes
+from misses import episode_arguments, test_episodes
 from roep.checkpoint import load_agent
 from roep.env.roep_env import STOP
 from roep.evaluation import query_and_scene, table_says_move
@@ -41,9 +40,8 @@ def idle_episodes(checkpoint: str, level: str, episodes: int, stop_when_sure: fl
     agent, state = load_agent(checkpoint, stop_when_sure=stop_when_sure)
     profile = state["config"]["profile"]
     seen = SEEN.at(profile["resolution"])
-    played = test_episodes(agent, profile, level, episodes, desc=checkpoint)
-    passive = test_episodes(agent, profile, level, episodes, agent.policy(mover("passive", agent)),
-                            desc=f"{checkpoint}, passive")
+    played, passive = test_episodes(agent, profile, level, episodes,
+                                    [agent.policy(), agent.policy(mover("passive", agent))], desc=checkpoint)
     rows = []
     for i in range(len(played)):
         query, scene = query_and_scene(played, i)
@@ -58,12 +56,7 @@ def idle_episodes(checkpoint: str, level: str, episodes: int, stop_when_sure: fl
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("checkpoints", nargs="+")
-    parser.add_argument("--level", default="L4")
-    parser.add_argument("--episodes", type=int, default=2000)
-    parser.add_argument("--stop-when-sure", type=float, default=None, help="the gate (default: the checkpoint's)")
-    args = parser.parse_args()
+    args = episode_arguments(__doc__.splitlines()[0], "L4", 2000).parse_args()
     frame = pd.concat([idle_episodes(c, args.level, args.episodes, args.stop_when_sure) for c in args.checkpoints])
     pd.set_option("display.width", 200)
     print(f"\n{args.level}: episodes where the table says no look is needed")

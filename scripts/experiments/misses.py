@@ -25,24 +25,39 @@ from roep.checkpoint import load_agent
 from roep.env import ROEPEnv, camera_settings
 from roep.env.roep_env import STOP
 from roep.env.workers import make_renderer
-from roep.evaluation import SEEN_PIXELS, best_first_moves, query_and_scene, run_episodes, table_says_move
+from roep.evaluation import SEEN_PIXELS, Player, SharedViews, best_first_moves, query_and_scene, run_together, table_says_move
 from roep.modules.policies import SEEN
 from roep.scenes.testsets import seed_of_test_set
 
 
-def test_episodes(agent, profile: dict, level: str, episodes: int, policy=None, desc: str = "", keep=()):
-    """The first `episodes` episodes of the level's test set, played greedily by `policy` (default: the
-    agent's own move policy) in the checkpoint's frames."""
-    env = ROEPEnv(level, batch_size=100, seed=seed_of_test_set(level),
-                  renderer=make_renderer(**camera_settings(profile)), **camera_settings(profile))
-    return run_episodes(agent, policy or agent.policy(), env, episodes, desc=f"{level} {desc}", keep=keep)
+def test_episodes(agent, profile: dict, level: str, episodes: int, policies=None, desc: str = "", keep=()) -> list:
+    """The first `episodes` episodes of the level's test set, played greedily by each of `policies`
+    (default: the agent's own move policy) in the checkpoint's frames; several share each batch's
+    frames and backbone features (roep.evaluation.run_together)."""
+    policies = policies or [agent.policy()]
+    renderer = make_renderer(**camera_settings(profile))
+    shared = SharedViews(renderer) if len(policies) > 1 else None
+    players = [Player(agent, policy, ROEPEnv(level, batch_size=100, seed=seed_of_test_set(level),
+                                             renderer=shared or renderer, **camera_settings(profile)))
+               for policy in policies]
+    return [played for played, _ in run_together(players, episodes, f"{level} {desc}", keep, shared)]
+
+
+def episode_arguments(description: str, level: str, episodes: int) -> argparse.ArgumentParser:
+    """The command line of a script that plays test episodes of checkpoints."""
+    parser = argparse.ArgumentParser(description=description)
+    parser.add_argument("checkpoints", nargs="+")
+    parser.add_argument("--level", default=level)
+    parser.add_argument("--episodes", type=int, default=episodes)
+    parser.add_argument("--stop-when-sure", type=float, default=None, help="the gate (default: the checkpoint's)")
+    return parser
 
 
 def classify(checkpoint: str, level: str, episodes: int, stop_when_sure: float | None = None) -> pd.DataFrame:
     agent, state = load_agent(checkpoint, stop_when_sure=stop_when_sure)
     profile = state["config"]["profile"]
     seen = SEEN.at(profile["resolution"])
-    played = test_episodes(agent, profile, level, episodes, desc=checkpoint, keep=(SEEN_PIXELS[1:],))
+    played, = test_episodes(agent, profile, level, episodes, desc=checkpoint, keep=(SEEN_PIXELS[1:],))
     pixels = torch.where(played["steps", "mask"], played[SEEN_PIXELS], -1).max(1).values
     rows = []
     for i in range(len(played)):
@@ -62,12 +77,7 @@ def classify(checkpoint: str, level: str, episodes: int, stop_when_sure: float |
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("checkpoints", nargs="+")
-    parser.add_argument("--level", default="L3")
-    parser.add_argument("--episodes", type=int, default=1000)
-    parser.add_argument("--stop-when-sure", type=float, default=None, help="the gate (default: the checkpoint's)")
-    args = parser.parse_args()
+    args = episode_arguments(__doc__.splitlines()[0], "L3", 1000).parse_args()
     for checkpoint in args.checkpoints:
         frame = classify(checkpoint, args.level, args.episodes, args.stop_when_sure)
         wrong = (~frame["right"]).sum()
