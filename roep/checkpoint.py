@@ -20,7 +20,6 @@ import numpy as np
 import torch
 
 from roep.choices import ACTING_DEFAULTS, NEVER_SURE, profile_acting
-from roep.config import STAGE_ORDER
 from roep.errors import CheckpointError, ConfigError, first_line
 from roep.io import atomic_path
 from roep.scenes import LEVELS
@@ -40,7 +39,8 @@ MOVE_POLICY_PARTS = ("actor.", "baseline.")  # their parameters in the agent's s
 RESUME_KEYS = MODEL_KEYS + ("seed", "holdout", "policy.name", "profile.name", "profile.resolution", "profile.framing")
 # what checkpoints written before the setting used
 SETTING_DEFAULTS = {"profile.framing": "square", "profile.move_input": "memory", "perception.move_input": "memory",
-                    "profile.reinforce_weight": {stage: 1.0 for stage in STAGE_ORDER},
+                    # every stage of roep.config.STAGE_ORDER, spelt out: roep.config imports this module
+                    "profile.reinforce_weight": {"L1": 1.0, "L2": 1.0, "L3": 1.0, "L4": 1.0},
                     **{f"profile.{key}": default for key, default in ACTING_DEFAULTS.items()}}
 
 
