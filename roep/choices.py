@@ -13,8 +13,8 @@ import zipfile
 from pathlib import Path
 
 POLICIES = ("learned", "passive", "random", "exhaustive", "oracle")  # roep.modules.policies
-FUSIONS = ("concat", "film", "detect", "detect_where", "detect_named", "detect_inventory")  # roep.modules.perception
-CLASSIFIER_FUSIONS = ("detect_named", "detect_inventory")  # the heads that read the backbone file's pretraining classifier
+FUSIONS = ("concat", "film", "detect", "detect_where", "detect_named", "detect_inventory", "detect_count")  # roep.modules.perception
+CLASSIFIER_FUSIONS = ("detect_named", "detect_inventory", "detect_count")  # the heads that read the backbone file's pretraining classifier
 # roep.modules.agent: what the move policy and its baseline read: the memory m_t (the paper's), or m_t and v_t
 MOVE_INPUTS = ("memory", "memory_visual", "memory_visual_belief")
 # how the learned move policy acts greedily (roep.modules.agent.GREEDY): the likeliest of its three

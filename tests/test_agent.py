@@ -306,7 +306,7 @@ def test_film_fusion_conditions_the_visual_vector_on_the_query(env):
     assert not torch.allclose(first, second)
     plain = Agent("random", input_size=RES)
     assert plain.head.in_keys == ["features"] and agent.head.in_keys == ["features", "word"]
-    with pytest.raises(ValueError, match="unknown fusion 'sum'; valid: concat, film, detect, detect_where, detect_named, detect_inventory"):
+    with pytest.raises(ValueError, match="unknown fusion 'sum'; valid: concat, film, detect, detect_where, detect_named, detect_inventory, detect_count"):
         Agent("random", input_size=RES, fusion="sum")
 
 
@@ -419,6 +419,26 @@ def test_inventory_head_adds_what_the_classifier_names_anywhere_in_view(named_we
     assert torch.equal(head(features, torch.randn(2, 10), query + 1)[:, named.out_dim:], visual[:, named.out_dim:])
     with pytest.raises(ValueError, match="fusion=detect_inventory needs a backbone file that keeps its pretraining classifier"):
         Agent("random", input_size=RES, fusion="detect_inventory")
+
+
+def test_count_head_adds_how_many_other_objects_the_inventory_names(named_weights):
+    """fusion=detect_count: detect_inventory's vector, then the sum of its entries but the queried
+    object's: two other objects named means the queried one is not on the table."""
+    torch.manual_seed(0)
+    inventory = Agent(named_weights, input_size=RES, fusion="detect_inventory").eval().head.module
+    torch.manual_seed(0)
+    head = Agent(named_weights, input_size=RES, fusion="detect_count").eval().head.module
+    assert head.out_dim == inventory.out_dim + 1
+    features = torch.randn(2, 128, 5, 7)
+    query, word = torch.tensor([3, 11]), torch.randn(2, 10)
+    visual = head(features, word, query)
+    named = visual[:, -1 - len(NAMES):-1]
+    assert torch.allclose(visual[:, :-1], inventory(features, word, query), atol=1e-6)
+    others = named.sum(-1) - named[torch.arange(2), query]
+    assert torch.allclose(visual[:, -1], others, atol=1e-6) and not torch.allclose(visual[:, -1], named.sum(-1))
+    assert not torch.allclose(head(features, word, query + 1)[:, -1], visual[:, -1])
+    with pytest.raises(ValueError, match="the count sums the inventory"):
+        perception.DetectorHead(named=torch.load(named_weights, weights_only=True)["classifier"], count=True)
 
 
 @pytest.mark.parametrize("fusion", CLASSIFIER_FUSIONS)

@@ -234,17 +234,25 @@ class DetectorHead(nn.Module):
     say that something is in view, not how many things: with two objects in view nothing can hide
     behind either (a scene holds two at most), with one large one the queried object may (BENCHMARKS.md,
     session 19).
+
+    fusion="detect_count" (count=True) adds, after the inventory, one number: how many objects other
+    than the queried one it names (the sum of their entries). With two others named, the queried
+    object is not on the table; one weight can learn that for every pair, where the inventory's
+    entries each need their own (BENCHMARKS.md, session 25).
     """
 
     def __init__(self, dropout: float = 0.18, word_dim: int = 10, queried: int = 16, generic: int = 48,
-                 where: bool = False, named: dict | None = None, inventory: bool = False):
+                 where: bool = False, named: dict | None = None, inventory: bool = False, count: bool = False):
         super().__init__()
         if inventory and named is None:
             raise ValueError("the inventory reads the pretraining classifier: pass named")
+        if count and not inventory:
+            raise ValueError("the count sums the inventory: pass inventory=True")
         self.queried, self.where, self.named, self.inventory = queried, where, named is not None, inventory
+        self.count = count
         self.out_dim = (queried + generic + self.named) * (3 if where else 1)
         if inventory:
-            self.out_dim += named["bias"].numel() - 1  # one per catalogue object (class 0: none)
+            self.out_dim += named["bias"].numel() - 1 + count  # one per catalogue object (class 0: none)
         self.dropout = nn.Dropout(dropout)
         self.detectors = nn.Linear(word_dim, queried * (FEATURE_CHANNELS + 1))  # weights and bias per map
         self.generic = nn.Conv2d(FEATURE_CHANNELS, generic, 1)
@@ -270,7 +278,11 @@ class DetectorHead(nn.Module):
             pooled = torch.cat([pooled, weights @ xs.flatten().to(weights.dtype),
                                 weights @ ys.flatten().to(weights.dtype)], dim=-1)
         if self.inventory:
-            pooled = torch.cat([pooled, self.named_inventory(logp)], dim=-1)
+            inventory = self.named_inventory(logp)
+            pooled = torch.cat([pooled, inventory], dim=-1)
+            if self.count:
+                queried = inventory.gather(-1, query.long().unsqueeze(-1))
+                pooled = torch.cat([pooled, inventory.sum(-1, keepdim=True) - queried], dim=-1)
         return pooled
 
     def named_logp(self, features: torch.Tensor) -> torch.Tensor:
@@ -287,8 +299,8 @@ class DetectorHead(nn.Module):
     def named_map(logp: torch.Tensor, query: torch.Tensor) -> torch.Tensor:
         """[..., 1, h, w]: log p(the queried object | cell) by the frozen classifier."""
         if query is None:
-            raise ValueError("the classifier's heads (fusion=detect_named, detect_inventory) read the query word's "
-                             "index: pass query")
+            raise ValueError("the classifier's heads (fusion=detect_named, detect_inventory, detect_count) read the "
+                             "query word's index: pass query")
         index = (query.long() + 1).reshape(*query.shape, 1, 1, 1).expand(*query.shape, 1, *logp.shape[-2:])
         return logp.gather(-3, index)
 
@@ -307,7 +319,7 @@ def head_inputs(fusion: str) -> list[str]:
 def perception_head(fusion: str = "concat", dropout: float = 0.18, word_dim: int = 10,
                     classifier: dict | None = None) -> nn.Module:
     """The trainable head for `fusion` (one of FUSIONS); its `out_dim` is the visual vector's size.
-    detect_named and detect_inventory need `classifier`, the backbone file's pretraining classifier
+    detect_named, detect_inventory and detect_count need `classifier`, the backbone file's pretraining classifier
     (Backbone.pretrained_classifier)."""
     if fusion not in FUSIONS:
         raise ValueError(f"unknown fusion {fusion!r}; valid: {', '.join(FUSIONS)}")
@@ -315,7 +327,8 @@ def perception_head(fusion: str = "concat", dropout: float = 0.18, word_dim: int
         if classifier is None:
             raise ValueError(f"perception.fusion={fusion} needs a backbone file that keeps its pretraining "
                              "classifier (python -m roep.pretrain saves it; --classifier-for adds one to an older file)")
-        return DetectorHead(dropout, word_dim, where=True, named=classifier, inventory=fusion == "detect_inventory")
+        return DetectorHead(dropout, word_dim, where=True, named=classifier,
+                            inventory=fusion in ("detect_inventory", "detect_count"), count=fusion == "detect_count")
     if fusion in ("detect", "detect_where"):
         return DetectorHead(dropout, word_dim, where=fusion == "detect_where")
     return PerceptionHead(dropout, fusion, word_dim)

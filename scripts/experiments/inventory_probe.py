@@ -1,0 +1,76 @@
+"""Does the start view's inventory name both objects where two are in view and the query is absent?
+
+    python scripts/experiments/inventory_probe.py CHECKPOINT [CHECKPOINT ...] [--level L4] [--episodes 2000]
+
+For a head that reads the pretraining classifier (fusion=detect_inventory), the visual vector v_0
+ends with the inventory: for each catalogue object the classifier's highest probability in any cell
+of the start view. On the level's test episodes played passively (the answer from the start view,
+the same episodes as evaluate.py), where the query is absent and the table sees both objects from
+the start, it prints by the two objects' categories and the query's: how often the inventory names
+both objects (each above 0.5), how often it names the absent query (a false sighting), and the
+passive accuracy in each case. Wrong answers with both objects named and the query not named are
+the predictor not using the rule that a scene holds two objects at most; the others are perception.
+"""
+from __future__ import annotations
+
+import pandas as pd
+
+from misses import episode_arguments, test_episodes
+from roep.checkpoint import load_agent
+from roep.evaluation import query_and_scene
+from roep.modules.policies import SEEN, mover, visibility
+from roep.objects.catalog import CATEGORIES, NAMES, size_rank
+
+NAMED = 0.5  # an inventory entry above this names the object
+
+
+def start_inventories(checkpoint: str, level: str, episodes: int) -> pd.DataFrame:
+    agent, state = load_agent(checkpoint)
+    if not getattr(agent.head.module, "inventory", False):
+        raise SystemExit(f"{checkpoint}: its head has no inventory (perception.fusion=detect_inventory)")
+    profile = state["config"]["profile"]
+    seen = SEEN.at(profile["resolution"])
+    played, = test_episodes(agent, profile, level, episodes, [agent.policy(mover("passive", agent))],
+                            desc=checkpoint, keep=("visual",))
+    inventory = played["steps", "visual"][:, 0, -len(NAMES):]
+    rows = []
+    for i in range(len(played)):
+        query, scene = query_and_scene(played, i)
+        names = [o[0] for o in scene]
+        if query in names or len(scene) < 2:
+            continue
+        if not all(row[0] for row in visibility(query, scene, seen)[:len(scene)]):
+            continue  # the table does not see both from the start
+        held = [float(inventory[i, NAMES.index(n)]) for n in names]
+        others = [float(inventory[i, k]) for k, n in enumerate(NAMES) if n not in names and n != query]
+        rows.append({"checkpoint": checkpoint,
+                     "in view": " + ".join(sorted((CATEGORIES[size_rank(n)] for n in names), key=CATEGORIES.index)),
+                     "query": CATEGORIES[size_rank(query)],
+                     "both named": min(held) > NAMED, "query named": float(inventory[i, NAMES.index(query)]) > NAMED,
+                     "a third named": max(others) > NAMED, "weaker of the two": min(held),
+                     "right": bool(played["answer"][i] == played["label"][i].long())})
+    return pd.DataFrame(rows)
+
+
+def main() -> None:
+    args = episode_arguments(__doc__.splitlines()[0], "L4", 2000).parse_args()
+    frame = pd.concat([start_inventories(c, args.level, args.episodes) for c in args.checkpoints])
+    pd.set_option("display.width", 200)
+    keys = ["in view", "query"]
+    print(f"\n{args.level}, query absent, both objects seen from the start, {len(args.checkpoints)} checkpoints together:")
+    print(frame.groupby(keys).agg(episodes=("right", "size"), passive_accuracy=("right", "mean"),
+                                  both_named=("both named", "mean"), query_named=("query named", "mean"),
+                                  third_named=("a third named", "mean"),
+                                  weaker_median=("weaker of the two", "median")).round(3).to_string())
+    cases = frame.assign(case=frame["both named"].map({True: "both named", False: "one unnamed"})
+                         + frame["query named"].map({True: ", query named", False: ""}))
+    print("\nby what the inventory names:")
+    print(cases.groupby(keys + ["case"]).agg(episodes=("right", "size"),
+                                             passive_accuracy=("right", "mean")).round(3).to_string())
+    print("\nall:")
+    print(cases.groupby("case").agg(episodes=("right", "size"), passive_accuracy=("right", "mean"),
+                                    wrong=("right", lambda r: int((~r).sum()))).round(3).to_string())
+
+
+if __name__ == "__main__":
+    main()
