@@ -1,11 +1,11 @@
 """Where the reasoning table says no look is needed: what the start view holds, how often the final
 model moves there, and whether its moves pay for its own predictor.
 
-    python scripts/experiments/idle_looks.py CHECKPOINT [CHECKPOINT ...] [--level L4] [--episodes 2000] [--stop-when-sure C]
+    python scripts/experiments/idle_looks.py CHECKPOINT [CHECKPOINT ...] [--level L4] [--episodes 2000] [--stop-when-sure C] [--policy P]
 
 The same test episodes as evaluate.py, played twice with the same predictor and the same frames: by
-the checkpoint's move policy (its own gate unless --stop-when-sure gives one) and passively (answer
-from the start view).
+the checkpoint's move policy (its own gate unless --stop-when-sure gives one; --policy: another
+mover) and passively (answer from the start view).
 For each episode where the table (`table_says_move`, at evaluate.py's seen rule) says answer now,
 by the query's category and what the start view holds (with both objects seen, their categories): the share where the policy moved, its moves,
 its accuracy, and the passive accuracy on the same episodes (over all of them, and over those where
@@ -36,12 +36,14 @@ def start_view(query: str, scene: tuple, seen) -> str:
     return "absent, both seen: " + " + ".join(sorted((CATEGORIES[size_rank(name)] for name in shown), key=CATEGORIES.index))
 
 
-def idle_episodes(checkpoint: str, level: str, episodes: int, stop_when_sure: float | None) -> pd.DataFrame:
+def idle_episodes(checkpoint: str, level: str, episodes: int, stop_when_sure: float | None,
+                  policy: str = "learned") -> pd.DataFrame:
     agent, state = load_agent(checkpoint, stop_when_sure=stop_when_sure)
     profile = state["config"]["profile"]
     seen = SEEN.at(profile["resolution"])
-    played, passive = test_episodes(agent, profile, level, episodes,
-                                    [agent.policy(), agent.policy(mover("passive", agent))], desc=checkpoint)
+    played, passive = test_episodes(agent, profile, level, episodes, [agent.policy(mover(policy, agent, seen)),
+                                                                      agent.policy(mover("passive", agent))],
+                                    desc=checkpoint)
     rows = []
     for i in range(len(played)):
         query, scene = query_and_scene(played, i)
@@ -57,7 +59,7 @@ def idle_episodes(checkpoint: str, level: str, episodes: int, stop_when_sure: fl
 
 def main() -> None:
     args = episode_arguments(__doc__.splitlines()[0], "L4", 2000).parse_args()
-    frame = pd.concat([idle_episodes(c, args.level, args.episodes, args.stop_when_sure) for c in args.checkpoints])
+    frame = pd.concat([idle_episodes(c, args.level, args.episodes, args.stop_when_sure, args.policy) for c in args.checkpoints])
     pd.set_option("display.width", 200)
     print(f"\n{args.level}: episodes where the table says no look is needed")
     print(frame.groupby("checkpoint").agg(episodes=("moved", "size"), moved=("moved", "sum"), accuracy=("right", "mean"),

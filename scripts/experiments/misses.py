@@ -1,9 +1,11 @@
 """Where a model's wrong answers come from: each test episode by what the move policy did.
 
     python scripts/experiments/misses.py CHECKPOINT [CHECKPOINT ...] [--level L3] [--episodes 1000] [--stop-when-sure C]
+                                         [--policy oracle]
 
 The same test episodes as evaluate.py (the level's fixed test seed, greedy moves and answers; the
-checkpoint's own gate unless --stop-when-sure gives one, 1.0: never). Each
+checkpoint's own gate unless --stop-when-sure gives one, 1.0: never; --policy plays another mover
+with the checkpoint's predictor, e.g. oracle: does the predictor use the views the table asks for). Each
 episode falls in one row, by the reasoning table (`table_says_move`, at evaluate.py's seen rule for the
 checkpoint's frames) and what the policy did:
   no look needed, stopped     the table says answer now, and the policy did
@@ -26,7 +28,8 @@ from roep.env import ROEPEnv, camera_settings
 from roep.env.roep_env import STOP
 from roep.env.workers import make_renderer
 from roep.evaluation import SEEN_PIXELS, Player, SharedViews, best_first_moves, query_and_scene, run_together, table_says_move
-from roep.modules.policies import SEEN
+from roep.choices import POLICIES
+from roep.modules.policies import SEEN, mover
 from roep.scenes.testsets import seed_of_test_set
 
 
@@ -50,14 +53,18 @@ def episode_arguments(description: str, level: str, episodes: int) -> argparse.A
     parser.add_argument("--level", default=level)
     parser.add_argument("--episodes", type=int, default=episodes)
     parser.add_argument("--stop-when-sure", type=float, default=None, help="the gate (default: the checkpoint's)")
+    parser.add_argument("--policy", default="learned", choices=POLICIES,
+                        help="the mover, with the checkpoint's predictor (default: its own move policy)")
     return parser
 
 
-def classify(checkpoint: str, level: str, episodes: int, stop_when_sure: float | None = None) -> pd.DataFrame:
+def classify(checkpoint: str, level: str, episodes: int, stop_when_sure: float | None = None,
+             policy: str = "learned") -> pd.DataFrame:
     agent, state = load_agent(checkpoint, stop_when_sure=stop_when_sure)
     profile = state["config"]["profile"]
     seen = SEEN.at(profile["resolution"])
-    played, = test_episodes(agent, profile, level, episodes, desc=checkpoint, keep=(SEEN_PIXELS[1:],))
+    played, = test_episodes(agent, profile, level, episodes, [agent.policy(mover(policy, agent, seen))],
+                            desc=checkpoint, keep=(SEEN_PIXELS[1:],))
     pixels = torch.where(played["steps", "mask"], played[SEEN_PIXELS], -1).max(1).values
     rows = []
     for i in range(len(played)):
@@ -79,13 +86,13 @@ def classify(checkpoint: str, level: str, episodes: int, stop_when_sure: float |
 def main() -> None:
     args = episode_arguments(__doc__.splitlines()[0], "L3", 1000).parse_args()
     for checkpoint in args.checkpoints:
-        frame = classify(checkpoint, args.level, args.episodes, args.stop_when_sure)
+        frame = classify(checkpoint, args.level, args.episodes, args.stop_when_sure, args.policy)
         wrong = (~frame["right"]).sum()
         table = frame.groupby(["did", "query"]).agg(episodes=("right", "size"), accuracy=("right", "mean"),
                                                     moves=("moves", "mean"))
         table["share_of_wrong"] = frame[~frame["right"]].groupby(["did", "query"]).size().reindex(table.index,
                                                                                                  fill_value=0) / max(wrong, 1)
-        print(f"\n{checkpoint} on {args.level}: {len(frame)} episodes, accuracy {frame['right'].mean():.3f}, "
+        print(f"\n{checkpoint} on {args.level} ({args.policy} moves): {len(frame)} episodes, accuracy {frame['right'].mean():.3f}, "
               f"moves {frame['moves'].mean():.2f}")
         print(table.round(3).to_string())
 
