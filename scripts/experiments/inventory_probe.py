@@ -2,14 +2,15 @@
 
     python scripts/experiments/inventory_probe.py CHECKPOINT [CHECKPOINT ...] [--level L4] [--episodes 2000]
 
-For a head that reads the pretraining classifier (fusion=detect_inventory), the visual vector v_0
-ends with the inventory: for each catalogue object the classifier's highest probability in any cell
-of the start view. On the level's test episodes played passively (the answer from the start view,
-the same episodes as evaluate.py), where the query is absent and the table sees both objects from
-the start, it prints by the two objects' categories and the query's: how often the inventory names
-both objects (each above 0.5), how often it names the absent query (a false sighting), and the
-passive accuracy in each case. Wrong answers with both objects named and the query not named are
-the predictor not using the rule that a scene holds two objects at most; the others are perception.
+For a head that reads the pretraining classifier (fusion=detect_inventory, detect_count), the visual
+vector v_0 ends with the inventory (then detect_count's count): for each catalogue object the
+classifier's highest probability in any cell of the start view. On the level's test episodes
+played passively (the answer from the start view, the same episodes as evaluate.py), where the
+query is absent and the table sees both objects from the start, it prints by the two objects'
+categories and the query's: how often the inventory names both objects (each above 0.5), how often
+it names the absent query (a false sighting), and the passive accuracy in each case. Wrong answers
+with both objects named and the query not named are the predictor not using the rule that a scene
+holds two objects at most; the others are perception.
 """
 from __future__ import annotations
 
@@ -26,13 +27,15 @@ NAMED = 0.5  # an inventory entry above this names the object
 
 def start_inventories(checkpoint: str, level: str, episodes: int) -> pd.DataFrame:
     agent, state = load_agent(checkpoint)
-    if not getattr(agent.head.module, "inventory", False):
-        raise SystemExit(f"{checkpoint}: its head has no inventory (perception.fusion=detect_inventory)")
+    head = agent.head.module
+    if not getattr(head, "inventory", False):
+        raise SystemExit(f"{checkpoint}: its head has no inventory (perception.fusion=detect_inventory or detect_count)")
     profile = state["config"]["profile"]
     seen = SEEN.at(profile["resolution"])
     played, = test_episodes(agent, profile, level, episodes, [agent.policy(mover("passive", agent))],
                             desc=checkpoint, keep=("visual",))
-    inventory = played["steps", "visual"][:, 0, -len(NAMES):]
+    end = head.out_dim - head.count  # detect_count's last number follows the inventory
+    inventory = played["steps", "visual"][:, 0, end - len(NAMES):end]
     rows = []
     for i in range(len(played)):
         query, scene = query_and_scene(played, i)

@@ -24,11 +24,11 @@ import pandas as pd
 import torch
 
 from roep.checkpoint import load_agent
+from roep.choices import POLICIES
 from roep.env import ROEPEnv, camera_settings
 from roep.env.roep_env import STOP
 from roep.env.workers import make_renderer
 from roep.evaluation import SEEN_PIXELS, Player, SharedViews, best_first_moves, query_and_scene, run_together, table_says_move
-from roep.choices import POLICIES
 from roep.modules.policies import SEEN, mover
 from roep.scenes.testsets import seed_of_test_set
 
