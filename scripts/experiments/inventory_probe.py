@@ -10,7 +10,8 @@ query is absent and the table sees both objects from the start, it prints by the
 categories and the query's: how often the inventory names both objects (each above 0.5), how often
 it names the absent query (a false sighting), and the passive accuracy in each case. Wrong answers
 with both objects named and the query not named are the predictor not using the rule that a scene
-holds two objects at most; the others are perception.
+holds two objects at most; the others are perception. For a detect_count head it also prints the
+spread of its number by how many other objects the scene holds and the table sees.
 """
 from __future__ import annotations
 
@@ -36,10 +37,15 @@ def start_inventories(checkpoint: str, level: str, episodes: int) -> pd.DataFram
                             desc=checkpoint, keep=("visual",))
     end = head.out_dim - head.count  # detect_count's last number follows the inventory
     inventory = played["steps", "visual"][:, 0, end - len(NAMES):end]
-    rows = []
+    rows, counts = [], []
     for i in range(len(played)):
         query, scene = query_and_scene(played, i)
         names = [o[0] for o in scene]
+        if head.count:  # what detect_count's number says, by the other objects on the table and seen
+            sights = visibility(query, scene, seen)[:len(scene)]
+            counts.append({"other objects": sum(n != query for n in names),
+                           "seen": sum(n != query and row[0] for n, row in zip(names, sights)),
+                           "count": float(played["steps", "visual"][i, 0, -1])})
         if query in names or len(scene) < 2:
             continue
         if not all(row[0] for row in visibility(query, scene, seen)[:len(scene)]):
@@ -52,6 +58,10 @@ def start_inventories(checkpoint: str, level: str, episodes: int) -> pd.DataFram
                      "both named": min(held) > NAMED, "query named": float(inventory[i, NAMES.index(query)]) > NAMED,
                      "a third named": max(others) > NAMED, "weaker of the two": min(held),
                      "right": bool(played["answer"][i] == played["label"][i].long())})
+    if counts:
+        print(f"\n{checkpoint}: detect_count's number at the start, by the other objects on the table and seen")
+        print(pd.DataFrame(counts).groupby(["other objects", "seen"])["count"].describe(percentiles=[0.1, 0.9])
+              .round(3).to_string())
     return pd.DataFrame(rows)
 
 
