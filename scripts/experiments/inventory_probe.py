@@ -41,14 +41,14 @@ def start_inventories(checkpoint: str, level: str, episodes: int) -> pd.DataFram
     for i in range(len(played)):
         query, scene = query_and_scene(played, i)
         names = [o[0] for o in scene]
+        sights = visibility(query, scene, seen)[:len(scene)]  # the scene's objects (not the hidden probe)
         if head.count:  # what detect_count's number says, by the other objects on the table and seen
-            sights = visibility(query, scene, seen)[:len(scene)]
             counts.append({"other objects": sum(n != query for n in names),
                            "seen": sum(n != query and row[0] for n, row in zip(names, sights)),
                            "count": float(played["steps", "visual"][i, 0, -1])})
         if query in names or len(scene) < 2:
             continue
-        if not all(row[0] for row in visibility(query, scene, seen)[:len(scene)]):
+        if not all(row[0] for row in sights):
             continue  # the table does not see both from the start
         held = [float(inventory[i, NAMES.index(n)]) for n in names]
         others = [float(inventory[i, k]) for k, n in enumerate(NAMES) if n not in names and n != query]
@@ -66,7 +66,7 @@ def start_inventories(checkpoint: str, level: str, episodes: int) -> pd.DataFram
 
 
 def main() -> None:
-    args = episode_arguments(__doc__.splitlines()[0], "L4", 2000).parse_args()
+    args = episode_arguments(__doc__.splitlines()[0], "L4", 2000, moves=False).parse_args()
     frame = pd.concat([start_inventories(c, args.level, args.episodes) for c in args.checkpoints])
     pd.set_option("display.width", 200)
     keys = ["in view", "query"]

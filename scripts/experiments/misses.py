@@ -46,15 +46,17 @@ def test_episodes(agent, profile: dict, level: str, episodes: int, policies=None
     return [played for played, _ in run_together(players, episodes, f"{level} {desc}", keep, shared)]
 
 
-def episode_arguments(description: str, level: str, episodes: int) -> argparse.ArgumentParser:
-    """The command line of a script that plays test episodes of checkpoints."""
+def episode_arguments(description: str, level: str, episodes: int, moves: bool = True) -> argparse.ArgumentParser:
+    """The command line of a script that plays test episodes of checkpoints; with `moves`, also how
+    they move (the gate, the mover), for a script that does not play them passively."""
     parser = argparse.ArgumentParser(description=description)
     parser.add_argument("checkpoints", nargs="+")
     parser.add_argument("--level", default=level)
     parser.add_argument("--episodes", type=int, default=episodes)
-    parser.add_argument("--stop-when-sure", type=float, default=None, help="the gate (default: the checkpoint's)")
-    parser.add_argument("--policy", default="learned", choices=POLICIES,
-                        help="the mover, with the checkpoint's predictor (default: its own move policy)")
+    if moves:
+        parser.add_argument("--stop-when-sure", type=float, default=None, help="the gate (default: the checkpoint's)")
+        parser.add_argument("--policy", default="learned", choices=POLICIES,
+                            help="the mover, with the checkpoint's predictor (default: its own move policy)")
     return parser
 
 
