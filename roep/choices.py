@@ -13,8 +13,12 @@ import zipfile
 from pathlib import Path
 
 POLICIES = ("learned", "passive", "random", "exhaustive", "oracle")  # roep.modules.policies
-FUSIONS = ("concat", "film", "detect", "detect_where", "detect_named", "detect_inventory", "detect_count")  # roep.modules.perception
-CLASSIFIER_FUSIONS = ("detect_named", "detect_inventory", "detect_count")  # the heads that read the backbone file's pretraining classifier
+FUSIONS = ("concat", "film", "detect", "detect_where", "detect_named", "detect_inventory", "detect_count",
+           "detect_tally")  # roep.modules.perception
+CLASSIFIER_FUSIONS = ("detect_named", "detect_inventory", "detect_count", "detect_tally")  # the heads that read the backbone file's pretraining classifier
+# the heads that add how many objects other than the queried one the inventory names; detect_tally's
+# number reaches the predictor alone, as the highest so far (roep.modules.agent.MemoryCell)
+COUNTING_FUSIONS = ("detect_count", "detect_tally")
 # roep.modules.agent: what the move policy and its baseline read: the memory m_t (the paper's), or m_t and v_t
 MOVE_INPUTS = ("memory", "memory_visual", "memory_visual_belief")
 # how the learned move policy acts greedily (roep.modules.agent.GREEDY): the likeliest of its three

@@ -14,6 +14,7 @@ from roep.choices import CLASSIFIER_FUSIONS
 from roep.losses import ROEPLoss
 from roep.modules import Agent, Backbone, MemoryCell, mover
 from roep.modules import perception
+from roep.modules.agent import MEMORY_DIM
 from roep.modules.perception import FeatureMemo
 from roep.modules.policies import SEEN, RandomMoves, oracle_target
 from roep.objects import NAMES
@@ -306,7 +307,7 @@ def test_film_fusion_conditions_the_visual_vector_on_the_query(env):
     assert not torch.allclose(first, second)
     plain = Agent("random", input_size=RES)
     assert plain.head.in_keys == ["features"] and agent.head.in_keys == ["features", "word"]
-    with pytest.raises(ValueError, match="unknown fusion 'sum'; valid: concat, film, detect, detect_where, detect_named, detect_inventory, detect_count"):
+    with pytest.raises(ValueError, match="unknown fusion 'sum'; valid: concat, film, detect, detect_where, detect_named, detect_inventory, detect_count, detect_tally"):
         Agent("random", input_size=RES, fusion="sum")
 
 
@@ -439,6 +440,42 @@ def test_count_head_adds_how_many_other_objects_the_inventory_names(named_weight
     assert not torch.allclose(head(features, word, query + 1)[:, -1], visual[:, -1])
     with pytest.raises(ValueError, match="the count sums the inventory"):
         perception.DetectorHead(named=torch.load(named_weights, weights_only=True)["classifier"], count=True)
+
+
+def test_tally_reaches_the_predictor_alone_as_the_highest_count_so_far(named_weights, env):
+    """fusion=detect_tally: detect_count's vector, whose last number skips the memory cell; the memory
+    ends with its highest value so far, which the predictor reads and the move policy and the
+    baseline do not."""
+    torch.manual_seed(0)
+    agent = Agent(named_weights, input_size=RES, fusion="detect_tally", move_input="memory_visual").eval()
+    torch.manual_seed(0)
+    count = Agent(named_weights, input_size=RES, fusion="detect_count").eval()
+    features, word, query = torch.randn(2, 128, 5, 7), torch.randn(2, 10), torch.tensor([3, 11])
+    assert torch.equal(agent.visual(features, word, query), count.visual(features, word, query))
+    cell = agent.memory.module
+    visual, memory = torch.randn(2, agent.visual_dim), torch.randn(2, MEMORY_DIM + 1)
+    out = cell(visual, word, memory)
+    assert out.shape == (2, MEMORY_DIM + 1)
+    assert torch.equal(out[:, -1], torch.maximum(memory[:, -1], visual[:, -1]))
+    other = visual.clone()
+    other[:, -1] += 5.0  # the count alone changes: only the tally entry does
+    assert torch.equal(cell(other, word, memory)[:, :-1], out[:, :-1]) and not torch.equal(cell(other, word, memory), out)
+    episodes = collect_episodes(env, agent.policy(), agent.initial_memory(6), keep=("move_log_prob",))
+    steps, loss_fn = episodes["steps"], ROEPLoss(agent)
+    states = loss_fn.states(steps)
+    mask = steps["mask"]
+    log_probs = torch.log_softmax(loss_fn.move_logits(states).masked_fill(~steps["action_mask"], float("-inf")), -1)
+    acted = log_probs.gather(-1, steps["move"].unsqueeze(-1)).squeeze(-1)
+    assert torch.allclose(acted[mask], steps["move_log_prob"][mask], atol=1e-5)
+    tallied = states["memory"][..., -1]
+    assert torch.all(tallied[:, 1:][mask[:, 1:]] >= tallied[:, :-1][mask[:, 1:]])  # never falls
+    moved = states.clone()
+    moved["memory"][..., -1] += 5.0
+    moved["visual"][..., -1] += 5.0
+    assert torch.equal(loss_fn.move_logits(moved), loss_fn.move_logits(states))
+    assert torch.equal(loss_fn.values(moved), loss_fn.values(states))
+    predictor = agent.predictor[0].module
+    assert not torch.allclose(predictor(moved["memory"]), predictor(states["memory"]))
 
 
 @pytest.mark.parametrize("fusion", CLASSIFIER_FUSIONS)

@@ -10,6 +10,9 @@
      memory_visual_belief: also the predictor's answer_logits, how sure it is of its answer now)
 
 The memory is carried from step to step in the tensordict under "memory" and starts at zero.
+(fusion=detect_tally, ours: v_t's last number, how many objects other than the queried one the view
+names, skips the memory cell; the memory carries its highest value so far as one more entry, which
+the predictor reads and the move policy and the baseline do not.)
 """
 from __future__ import annotations
 
@@ -37,26 +40,40 @@ MEMORY_DIM = 256
 
 
 class MemoryCell(nn.Module):
-    """m_t = ReLU(W_m m_{t-1} + W_c [v_t, w] + b)."""
+    """m_t = ReLU(W_m m_{t-1} + W_c [v_t, w] + b).
 
-    def __init__(self, visual_dim: int = VISUAL_DIM, word_dim: int = WORD_DIM, memory_dim: int = MEMORY_DIM):
+    tally=True (fusion=detect_tally): v_t's last number, the count of other objects named, stays out
+    of the formula, and the memory ends with its highest value so far: [m_t, max(c_{t-1}, count_t)].
+    A view that names two objects other than the queried one proves it absent, whichever view it
+    was; the move policy keeps the memory without it (Agent.move_widths)."""
+
+    def __init__(self, visual_dim: int = VISUAL_DIM, word_dim: int = WORD_DIM, memory_dim: int = MEMORY_DIM,
+                 tally: bool = False):
         super().__init__()
+        self.tally, self.memory_dim = tally, memory_dim
         self.recurrent = nn.Linear(memory_dim, memory_dim, bias=False)  # W_m
-        self.inputs = nn.Linear(visual_dim + word_dim, memory_dim)  # W_c and b
+        self.inputs = nn.Linear(visual_dim - tally + word_dim, memory_dim)  # W_c and b
 
     def forward(self, visual, word, memory):
-        return torch.relu(self.recurrent(memory) + self.inputs(torch.cat([visual, word], dim=-1)))
+        if not self.tally:
+            return torch.relu(self.recurrent(memory) + self.inputs(torch.cat([visual, word], dim=-1)))
+        m = torch.relu(self.recurrent(memory[..., :self.memory_dim])
+                       + self.inputs(torch.cat([visual[..., :-1], word], dim=-1)))
+        return torch.cat([m, torch.maximum(memory[..., self.memory_dim:], visual[..., -1:])], dim=-1)
 
 
 class Detached(nn.Module):
     """Runs `net` on its inputs detached and joined: the actor's and the baseline's losses stop at the
-    memory (and at the visual vector where they read it)."""
+    memory (and at the visual vector where they read it). `widths`: the leading numbers of each input
+    it reads (None: all of them)."""
 
-    def __init__(self, net: nn.Module):
+    def __init__(self, net: nn.Module, widths: list[int] | None = None):
         super().__init__()
-        self.net = net
+        self.net, self.widths = net, widths
 
     def forward(self, *inputs):
+        if self.widths is not None:
+            inputs = [x[..., :w] for x, w in zip(inputs, self.widths, strict=True)]
         return self.net(torch.cat([x.detach() for x in inputs], dim=-1))
 
 
@@ -112,8 +129,8 @@ def move_keys(move_input: str) -> list[str]:
     return MOVE_KEYS[move_input]
 
 
-def action_head(in_dim: int = MEMORY_DIM) -> nn.Module:
-    return Detached(nn.Sequential(nn.Linear(in_dim, 128), nn.ReLU(), nn.Linear(128, len(MOVES))))
+def action_head(widths: list[int]) -> nn.Module:
+    return Detached(nn.Sequential(nn.Linear(sum(widths), 128), nn.ReLU(), nn.Linear(128, len(MOVES))), widths)
 
 
 class Agent(nn.Module):
@@ -136,20 +153,23 @@ class Agent(nn.Module):
         head = perception_head(fusion, dropout, WORD_DIM, classifier)
         self.head = TensorDictModule(head, in_keys=head_inputs(fusion), out_keys=["visual"])
         self.visual_dim = head.out_dim
+        tally = fusion == "detect_tally"
+        self.memory_dim = MEMORY_DIM + tally  # and the highest count so far (detect_tally)
         self.embedding = TensorDictModule(nn.Embedding(len(NAMES), WORD_DIM), in_keys=["query"], out_keys=["word"])
-        self.memory = TensorDictModule(MemoryCell(head.out_dim), in_keys=["visual", "word", "memory"],
+        self.memory = TensorDictModule(MemoryCell(head.out_dim, tally=tally), in_keys=["visual", "word", "memory"],
                                        out_keys=["memory"])
         self.predictor = TensorDictSequential(
-            TensorDictModule(nn.Linear(MEMORY_DIM, len(ANSWERS)), in_keys=["memory"], out_keys=["answer_logits"]),
+            TensorDictModule(nn.Linear(self.memory_dim, len(ANSWERS)), in_keys=["memory"], out_keys=["answer_logits"]),
             TensorDictModule(Argmax(), in_keys=["answer_logits"], out_keys=["answer"]),
         )
         self.move_keys = move_keys(move_input)
-        move_dim = (MEMORY_DIM + (head.out_dim if "visual" in self.move_keys else 0)
-                    + (len(ANSWERS) if "answer_logits" in self.move_keys else 0))
+        # what the move policy and the baseline read of each: detect_tally's count stays out of both
+        widths = {"memory": MEMORY_DIM, "visual": head.out_dim - tally, "answer_logits": len(ANSWERS)}
+        move_widths = [widths[key] for key in self.move_keys]
         gate = ([TensorDictModule(StopWhenSure(stop_when_sure), in_keys=["move_logits", "answer_logits"],
                                   out_keys=["move_logits"])] if stop_when_sure < NEVER_SURE else [])
         self.actor = ProbabilisticTensorDictSequential(
-            TensorDictModule(action_head(move_dim), in_keys=self.move_keys, out_keys=["move_logits"]),
+            TensorDictModule(action_head(move_widths), in_keys=self.move_keys, out_keys=["move_logits"]),
             *gate,
             ProbabilisticTensorDictModule(
                 in_keys={"logits": "move_logits", "mask": "action_mask"}, out_keys=["move"],
@@ -157,7 +177,8 @@ class Agent(nn.Module):
                 default_interaction_type=InteractionType.RANDOM,
             ),
         )
-        self.baseline = TensorDictModule(Detached(nn.Linear(move_dim, 1)), in_keys=self.move_keys, out_keys=["value"])
+        self.baseline = TensorDictModule(Detached(nn.Linear(sum(move_widths), 1), move_widths), in_keys=self.move_keys,
+                                         out_keys=["value"])
 
     @property
     def weights_used(self) -> str:
@@ -196,4 +217,4 @@ class Agent(nn.Module):
         return self.embedding.module.weight.device
 
     def initial_memory(self, batch: int) -> torch.Tensor:
-        return torch.zeros(batch, MEMORY_DIM, device=self.device)
+        return torch.zeros(batch, self.memory_dim, device=self.device)

@@ -18,7 +18,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from roep.choices import CLASSIFIER_FUSIONS, FUSIONS, check_weights
+from roep.choices import CLASSIFIER_FUSIONS, COUNTING_FUSIONS, FUSIONS, check_weights
 
 log = logging.getLogger(__name__)
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
@@ -238,7 +238,8 @@ class DetectorHead(nn.Module):
     fusion="detect_count" (count=True) adds, after the inventory, one number: how many objects other
     than the queried one it names (the sum of their entries). With two others named, the queried
     object is not on the table; one weight can learn that for every pair, where the inventory's
-    entries each need their own (BENCHMARKS.md, session 25).
+    entries each need their own (BENCHMARKS.md, session 25). fusion="detect_tally" computes the same
+    vector; the agent routes its last number to the predictor alone (roep.modules.agent.MemoryCell).
     """
 
     def __init__(self, dropout: float = 0.18, word_dim: int = 10, queried: int = 16, generic: int = 48,
@@ -299,7 +300,7 @@ class DetectorHead(nn.Module):
     def named_map(logp: torch.Tensor, query: torch.Tensor) -> torch.Tensor:
         """[..., 1, h, w]: log p(the queried object | cell) by the frozen classifier."""
         if query is None:
-            raise ValueError("the classifier's heads (fusion=detect_named, detect_inventory, detect_count) read the "
+            raise ValueError("the classifier's heads (fusion=detect_named, detect_inventory, detect_count, detect_tally) read the "
                              "query word's index: pass query")
         index = (query.long() + 1).reshape(*query.shape, 1, 1, 1).expand(*query.shape, 1, *logp.shape[-2:])
         return logp.gather(-3, index)
@@ -319,7 +320,7 @@ def head_inputs(fusion: str) -> list[str]:
 def perception_head(fusion: str = "concat", dropout: float = 0.18, word_dim: int = 10,
                     classifier: dict | None = None) -> nn.Module:
     """The trainable head for `fusion` (one of FUSIONS); its `out_dim` is the visual vector's size.
-    detect_named, detect_inventory and detect_count need `classifier`, the backbone file's pretraining classifier
+    detect_named, detect_inventory, detect_count and detect_tally need `classifier`, the backbone file's pretraining classifier
     (Backbone.pretrained_classifier)."""
     if fusion not in FUSIONS:
         raise ValueError(f"unknown fusion {fusion!r}; valid: {', '.join(FUSIONS)}")
@@ -328,7 +329,8 @@ def perception_head(fusion: str = "concat", dropout: float = 0.18, word_dim: int
             raise ValueError(f"perception.fusion={fusion} needs a backbone file that keeps its pretraining "
                              "classifier (python -m roep.pretrain saves it; --classifier-for adds one to an older file)")
         return DetectorHead(dropout, word_dim, where=True, named=classifier,
-                            inventory=fusion in ("detect_inventory", "detect_count"), count=fusion == "detect_count")
+                            inventory=fusion == "detect_inventory" or fusion in COUNTING_FUSIONS,
+                            count=fusion in COUNTING_FUSIONS)
     if fusion in ("detect", "detect_where"):
         return DetectorHead(dropout, word_dim, where=fusion == "detect_where")
     return PerceptionHead(dropout, fusion, word_dim)
