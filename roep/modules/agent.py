@@ -45,7 +45,8 @@ class MemoryCell(nn.Module):
     tally=True (fusion=detect_tally): v_t's last number, the count of other objects named, stays out
     of the formula, and the memory ends with its highest value so far: [m_t, max(c_{t-1}, count_t)].
     A view that names two objects other than the queried one proves it absent, whichever view it
-    was; the move policy keeps the memory without it (Agent.move_widths)."""
+    was. `memory_dim` is m_t's size, without that entry; the move policy and the baseline read m_t
+    alone (their Detached `widths`)."""
 
     def __init__(self, visual_dim: int = VISUAL_DIM, word_dim: int = WORD_DIM, memory_dim: int = MEMORY_DIM,
                  tally: bool = False):
