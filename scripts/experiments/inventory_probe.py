@@ -2,15 +2,15 @@
 
     python scripts/experiments/inventory_probe.py CHECKPOINT [CHECKPOINT ...] [--level L4] [--episodes 2000]
 
-For a head that reads the pretraining classifier (fusion=detect_inventory, detect_count), the visual
-vector v_0 ends with the inventory (then detect_count's count): for each catalogue object the
-classifier's highest probability in any cell of the start view. On the level's test episodes
-played passively (the answer from the start view, the same episodes as evaluate.py), where the
+For a head that reads the pretraining classifier (fusion=detect_inventory, detect_count, detect_tally),
+the visual vector v_0 ends with the inventory (then the count of detect_count and detect_tally):
+for each catalogue object the classifier's highest probability in any cell of the start view. On
+the level's test episodes played passively (the answer from the start view, the same episodes as evaluate.py), where the
 query is absent and the table sees both objects from the start, it prints by the two objects'
 categories and the query's: how often the inventory names both objects (each above 0.5), how often
 it names the absent query (a false sighting), and the passive accuracy in each case. Wrong answers
 with both objects named and the query not named are the predictor not using the rule that a scene
-holds two objects at most; the others are perception. For a detect_count head it also prints the
+holds two objects at most; the others are perception. For a counting head it also prints the
 spread of its number by how many other objects the scene holds and the table sees.
 """
 from __future__ import annotations
@@ -30,7 +30,7 @@ def start_inventories(checkpoint: str, level: str, episodes: int) -> pd.DataFram
     agent, state = load_agent(checkpoint)
     head = agent.head.module
     if not getattr(head, "inventory", False):
-        raise SystemExit(f"{checkpoint}: its head has no inventory (perception.fusion=detect_inventory or detect_count)")
+        raise SystemExit(f"{checkpoint}: its head has no inventory (perception.fusion=detect_inventory, detect_count or detect_tally)")
     profile = state["config"]["profile"]
     seen = SEEN.at(profile["resolution"])
     played, = test_episodes(agent, profile, level, episodes, [agent.policy(mover("passive", agent))],
