@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
 # The project's main job: ./reproduce.sh [--profile smoke|quick|paper] [--device auto|cpu|cuda|cuda:N] [--workers N|auto]
-# (defaults: quick, auto = CUDA when there is one, 1 renderer process)
+#   [--jobs N|auto]
+# (defaults: quick, auto = CUDA when there is one, 1 renderer process per run, auto = one training run
+# at once per core, at most 4)
 # Sets up the machine, checks the world (the scene generator against the renderer), then trains what
 # is missing, evaluates and writes the paper's tables and figures to results/<profile>/.
 # Interrupt it at any time and run it again: finished runs are kept, unfinished ones resume, and an
@@ -10,7 +12,8 @@ cd "$(dirname "$0")"
 profile=quick
 device=auto
 workers=1
-usage="usage: ./reproduce.sh [--profile smoke|quick|paper] [--device auto|cpu|cuda|cuda:N] [--workers N|auto]"
+jobs=auto
+usage="usage: ./reproduce.sh [--profile smoke|quick|paper] [--device auto|cpu|cuda|cuda:N] [--workers N|auto] [--jobs N|auto]"
 while [ $# -gt 0 ]; do
   case "$1" in
     --profile) profile="${2:-}"; shift 2 || { echo "error: --profile needs a value: smoke, quick or paper" >&2; exit 2; } ;;
@@ -19,6 +22,8 @@ while [ $# -gt 0 ]; do
     --device=*) device="${1#--device=}"; shift ;;
     --workers) workers="${2:-}"; shift 2 || { echo "error: --workers needs a value: N or auto" >&2; exit 2; } ;;
     --workers=*) workers="${1#--workers=}"; shift ;;
+    --jobs) jobs="${2:-}"; shift 2 || { echo "error: --jobs needs a value: N or auto" >&2; exit 2; } ;;
+    --jobs=*) jobs="${1#--jobs=}"; shift ;;
     *) echo "error: unknown argument '$1'; $usage" >&2; exit 2 ;;
   esac
 done
@@ -28,7 +33,7 @@ case "$profile" in
 esac
 ./scripts/setup.sh
 PY=.venv/bin/python
-run=(--profile "$profile" --device "$device" --workers "$workers")
+run=(--profile "$profile" --device "$device" --workers "$workers" --jobs "$jobs")
 $PY -m roep.reproduce "${run[@]}" --check  # CUDA where --device asks for it, before any work
 start=$(date +%s)
 results="${ROEP_RESULTS:-results}"  # ROEP_RESULTS / ROEP_OUTPUTS move results and runs elsewhere (tests)

@@ -99,6 +99,7 @@ def available_devices() -> list[str]:
 
 
 MAX_AUTO_WORKERS = 16
+MAX_AUTO_JOBS = 4
 
 
 def usable_cores() -> int:
@@ -126,3 +127,13 @@ def resolve_workers(value, cores: int | None = None) -> int:
         return value
     cores = cores or usable_cores()
     return 1 if cores < 2 else min(max(2, cores // 2), MAX_AUTO_WORKERS)
+
+
+def resolve_jobs(value, cores: int | None = None) -> int:
+    """Training runs at once (reproduce.sh --jobs): `auto` takes one per core, at most 4 (each run
+    holds a few GB; on 2 cores two 1-thread runs train 1.35x faster together than one after the
+    other, BENCHMARKS.md session 28)."""
+    value = check_workers(value, "--jobs")
+    if value != "auto":
+        return value
+    return max(1, min(cores or usable_cores(), MAX_AUTO_JOBS))

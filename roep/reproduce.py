@@ -2,11 +2,14 @@
 
     python -m roep.reproduce --profile quick          (what ./reproduce.sh runs after its set-up)
 
-The training steps are the documented train.py commands, run as subprocesses with resume=true and
-evaluate=false, so an interrupted reproduction continues where it stopped and a finished step is
-skipped. The last step evaluates every model here, as the evaluate.py commands it prints would, but
-together: models that meet the same test set share its frames and backbone features (same numbers,
-less time). An eval.json newer than its checkpoint is kept. Results land in results/<profile>/.
+The training steps are the documented train.py commands, one subprocess per run, with resume=true
+and evaluate=false, so an interrupted reproduction continues where it stopped and a finished run is
+skipped. With --jobs N, N runs train at once, each with its share of the cores' torch threads (same
+numbers: a run's tensors do not depend on its thread count here, tests/test_reproduce.py); a run that
+starts from another's L1 model waits for it. The last step evaluates every model here, as the
+evaluate.py commands it prints would, but together: models that meet the same test set share its
+frames and backbone features (same numbers, less time). An eval.json newer than its checkpoint is
+kept. Results land in results/<profile>/.
 """
 from __future__ import annotations
 
@@ -15,9 +18,12 @@ import json
 import os
 import subprocess
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+
+from tqdm import tqdm
 
 from roep.choices import ACTING_DEFAULTS, NEVER_SURE, profile_acting
 from roep.io import atomic_write_text
@@ -49,10 +55,21 @@ STAGE_ROWS = {"Model_L1": "L1", "Model_L2": "L2", "Model_L3": "L3", "Final": "L4
 
 
 @dataclass
+class Run:
+    """One training run of a step: python train.py `args` (a documented command), finished when `done`
+    exists. `after`: the run whose L1 model this one starts from, and that file; it starts once the
+    file is there (or that run has ended without it: it then fails, or trains its own L1)."""
+    name: str
+    args: list[str]
+    done: Path
+    after: tuple[str, Path] | None = None
+
+
+@dataclass
 class Step:
     title: str
     done: list[Path]  # the files that prove it finished
-    args: list[str] = field(default_factory=list)  # python train.py arguments, a documented command
+    runs: list[Run] = field(default_factory=list)  # a training step's runs, in the order they start
     evaluations: list = field(default_factory=list)  # roep.evaluation.EvalJob, one per done file
     acting: dict | None = None  # how the profile's learned policies act greedily, as the evaluations do
 
@@ -92,16 +109,24 @@ def plan(layout: Layout) -> list[Step]:
     evaluations.append(EvalJob(main / "L4" / "final.pt", list(STAGE_SETS), "oracle"))
     evaluations += [EvalJob(run / "L4" / "final.pt", list(STAGE_SETS)) for run in baselines]
     evaluations += [EvalJob(run / "L4" / "final.pt", list(GENERALIZATION_SETS)) for run in holdouts]
+
+    def runs(dirs: list[Path], overrides: list[list[str]], after=lambda run: None) -> list[Run]:
+        return [Run(d.name, ["train.py", *common, *o], d / "L4" / "results.json", after(d)) for d, o in zip(dirs, overrides)]
+
+    def own_l1(run: Path) -> tuple[str, Path]:  # a holdout run takes over its seed's L1 (holdout_free_from)
+        source = layout.run_dir(seed=int(run.name.rsplit("seed", 1)[1]))
+        return source.name, source / "L1" / "results.json"  # written last: L1 finished
+
+    baseline_runs = runs(baselines, [[f"policy={b}", "+stage=L4", f"init_from={main / 'L1' / 'final.pt'}"]
+                                     for b in BASELINES], lambda run: (main.name, main / "L1" / "results.json"))
     return [
         Step(f"curriculum L1 -> L4 (ours), seed={','.join(map(str, SEEDS))}", [run / "L4" / "results.json" for run in mains],
-             ["train.py", "-m", *common, f"seed={','.join(map(str, SEEDS))}"]),
+             runs(mains, [[f"seed={s}"] for s in SEEDS])),
         Step(f"baselines {', '.join(BASELINES)} (the L4 stage from our Model_L1)",
-             [run / "L4" / "results.json" for run in baselines],
-             ["train.py", "-m", *common, f"policy={','.join(BASELINES)}", "+stage=L4",
-              f"init_from={main / 'L1' / 'final.pt'}"]),
+             [run / "L4" / "results.json" for run in baselines], baseline_runs),
         Step(f"holdout sweep: holdout={','.join(HOLDOUTS)} x seed={','.join(map(str, SEEDS))}",
              [run / "L4" / "results.json" for run in holdouts],
-             ["train.py", "-m", *common, f"holdout={','.join(HOLDOUTS)}", f"seed={','.join(map(str, SEEDS))}"]),
+             runs(holdouts, [[f"holdout={h}", f"seed={s}"] for h in HOLDOUTS for s in SEEDS], own_l1)),
         Step("evaluate every model (stage models, oracle, baselines, holdout models), sharing frames",
              [eval_path(job.checkpoint, job.policy) for job in evaluations], evaluations=evaluations,
              acting=layout.acting),
@@ -131,28 +156,128 @@ def evaluate_together(step: Step, prefix: str, layout: Layout) -> int:
     return 0
 
 
+class WallClock:
+    """The reproduction's wall-clock seconds over all its invocations (an interrupted one resumes), kept
+    in outputs/<profile>/reproduce_clock.json: each invocation's start, seconds so far and --jobs,
+    rewritten every minute from a background thread, so that a killed invocation loses at most that."""
+
+    def __init__(self, path: Path, jobs: int):
+        self.path, self.started = path, time.time()
+        earlier = json.loads(path.read_text())["invocations"] if path.is_file() else []
+        self.invocations = [*earlier, {"started": time.strftime("%Y-%m-%dT%H:%M:%S", time.localtime(self.started)),
+                                       "seconds": 0.0, "jobs": jobs}]
+        self._stop = threading.Event()
+        self.tick()
+        threading.Thread(target=self._every_minute, daemon=True).start()
+
+    def _every_minute(self) -> None:
+        while not self._stop.wait(60):
+            self.tick()
+
+    def tick(self) -> None:
+        self.invocations[-1]["seconds"] = round(time.time() - self.started, 1)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(self.path, json.dumps({"invocations": self.invocations}, indent=2) + "\n")
+
+    def stop(self) -> None:
+        self._stop.set()
+        self.tick()
+
+
+def read_wall_clock(layout: Layout) -> dict:
+    """meta's share of the clock: the wall-clock seconds of every invocation that trained or evaluated."""
+    path = layout.outputs / layout.profile / "reproduce_clock.json"
+    invocations = json.loads(path.read_text())["invocations"] if path.is_file() else []
+    return {"wall_clock_seconds": round(sum(i["seconds"] for i in invocations), 1), "invocations": invocations}
+
+
 def _clock(seconds: float) -> str:
     return time.strftime("%H:%M:%S", time.gmtime(seconds))
 
 
-def execute(steps: list[Step], start: float, layout: Layout) -> list[str]:
-    """Run the steps not yet done; returns the titles of those that failed."""
-    failed = []
+def execute(steps: list[Step], start: float, layout: Layout, jobs: int = 1) -> list[str]:
+    """Run the steps not yet done; returns the titles of those that failed. The training steps' runs
+    go through one queue, `jobs` at a time; the evaluation waits for them all."""
+    failed, queue = [], []
     for k, step in enumerate(steps, 1):
         prefix = f"[reproduce {k}/{len(steps)} {_clock(time.time() - start)}]"
         if step.finished():
             print(f"{prefix} {step.title}: done earlier, kept", flush=True)
             continue
         if step.evaluations:
+            failed += train(queue, start, layout, jobs)
+            queue = []
+            prefix = f"[reproduce {k}/{len(steps)} {_clock(time.time() - start)}]"
             print(f"{prefix} {step.title}:", flush=True)
-            code = evaluate_together(step, prefix, layout)
-        else:
-            print(f"{prefix} {step.title}: python {' '.join(step.args)}", flush=True)
-            code = subprocess.run([sys.executable, *step.args], cwd=ROOT).returncode
-        if code != 0:
-            print(f"{prefix} {step.title}: FAILED (its rows stay out of the tables)", flush=True)
-            failed.append(step.title)
-    return failed
+            if evaluate_together(step, prefix, layout) != 0:
+                print(f"{prefix} {step.title}: FAILED (its rows stay out of the tables)", flush=True)
+                failed.append(step.title)
+            continue
+        todo = [run for run in step.runs if not run.done.is_file()]
+        print(f"{prefix} {step.title}: {len(todo)} run(s) to train", flush=True)
+        queue += [(step.title, run) for run in todo]
+    return failed + train(queue, start, layout, jobs)
+
+
+def train(queue: list[tuple[str, Run]], start: float, layout: Layout, jobs: int) -> list[str]:
+    """Train the queued runs, `jobs` at a time, each as its documented command; a run whose `after`
+    file is not there yet waits while the run that writes it is queued or training. With jobs > 1
+    each run's output goes to its run directory's reproduce.log (one line here as it starts and ends).
+    Returns the titles of the steps with a failed run."""
+    if not queue:
+        return []
+    env = dict(os.environ)
+    if jobs > 1:  # each run takes its share of the cores for torch (unless the caller chose)
+        from roep.devices import usable_cores
+
+        env.setdefault("OMP_NUM_THREADS", str(max(1, usable_cores() // jobs)))
+    waiting, running, failed = list(queue), {}, []
+    say = print if jobs == 1 else tqdm.write
+    bar = tqdm(total=len(queue), desc=f"training runs ({jobs} at a time)", unit="run", disable=jobs == 1)
+    try:
+        while waiting or running:
+            active = {run.name for _, run in waiting} | {run.name for _, run, _ in running.values()}
+            ready = [item for item in waiting if item[1].after is None or item[1].after[1].is_file()
+                     or item[1].after[0] not in active - {item[1].name}]
+            for item in ready[:jobs - len(running)]:
+                waiting.remove(item)
+                title, run = item
+                out = None
+                if jobs > 1:
+                    log = layout.outputs / layout.profile / run.name / "reproduce.log"
+                    log.parent.mkdir(parents=True, exist_ok=True)
+                    out = log.open("a")
+                say(f"[reproduce {_clock(time.time() - start)}] {run.name}: python {' '.join(run.args)}"
+                    + (f" > {out.name}" if out else ""))
+                process = subprocess.Popen([sys.executable, *run.args], cwd=ROOT, env=env, stdout=out,
+                                           stderr=subprocess.STDOUT if out else None)
+                running[process] = (title, run, out)
+            if not running:  # only runs waiting on a run that is neither queued nor training: none here
+                raise RuntimeError(f"runs wait on nothing: {[run.name for _, run in waiting]}")
+            names = ", ".join(run.name for _, run, _ in running.values())
+            if names != bar.postfix:
+                bar.set_postfix_str(names)
+            ended = [p for p in running if p.poll() is not None]
+            if not ended:
+                time.sleep(1.0)
+            for process in ended:
+                title, run, out = running.pop(process)
+                if out:
+                    out.close()
+                bar.update()
+                if process.returncode == 0:
+                    say(f"[reproduce {_clock(time.time() - start)}] {run.name}: finished")
+                else:
+                    say(f"[reproduce {_clock(time.time() - start)}] {run.name}: FAILED"
+                        + (f" (its output: {out.name})" if out else "") + " (its rows stay out of the tables)")
+                    failed.append(title)
+    finally:
+        for process in running:  # interrupted: the runs resume on the next reproduction
+            process.terminate()
+        for process in running:
+            process.wait()
+        bar.close()
+    return list(dict.fromkeys(failed))
 
 
 def run_seconds(directory: Path) -> dict:
@@ -201,6 +326,8 @@ def report(layout: Layout, started: float, report_only: bool = False) -> dict:
         "total_evaluation_seconds": round(sum(r["evaluation_seconds"] for r in per_run.values()), 1),
         "total_run_seconds": round(sum(r["seconds"] for r in per_run.values()), 1),
         "this_invocation_seconds": round(time.time() - started, 1),
+        # with --jobs N the runs overlap: the reproduction's own wall clock, over its invocations
+        **read_wall_clock(layout),
         # where the runs trained and were evaluated (device=, roep.devices)
         "devices": sorted({json.loads(f.read_text()).get("device_name", "not recorded")
                            for d in runs.values() for f in [*d.glob("L*/results.json"), *d.glob("L*/eval*.json")]}),
@@ -280,17 +407,19 @@ def main(argv=None) -> int:
     parser.add_argument("--report-only", action="store_true", help="rebuild tables and figures from finished runs")
     parser.add_argument("--device", default="auto", help="auto | cpu | cuda | cuda:N (roep.devices)")
     parser.add_argument("--workers", default="1", help="renderer processes: N | auto (roep.env.workers)")
+    parser.add_argument("--jobs", default="auto", help="training runs at once: N | auto (roep.devices.resolve_jobs)")
     parser.add_argument("--check", action="store_true", help="only check the arguments (reproduce.sh, first)")
     args = parser.parse_args(argv)
     if args.profile not in PROFILES:
         print(f"error: --profile {args.profile!r} is not valid; valid choices: {', '.join(PROFILES)}", file=sys.stderr)
         return 2
-    from roep.devices import check_device, check_workers
+    from roep.devices import check_device, check_workers, resolve_jobs
     from roep.errors import UsageError
 
     try:
         check_device(args.device)
         check_workers(args.workers, "--workers")
+        jobs = resolve_jobs(args.jobs)
     except UsageError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -300,7 +429,13 @@ def main(argv=None) -> int:
     layout = Layout(args.profile, Path(os.environ.get("ROEP_OUTPUTS", ROOT / "outputs")).resolve(),
                     Path(os.environ.get("ROEP_RESULTS", ROOT / "results")).resolve(), args.device, args.workers)
     steps = plan(layout)
-    failed = [] if args.report_only else execute(steps, start, layout)
+    failed = []
+    if not args.report_only:
+        clock = WallClock(layout.outputs / layout.profile / "reproduce_clock.json", jobs)
+        try:
+            failed = execute(steps, start, layout, jobs)
+        finally:
+            clock.stop()
     missing = [s.title for s in steps if not s.finished()]
     out = layout.results
     out.mkdir(parents=True, exist_ok=True)
@@ -314,8 +449,9 @@ def main(argv=None) -> int:
         print("[reproduce] NOT COMPLETE; missing: " + "; ".join(missing) +
               ". Run it again to continue (finished runs are kept).", file=sys.stderr)
         return 1
-    print(f"[reproduce] done in {_clock(time.time() - start)} (this invocation); "
-          f"{summary['meta']['total_run_seconds'] / 60:.1f} min of runs in all: {out}")
+    meta = summary["meta"]
+    print(f"[reproduce] done in {_clock(time.time() - start)} (this invocation; {len(meta['invocations'])} in all: "
+          f"{_clock(meta['wall_clock_seconds'])}); {meta['total_run_seconds'] / 60:.1f} min of runs: {out}")
     return 0
 
 

@@ -80,6 +80,10 @@ def test_summary_nests_table_row_test_set(reproduced):
         assert run["seconds"] == pytest.approx(run["training_seconds"] + run["evaluation_seconds"], abs=0.11)
     assert meta["total_run_seconds"] == pytest.approx(
         meta["total_training_seconds"] + meta["total_evaluation_seconds"], abs=0.11)
+    # the runs overlapped (--jobs 2): the reproduction's own clock is shorter than its runs' sum
+    [invocation] = meta["invocations"]
+    assert invocation["jobs"] == 2 and meta["wall_clock_seconds"] == invocation["seconds"]
+    assert 0 < meta["wall_clock_seconds"] < meta["this_invocation_seconds"] < meta["total_run_seconds"]
 
 
 def test_figures_and_world_evidence(reproduced):
@@ -242,3 +246,49 @@ def test_tables_at_a_glance(reproduced, tmp_path):
                           text=True, timeout=60)
     assert proc.returncode == 2 and proc.stderr.strip() == f"error: {tmp_path / 'summary.json'} does not exist; " \
                                                           "./reproduce.sh writes it"
+
+
+def test_a_run_trained_beside_others_equals_it_trained_alone(reproduced, tmp_path):
+    """--jobs 2 trained seed 1's curriculum beside another run, with one torch thread; the same command
+    alone with two threads gives the very same tensors, so --jobs changes no number."""
+    import torch
+
+    proc = run_cli("train.py", "profile=smoke", "seed=1", "evaluate=false", f"run_dir={tmp_path}",
+                   env={"OMP_NUM_THREADS": "2"}, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    beside = reproduced[0] / "smoke" / "learned-holdout_none-seed1"
+    assert "> " + str(beside / "reproduce.log") in reproduced[2].stdout  # it trained as one of two
+    for stage in ("L1", "L4"):
+        alone, theirs = (torch.load(run / stage / "final.pt", weights_only=True)["model"] for run in (tmp_path, beside))
+        assert alone.keys() == theirs.keys() and all(torch.equal(alone[k], theirs[k]) for k in alone)
+
+
+def test_runs_wait_for_the_model_they_start_from_and_failures_are_named(tmp_path, capsys):
+    from roep.reproduce import Layout, Run, train
+
+    first_l1 = tmp_path / "first" / "L1" / "results.json"
+    writes = (f"import pathlib, time; time.sleep(1); p = pathlib.Path({str(first_l1)!r}); "
+              "p.parent.mkdir(parents=True); p.write_text('{}'); time.sleep(1)")
+    reads = f"import pathlib, sys; sys.exit(0 if pathlib.Path({str(first_l1)!r}).is_file() else 3)"
+    queue = [("step one", Run("first", ["-c", writes], tmp_path / "first.done")),
+             ("step two", Run("second", ["-c", reads], tmp_path / "second.done", ("first", first_l1))),
+             ("step three", Run("third", ["-c", "raise SystemExit(1)"], tmp_path / "third.done"))]
+    failed = train(queue, 0.0, Layout("smoke", tmp_path, tmp_path / "results"), jobs=3)
+    assert failed == ["step three"]  # the second started only once the first had written its L1
+    out = capsys.readouterr().out
+    assert "third: FAILED (its output: " + str(tmp_path / "smoke" / "third" / "reproduce.log") in out
+    assert out.index("first: python") < out.index("third: python") < out.index("second: python")
+
+
+@pytest.mark.parametrize("value, cores, expected", [(1, 2, 1), ("3", 2, 3), ("auto", 1, 1), ("auto", 2, 2),
+                                                    ("auto", 16, 4)])
+def test_job_counts(value, cores, expected):
+    from roep.devices import resolve_jobs
+
+    assert resolve_jobs(value, cores) == expected
+
+
+@pytest.mark.parametrize("value", ["0", "two"])
+def test_bad_job_counts_are_refused(value):
+    proc = _reproduce(ROOT, ROOT, "--jobs", value, "--check")
+    assert proc.returncode == 2 and f"--jobs={value!r} is not valid; it must be an integer >= 1 or auto" in proc.stderr
