@@ -1,5 +1,6 @@
 """evaluate.py and roep.evaluation: fixed test sets, intervals, reasoning-table metrics, determinism."""
 import json
+from dataclasses import replace
 
 import pytest
 import torch
@@ -262,6 +263,12 @@ def test_seen_pixels_is_a_floor_counted_in_the_models_frames():
     assert sizes[far] < max(sizes)
     assert seen_from(alone, [], near, never) and not seen_from(alone, [], far, never)
     assert seen_from(alone, [], far, Seen(1.0, never.pixels, sizes[far] / max(sizes) - 1e-6, 160))
+    # clear_of_largest (scripts/experiments/seen_rules.py): the share for an object nothing hides, alone here
+    assert seen_from(alone, [], far, replace(never, clear_of_largest=sizes[far] / max(sizes) - 1e-6))
+    fraction = showing / max(silhouette(tuple(hidden), v).pixels(160) for v in range(NUM_VIEWS))
+    strict = Seen(0.05, int(showing) + 1, of_largest=fraction + 1e-6, resolution=160)
+    assert not seen_from(hidden, [occluder], 0, strict)  # partly hidden: the strict share still decides
+    assert not seen_from(hidden, [occluder], 0, replace(strict, clear_of_largest=0.0))
 
 
 def test_the_oracles_views_are_decided_on_first_reading_as_if_all_at_once():

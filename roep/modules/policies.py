@@ -25,12 +25,14 @@ class Seen:
     `share` of its silhouette unoccluded, and at least `pixels` of it showing in a frame `resolution`
     pixels wide, or, for an object that never shows that many, `of_largest` of the most it shows
     unoccluded from any of the 12 views (so a small object is looked at from near enough; 0 turns
-    the pixel floor off)."""
+    the pixel floor off); for an object that nothing hides from the view, `clear_of_largest` of it
+    where that is set (None: `of_largest`)."""
 
     share: float = 0.5
     pixels: int = 40
     of_largest: float = 0.8
     resolution: int = 256  # the model's frames (profile.resolution): pixels scale with its square
+    clear_of_largest: float | None = None
 
     def at(self, resolution: int) -> "Seen":
         """The same rule for frames `resolution` pixels wide."""
@@ -85,7 +87,8 @@ def seen_from(target, others, view: int, seen: Seen = SEEN) -> bool:
     showing = share * sil.pixels(seen.resolution)
     if showing >= seen.pixels:  # above the floor whatever the most it ever shows
         return True
-    return showing >= min(seen.pixels, seen.of_largest * largest_pixels(target, seen.resolution))
+    of_largest = seen.of_largest if share < 1.0 or seen.clear_of_largest is None else seen.clear_of_largest
+    return showing >= min(seen.pixels, of_largest * largest_pixels(target, seen.resolution))
 
 
 class Sight(Sequence):
