@@ -85,7 +85,8 @@ def device_name(device) -> str:
 
 def where_it_runs(device, workers: int) -> dict:
     """What results record of where a run ran: the device, its name, the renderer processes and torch's
-    CPU threads (a CPU run repeats bit for bit only at the same thread count)."""
+    CPU threads (here a run's tensors are the same at one and two threads, tests/test_reproduce.py;
+    another CPU or thread count may round differently)."""
     import torch
 
     return {"device": str(device), "device_name": device_name(device), "render_workers": int(workers),
