@@ -231,7 +231,7 @@ def train(queue: list[tuple[str, Run]], start: float, layout: Layout, jobs: int)
         from roep.devices import usable_cores
 
         env.setdefault("OMP_NUM_THREADS", str(max(1, usable_cores() // jobs)))
-    waiting, running, failed = list(queue), {}, []
+    waiting, running, failed, shown = list(queue), {}, [], None
     say = print if jobs == 1 else tqdm.write
     bar = tqdm(total=len(queue), desc=f"training runs ({jobs} at a time)", unit="run", disable=jobs == 1)
     try:
@@ -255,8 +255,8 @@ def train(queue: list[tuple[str, Run]], start: float, layout: Layout, jobs: int)
             if not running:  # only runs waiting on a run that is neither queued nor training: none here
                 raise RuntimeError(f"runs wait on nothing: {[run.name for _, run in waiting]}")
             names = ", ".join(run.name for _, run, _ in running.values())
-            if names != bar.postfix:
-                bar.set_postfix_str(names)
+            if names != shown:  # the bar names the runs training now
+                bar.set_postfix_str(shown := names)
             ended = [p for p in running if p.poll() is not None]
             if not ended:
                 time.sleep(1.0)

@@ -263,7 +263,8 @@ def test_a_run_trained_beside_others_equals_it_trained_alone(reproduced, tmp_pat
         assert alone.keys() == theirs.keys() and all(torch.equal(alone[k], theirs[k]) for k in alone)
 
 
-def test_runs_wait_for_the_model_they_start_from_and_failures_are_named(tmp_path, capsys):
+@pytest.mark.parametrize("jobs, order", [(3, ["first", "third", "second"]), (1, ["first", "second", "third"])])
+def test_runs_wait_for_the_model_they_start_from_and_failures_are_named(tmp_path, capsys, jobs, order):
     from roep.reproduce import Layout, Run, train
 
     first_l1 = tmp_path / "first" / "L1" / "results.json"
@@ -273,11 +274,13 @@ def test_runs_wait_for_the_model_they_start_from_and_failures_are_named(tmp_path
     queue = [("step one", Run("first", ["-c", writes], tmp_path / "first.done")),
              ("step two", Run("second", ["-c", reads], tmp_path / "second.done", ("first", first_l1))),
              ("step three", Run("third", ["-c", "raise SystemExit(1)"], tmp_path / "third.done"))]
-    failed = train(queue, 0.0, Layout("smoke", tmp_path, tmp_path / "results"), jobs=3)
+    failed = train(queue, 0.0, Layout("smoke", tmp_path, tmp_path / "results"), jobs=jobs)
     assert failed == ["step three"]  # the second started only once the first had written its L1
     out = capsys.readouterr().out
-    assert "third: FAILED (its output: " + str(tmp_path / "smoke" / "third" / "reproduce.log") in out
-    assert out.index("first: python") < out.index("third: python") < out.index("second: python")
+    log = " (its output: " + str(tmp_path / "smoke" / "third" / "reproduce.log") + ")"
+    assert "third: FAILED" + (log if jobs > 1 else "") in out  # one at a time, the output stays here
+    starts = [out.index(f"{name}: python") for name in order]
+    assert starts == sorted(starts)
 
 
 @pytest.mark.parametrize("value, cores, expected", [(1, 2, 1), ("3", 2, 3), ("auto", 1, 1), ("auto", 2, 2),

@@ -32,7 +32,7 @@ def rule(text: str) -> tuple:
     return int(pixels), float(of_largest), float(clear[0]) if clear else None
 
 
-def compare(checkpoint: str, levels: list[str], episodes: int, rules: list[tuple[int, float]]) -> pd.DataFrame:
+def compare(checkpoint: str, levels: list[str], episodes: int, rules: list[tuple]) -> pd.DataFrame:
     agent, state = load_agent(checkpoint)
     profile = state["config"]["profile"]
     seens = [replace(SEEN.at(profile["resolution"]), pixels=p, of_largest=f, clear_of_largest=c) for p, f, c in rules]
