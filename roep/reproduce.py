@@ -91,6 +91,11 @@ class Layout:
         # changes no training (runs trained before the setting are evaluated by it too)
         self.acting = profile_acting(profile)
 
+    @property
+    def clock(self) -> Path:
+        """The reproduction's wall clock over its invocations (WallClock)."""
+        return self.outputs / self.profile / "reproduce_clock.json"
+
     def run_dir(self, policy: str = "learned", holdout: str = "none", seed: int = 0) -> Path:
         return self.outputs / self.profile / f"{policy}-holdout_{holdout}-seed{seed}"
 
@@ -110,23 +115,26 @@ def plan(layout: Layout) -> list[Step]:
     evaluations += [EvalJob(run / "L4" / "final.pt", list(STAGE_SETS)) for run in baselines]
     evaluations += [EvalJob(run / "L4" / "final.pt", list(GENERALIZATION_SETS)) for run in holdouts]
 
-    def runs(dirs: list[Path], overrides: list[list[str]], after=lambda run: None) -> list[Run]:
-        return [Run(d.name, ["train.py", *common, *o], d / "L4" / "results.json", after(d)) for d, o in zip(dirs, overrides)]
+    def run(directory: Path, *overrides: str, from_l1_of: int | None = None) -> Run:
+        """`from_l1_of`: the seed whose main curriculum's L1 this run starts from (its results.json is
+        written last, once L1 has finished)."""
+        source = None if from_l1_of is None else layout.run_dir(seed=from_l1_of)
+        return Run(directory.name, ["train.py", *common, *overrides], directory / "L4" / "results.json",
+                   None if source is None else (source.name, source / "L1" / "results.json"))
 
-    def own_l1(run: Path) -> tuple[str, Path]:  # a holdout run takes over its seed's L1 (holdout_free_from)
-        source = layout.run_dir(seed=int(run.name.rsplit("seed", 1)[1]))
-        return source.name, source / "L1" / "results.json"  # written last: L1 finished
+    def step(title: str, runs: list[Run]) -> Step:
+        return Step(title, [r.done for r in runs], runs)
 
-    baseline_runs = runs(baselines, [[f"policy={b}", "+stage=L4", f"init_from={main / 'L1' / 'final.pt'}"]
-                                     for b in BASELINES], lambda run: (main.name, main / "L1" / "results.json"))
     return [
-        Step(f"curriculum L1 -> L4 (ours), seed={','.join(map(str, SEEDS))}", [run / "L4" / "results.json" for run in mains],
-             runs(mains, [[f"seed={s}"] for s in SEEDS])),
-        Step(f"baselines {', '.join(BASELINES)} (the L4 stage from our Model_L1)",
-             [run / "L4" / "results.json" for run in baselines], baseline_runs),
-        Step(f"holdout sweep: holdout={','.join(HOLDOUTS)} x seed={','.join(map(str, SEEDS))}",
-             [run / "L4" / "results.json" for run in holdouts],
-             runs(holdouts, [[f"holdout={h}", f"seed={s}"] for h in HOLDOUTS for s in SEEDS], own_l1)),
+        step(f"curriculum L1 -> L4 (ours), seed={','.join(map(str, SEEDS))}",
+             [run(d, f"seed={s}") for d, s in zip(mains, SEEDS)]),
+        step(f"baselines {', '.join(BASELINES)} (the L4 stage from our Model_L1)",
+             [run(d, f"policy={b}", "+stage=L4", f"init_from={main / 'L1' / 'final.pt'}", from_l1_of=SEEDS[0])
+              for d, b in zip(baselines, BASELINES)]),
+        # each holdout run takes over its seed's L1 (holdout_free_from)
+        step(f"holdout sweep: holdout={','.join(HOLDOUTS)} x seed={','.join(map(str, SEEDS))}",
+             [run(layout.run_dir("learned", h, s), f"holdout={h}", f"seed={s}", from_l1_of=s)
+              for h in HOLDOUTS for s in SEEDS]),
         Step("evaluate every model (stage models, oracle, baselines, holdout models), sharing frames",
              [eval_path(job.checkpoint, job.policy) for job in evaluations], evaluations=evaluations,
              acting=layout.acting),
@@ -186,8 +194,7 @@ class WallClock:
 
 def read_wall_clock(layout: Layout) -> dict:
     """meta's share of the clock: the wall-clock seconds of every invocation that trained or evaluated."""
-    path = layout.outputs / layout.profile / "reproduce_clock.json"
-    invocations = json.loads(path.read_text())["invocations"] if path.is_file() else []
+    invocations = json.loads(layout.clock.read_text())["invocations"] if layout.clock.is_file() else []
     return {"wall_clock_seconds": round(sum(i["seconds"] for i in invocations), 1), "invocations": invocations}
 
 
@@ -431,7 +438,7 @@ def main(argv=None) -> int:
     steps = plan(layout)
     failed = []
     if not args.report_only:
-        clock = WallClock(layout.outputs / layout.profile / "reproduce_clock.json", jobs)
+        clock = WallClock(layout.clock, jobs)
         try:
             failed = execute(steps, start, layout, jobs)
         finally:

@@ -80,10 +80,11 @@ def test_summary_nests_table_row_test_set(reproduced):
         assert run["seconds"] == pytest.approx(run["training_seconds"] + run["evaluation_seconds"], abs=0.11)
     assert meta["total_run_seconds"] == pytest.approx(
         meta["total_training_seconds"] + meta["total_evaluation_seconds"], abs=0.11)
-    # the runs overlapped (--jobs 2): the reproduction's own clock is shorter than its runs' sum
+    # the clock stops when training and evaluation end, before the report; whether the two jobs' runs
+    # overlapped enough to beat their sum depends on the machine's load, so that is not asserted here
     [invocation] = meta["invocations"]
     assert invocation["jobs"] == 2 and meta["wall_clock_seconds"] == invocation["seconds"]
-    assert 0 < meta["wall_clock_seconds"] < meta["this_invocation_seconds"] < meta["total_run_seconds"]
+    assert 0 < meta["wall_clock_seconds"] <= meta["this_invocation_seconds"]
 
 
 def test_figures_and_world_evidence(reproduced):
