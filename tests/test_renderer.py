@@ -86,6 +86,21 @@ def test_generator_verified_in_the_table_frames():
     assert verify("L3", 100, seed=778, renderer=table, progress=False)["occluded_rate"] >= 0.95
 
 
+@pytest.mark.parametrize("framing, resolution", [("square", 64), ("table", 160)])
+def test_frames_are_those_of_sapien_s_own_brdf_table(framing, resolution):
+    """The renderer skips SAPIEN's BRDF lookup table (5-6 s on each process's first frame): every
+    pixel and every object's pixel count stay as they were with it."""
+    ours = TabletopRenderer(resolution, framing=framing)
+    sapien_s = TabletopRenderer(resolution, framing=framing, skip_brdf_table=False)
+    for level in ("L1", "L2", "L3", "L4"):
+        sampler = SceneSampler(level, seed=5)
+        for view in range(NUM_VIEWS):
+            scene = sampler.sample()
+            (rgb, visible), (expected_rgb, expected_visible) = ours.render(scene, view), sapien_s.render(scene, view)
+            assert np.array_equal(rgb, expected_rgb) and visible == expected_visible, (level, view)
+    assert rgb.std() > 0  # a frame with something in it
+
+
 @pytest.mark.parametrize("view", [12, -1, 1.5, True, "0"])
 def test_bad_view(small_renderer, view):
     with pytest.raises(ValueError, match=r"view must be an integer in 0\.\.11"):

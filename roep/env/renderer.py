@@ -48,7 +48,8 @@ class TabletopRenderer:
     each object name in the scene to its number of pixels in the image.
     """
 
-    def __init__(self, resolution: int = 256, shader: str = "minimal", framing: str = "square"):
+    def __init__(self, resolution: int = 256, shader: str = "minimal", framing: str = "square",
+                 skip_brdf_table: bool = True):
         if not isinstance(resolution, (int, np.integer)) or resolution < 16:
             raise ValueError(f"resolution must be an integer >= 16, got {resolution!r}")
         self.framing = check_framing(framing)
@@ -77,6 +78,13 @@ class TabletopRenderer:
             focal, cx, cy = intrinsics(self.resolution, framing)
             self._camera.set_focal_lengths(focal, focal)
             self._camera.set_principal_point(cx, cy)
+        if skip_brdf_table and shader == "minimal":
+            # SAPIEN computes a BRDF lookup table on the first frame of every process: 5-6 s on the CPU.
+            # The minimal shader multiplies it by the environment map's light, and these scenes have
+            # none, so the frames do not depend on it (tests/test_renderer.py compares them with
+            # SAPIEN's own table); a constant one takes its place
+            self._camera.set_texture("BRDFLUT", sapien.render.RenderTexture(np.zeros((1, 1, 4), np.float32), 2,
+                                                                             "R32G32B32A32Sfloat"))
 
     # ---- building ---------------------------------------------------------------------------
     def _material(self, rgb):
