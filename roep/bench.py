@@ -17,6 +17,9 @@ train_eps    training episodes per second of the profile's L4 stage, end to end 
              default device (device=auto); train_eps_by_device: the same on every device present
 env_fps_by_workers   env_fps with env.workers=1, 2 and each power of two up to the core count;
              train_eps_by_workers: train_eps (default device) with as many renderer processes
+first_frame_s  a process's first renderer, built and rendering its first frame (SAPIEN's set-up, paid by
+             every command and renderer process); first_frame_with_brdf_table_s: the same while letting
+             SAPIEN compute its BRDF lookup table, as the renderer did before (it skips it now)
 devices      the name of each device present (the CPU's model and cores, each GPU's name), and
              render_device: the Vulkan device SAPIEN renders with (sapien.render.get_device_summary)
 """
@@ -53,6 +56,18 @@ def bench_render(renderer, frames: int = 100, visible: bool = False) -> float:
     for i, scene in enumerate(scenes):
         renderer.render(scene, i % 12, visible=visible)
     return frames / (time.perf_counter() - start)
+
+
+def bench_first_frame(resolution: int, framing: str, skip_brdf_table: bool) -> float:
+    """Seconds to build a renderer and render one frame; SAPIEN computes its BRDF table once per process,
+    so measure skip_brdf_table=True first."""
+    from roep.env import TabletopRenderer
+    from roep.scenes import SceneSampler
+
+    scene = SceneSampler("L4", seed=1).sample()
+    start = time.perf_counter()
+    TabletopRenderer(resolution, framing=framing, skip_brdf_table=skip_brdf_table).render(scene, 0)
+    return time.perf_counter() - start
 
 
 def bench_env(renderer, batch: int, steps: int = 40) -> float:
@@ -199,6 +214,7 @@ def run(profile: str = "quick", train_episodes: int = 256) -> dict:
 
     p = cfg.profile
     camera = camera_settings(p)
+    first_frame = {skip: bench_first_frame(p.resolution, camera["framing"], skip) for skip in (True, False)}
     renderer = TabletopRenderer(p.resolution, framing=camera["framing"])
     render_fps = bench_render(renderer)
     render_segmentation_fps = bench_render(renderer, visible=True)
@@ -219,7 +235,8 @@ def run(profile: str = "quick", train_episodes: int = 256) -> dict:
             "batch": int(p.parallel_episodes), "threads": torch.get_num_threads(),
             "render_fps": round(render_fps, 1), "render_segmentation_fps": round(render_segmentation_fps, 1),
             "env_fps": round(env_fps, 1),
-            "env_over_render": round(env_fps / render_fps, 3), "oracle_ms": round(oracle_ms, 2),
+            "env_over_render": round(env_fps / render_fps, 3), "first_frame_s": round(first_frame[True], 2),
+            "first_frame_with_brdf_table_s": round(first_frame[False], 2), "oracle_ms": round(oracle_ms, 2),
             **{k: round(v, 2) for k, v in networks.items()},
             "fusion": cfg.perception.fusion, "head_ms": round(heads[cfg.perception.fusion], 2),
             "head_ms_by_fusion": {k: round(v, 2) for k, v in heads.items()}, "train_eps": round(train_eps, 2),

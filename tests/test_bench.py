@@ -6,7 +6,8 @@ import pytest
 from conftest import run_cli
 
 KEYS = ("render_fps", "render_segmentation_fps", "env_fps", "env_over_render", "backbone_ms",
-        "backbone_ms_contiguous", "backbone_train_ms", "head_ms", "train_eps", "oracle_ms")
+        "backbone_ms_contiguous", "backbone_train_ms", "head_ms", "train_eps", "oracle_ms",
+        "first_frame_s", "first_frame_with_brdf_table_s")
 
 
 def test_bench_json_has_every_key():
