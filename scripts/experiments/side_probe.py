@@ -16,7 +16,8 @@ learning to use it.
 
 Below the table, the same for whether to look at all: the share of the episodes whose first action
 (move or stop) agrees with the reasoning table (`table_agreement`), beside a linear probe of the move
-policy's input at the start (m_0 beside v_0) for "the table says move", and of the same with the
+policy's input at the start (m_0 beside v_0) for "the table says move", of the part of it the move
+policy reads (without detect_tally's count, which only the predictor reads), and of the same with the
 inventory of the start view added where the model's head reads the pretraining classifier (for each
 catalogue object its highest probability in any cell, what fusion=detect_inventory adds to v_t).
 """
@@ -41,16 +42,24 @@ from roep.scenes.testsets import seed_of_test_set
 PROBE_STEPS, PROBE_LR, PROBE_DECAY = 500, 0.05, 1e-3
 
 
+def policy_reads(agent, memory: torch.Tensor, visual: torch.Tensor) -> torch.Tensor:
+    """The part of (m_0, v_0) the move policy reads: its Detached widths leave detect_tally's count out."""
+    given = {"memory": memory, "visual": visual}
+    widths = agent.actor[0].module.widths
+    return torch.cat([given[key][..., :width] for key, width in zip(agent.move_keys, widths) if key in given], -1)
+
+
 def start_memories(checkpoint: str, level: str, episodes: int, batch: int = 100):
     """m_0 and v_0 of each test episode, the move policy's probabilities there, the model's own first move,
-    the best first sides (None: no look needed) and the start view's inventory (None without the classifier)."""
+    the best first sides (None: no look needed), the start view's inventory (None without the classifier)
+    and what the move policy reads of (m_0, v_0)."""
     agent, state = load_agent(checkpoint)
     agent.eval()
     profile = state["config"]["profile"]
     seen = SEEN.at(profile["resolution"])
     env = ROEPEnv(level, batch_size=batch, seed=seed_of_test_set(level), query_pixels=False,
                   renderer=make_renderer(**camera_settings(profile)), **camera_settings(profile))
-    memories, visuals, probabilities, first, sides, inventories = [], [], [], [], [], []
+    memories, visuals, probabilities, first, sides, inventories, reads = [], [], [], [], [], [], []
     head = agent.head.module
     named = getattr(head, "named", False)  # a head that reads the pretraining classifier
     for _ in range(episodes // batch):
@@ -61,13 +70,14 @@ def start_memories(checkpoint: str, level: str, episodes: int, batch: int = 100)
             states = loss.states(played["steps"])[:, 0]
             memories.append(states["memory"])
             visuals.append(states["visual"])
+            reads.append(policy_reads(agent, states["memory"], states["visual"]))
             probabilities.append(torch.softmax(loss.move_logits(states), -1))
             if named:
                 inventories.append(head.named_inventory(head.named_logp(played["steps", "features"][:, 0])))
         first += played["steps", "move"][:, 0].tolist()
         sides += [best_first_moves(*query_and_scene(played, i), seen) for i in range(batch)]
     return (torch.cat(memories), torch.cat(visuals), torch.cat(probabilities), first, sides,
-            torch.cat(inventories) if named else None)
+            torch.cat(inventories) if named else None, torch.cat(reads))
 
 
 def probe(x: torch.Tensor, y: torch.Tensor, seed: int = 0) -> float:
@@ -98,7 +108,7 @@ def main(argv=None) -> None:
     print("| --- | --- | --- | --- | --- | --- | --- | --- |")
     looks = []
     for checkpoint in args.checkpoints:
-        memory, visual, probabilities, first, sides, inventory = start_memories(checkpoint, args.level, args.episodes)
+        memory, visual, probabilities, first, sides, inventory, reads = start_memories(checkpoint, args.level, args.episodes)
         need = [i for i, s in enumerate(sides) if s is not None]
         ties = sum(len(sides[i]) == 2 for i in need)
         one = [i for i in need if len(sides[i]) == 1]
@@ -118,10 +128,11 @@ def main(argv=None) -> None:
         agree = np.mean([(first[i] != STOP) == bool(needed[i]) for i in range(len(first))])
         start = torch.cat([memory, visual], -1)
         with_inventory = "-" if inventory is None else f"{probe(torch.cat([start, inventory], -1), needed):.3f}"
-        looks.append(f"| {checkpoint} | {needed.mean():.2f} | {agree:.3f} | {probe(start, needed):.3f} | {with_inventory} |")
+        looks.append(f"| {checkpoint} | {needed.mean():.2f} | {agree:.3f} | {probe(start, needed):.3f} "
+                     f"| {probe(reads, needed):.3f} | {with_inventory} |")
     print(f"\n| model | {args.level} episodes that need a look | its own first actions agree with the table "
-          "| linear probe of (m_0, v_0) -> look needed | of (m_0, v_0, inventory) |")
-    print("| --- | --- | --- | --- | --- |")
+          "| linear probe of (m_0, v_0) -> look needed | of what its move policy reads of them | of (m_0, v_0, inventory) |")
+    print("| --- | --- | --- | --- | --- | --- |")
     print("\n".join(looks))
 
 
