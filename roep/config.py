@@ -322,8 +322,8 @@ def validate(cfg) -> None:
 
 
 def validate_evaluation(cfg) -> "Path":
-    """Check evaluate.py's values; returns the checkpoint file it will evaluate."""
-    from roep.checkpoint import resolve_checkpoint
+    """Check evaluate.py's values; returns the checkpoint file it will evaluate. Only the checkpoint's
+    check imports torch (roep.checkpoint), so the other values are answered without its imports."""
     from roep.choices import GREEDY_MOVES, POLICIES
     from roep.devices import check_device, check_workers
 
@@ -347,4 +347,6 @@ def validate_evaluation(cfg) -> "Path":
     _count("seen_pixels", cfg.seen_pixels)
     if not 0 <= cfg.seen_of_largest <= 1:
         raise ConfigError(f"seen_of_largest={cfg.seen_of_largest!r} is not valid; it must be in [0, 1]")
+    from roep.checkpoint import resolve_checkpoint
+
     return resolve_checkpoint(cfg.checkpoint)

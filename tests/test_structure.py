@@ -97,3 +97,12 @@ def test_command_line_checks_answer_before_torch_is_imported():
             "validate; register()\nwith initialize_config_dir(sys.argv[1], version_base='1.3'):\n"
             "    validate(compose('config', ['env.workers=auto', 'device=cpu']))\nsys.exit('torch' in sys.modules)")
     assert subprocess.run([sys.executable, "-c", code, str(ROOT / "conf")], cwd=ROOT, timeout=60).returncode == 0
+    # evaluate.py's values: only the checkpoint's check imports torch, so a bad value of another is
+    # answered before it
+    code = ("import sys; from hydra import compose, initialize_config_dir; from roep.config import register, "
+            "validate_evaluation; from roep.errors import ConfigError; register()\n"
+            "with initialize_config_dir(sys.argv[1], version_base='1.3'):\n"
+            "    cfg = compose('evaluate', ['checkpoint=README.md', 'greedy_moves=max'])\n"
+            "try:\n    validate_evaluation(cfg)\nexcept ConfigError as exc:\n"
+            "    sys.exit(3 if 'torch' in sys.modules or 'greedy_moves' not in str(exc) else 0)\nsys.exit(4)")
+    assert subprocess.run([sys.executable, "-c", code, str(ROOT / "conf")], cwd=ROOT, timeout=60).returncode == 0
