@@ -118,9 +118,11 @@ def plan(layout: Layout) -> list[Step]:
     def run(directory: Path, *overrides: str, from_l1_of: int | None = None) -> Run:
         """`from_l1_of`: the seed whose main curriculum's L1 this run starts from (its results.json is
         written last, once L1 has finished)."""
-        source = None if from_l1_of is None else layout.run_dir(seed=from_l1_of)
-        return Run(directory.name, ["train.py", *common, *overrides], directory / "L4" / "results.json",
-                   None if source is None else (source.name, source / "L1" / "results.json"))
+        after = None
+        if from_l1_of is not None:
+            source = layout.run_dir(seed=from_l1_of)
+            after = (source.name, source / "L1" / "results.json")
+        return Run(directory.name, ["train.py", *common, *overrides], directory / "L4" / "results.json", after)
 
     def step(title: str, runs: list[Run]) -> Step:
         return Step(title, [r.done for r in runs], runs)

@@ -85,24 +85,26 @@ def test_the_cycle_finder_finds_a_circle():
 
 
 def test_command_line_checks_answer_before_torch_is_imported():
-    # train.py's first checks (unknown settings and choices, Hydra's composition and type errors)
-    # need only the schema: a bad value is answered in well under a second, not after torch's imports
     import subprocess
     import sys
 
-    code = "import sys, roep.cli, roep.config; sys.exit('torch' in sys.modules)"
-    assert subprocess.run([sys.executable, "-c", code], cwd=ROOT, timeout=60).returncode == 0
+    def exit_code(code: str) -> int:  # of `code` run in a fresh interpreter, given the conf folder
+        return subprocess.run([sys.executable, "-c", code, str(ROOT / "conf")], cwd=ROOT, timeout=60).returncode
+
+    # train.py's first checks (unknown settings and choices, Hydra's composition and type errors)
+    # need only the schema: a bad value is answered in well under a second, not after torch's imports
+    assert exit_code("import sys, roep.cli, roep.config; sys.exit('torch' in sys.modules)") == 0
     # and validating a whole config (every choice, device=auto, env.workers) needs no torch either
-    code = ("import sys; from hydra import compose, initialize_config_dir; from roep.config import register, "
-            "validate; register()\nwith initialize_config_dir(sys.argv[1], version_base='1.3'):\n"
-            "    validate(compose('config', ['env.workers=auto', 'device=cpu']))\nsys.exit('torch' in sys.modules)")
-    assert subprocess.run([sys.executable, "-c", code, str(ROOT / "conf")], cwd=ROOT, timeout=60).returncode == 0
+    assert exit_code("import sys; from hydra import compose, initialize_config_dir; from roep.config import register, "
+                     "validate; register()\nwith initialize_config_dir(sys.argv[1], version_base='1.3'):\n"
+                     "    validate(compose('config', ['env.workers=auto', 'device=cpu']))\n"
+                     "sys.exit('torch' in sys.modules)") == 0
     # evaluate.py's values: only the checkpoint's check imports torch, so a bad value of another is
     # answered before it
-    code = ("import sys; from hydra import compose, initialize_config_dir; from roep.config import register, "
-            "validate_evaluation; from roep.errors import ConfigError; register()\n"
-            "with initialize_config_dir(sys.argv[1], version_base='1.3'):\n"
-            "    cfg = compose('evaluate', ['checkpoint=README.md', 'greedy_moves=max'])\n"
-            "try:\n    validate_evaluation(cfg)\nexcept ConfigError as exc:\n"
-            "    sys.exit(3 if 'torch' in sys.modules or 'greedy_moves' not in str(exc) else 0)\nsys.exit(4)")
-    assert subprocess.run([sys.executable, "-c", code, str(ROOT / "conf")], cwd=ROOT, timeout=60).returncode == 0
+    assert exit_code("import sys; from hydra import compose, initialize_config_dir; from roep.config import register, "
+                     "validate_evaluation; from roep.errors import ConfigError; register()\n"
+                     "with initialize_config_dir(sys.argv[1], version_base='1.3'):\n"
+                     "    cfg = compose('evaluate', ['checkpoint=README.md', 'greedy_moves=max'])\n"
+                     "try:\n    validate_evaluation(cfg)\nexcept ConfigError as exc:\n"
+                     "    sys.exit(3 if 'torch' in sys.modules or 'greedy_moves' not in str(exc) else 0)\n"
+                     "sys.exit(4)") == 0
