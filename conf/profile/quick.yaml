@@ -17,12 +17,13 @@ input_size: 160
 perception_weights: weights/backbone_mixed_table160_long_cls.pt
 # ours: query-conditioned linear detectors, max-pooled, where each peaks in the view, the frozen
 # pretraining classifier's score for the asked object there, and its highest score for each catalogue
-# object anywhere in view, so that the move policy can count what it sees (roep.modules.perception;
-# BENCHMARKS.md, sessions 16-20)
-fusion: detect_inventory
+# object anywhere in view (roep.modules.perception; BENCHMARKS.md, sessions 16-20), and how many other
+# objects those name: the predictor alone reads the highest such count so far, the move policy reads
+# what detect_inventory gives it (session 26)
+fusion: detect_tally
 move_input: memory_visual  # what the move policy and its baseline read: memory (m_t, the paper's) | memory_visual (ours: m_t beside this view's v_t) | memory_visual_belief (ours: and the predictor's answer logits)
 lr: 1.0e-3
-episodes: {L1: 4096, L2: 4096, L3: 6144, L4: 6144}
+episodes: {L1: 4096, L2: 4096, L3: 6144, L4: 12288}  # L4 twice L3's: the move policy goes on learning there (session 26)
 parallel_episodes: 32
 episodes_per_update: 32
 log_every: 1024
@@ -54,5 +55,6 @@ reinforce_weight: {L1: 1.0, L2: 1.0, L3: 1.0, L4: 1.0}  # stage -> weight of the
 greedy_moves: move_or_stop  # how the learned move policy acts in evaluation: argmax (the paper's) | move_or_stop
 # ours: acting greedily, stop where the predictor is surer of its answer than this (1.0: never, the
 # paper's); on the reproduction's final models 0.99 cut a third of L4's moves at no accuracy (BENCHMARKS.md,
-# session 20); 0.98 chosen on the validation sets by a rule fixed beforehand (session 23). Changes no training
-stop_when_sure: 0.98
+# session 20); chosen on the validation sets by a rule fixed beforehand (session 23): 0.98 then, 0.99 for
+# detect_tally with the longer L4 (session 26). Changes no training
+stop_when_sure: 0.99
