@@ -1,7 +1,7 @@
 """Where a model's wrong answers come from: each test episode by what the move policy did.
 
     python scripts/experiments/misses.py CHECKPOINT [CHECKPOINT ...] [--level L3] [--episodes 1000] [--stop-when-sure C]
-                                         [--policy oracle]
+                                         [--policy oracle] [--by-query]
 
 The same test episodes as evaluate.py (the level's fixed test seed, greedy moves and answers; the
 checkpoint's own gate unless --stop-when-sure gives one, 1.0: never; --policy plays another mover
@@ -15,6 +15,8 @@ checkpoint's frames) and what the policy did:
   look needed, other side     ... to the other side
 and, for present queries, whether the episode ever showed the queried object (its most pixels in one
 view: 0, 1-29, 30+). Printed: episodes, accuracy and the share of all wrong answers in each row.
+With --by-query, also each queried object's accuracy and moves, present and absent, worst first:
+a seed's prior for one word (session 30) hides in the category cells.
 """
 from __future__ import annotations
 
@@ -80,13 +82,15 @@ def classify(checkpoint: str, level: str, episodes: int, stop_when_sure: float |
             did = "look needed, " + ("best side" if first in best_first_moves(query, scene, seen) else "other side")
         present = bool(played["label"][i])
         shown = "absent" if not present else ("0 px" if pixels[i] == 0 else "1-29 px" if pixels[i] < 30 else "30+ px")
-        rows.append({"did": did, "query": shown, "moves": int(played["moves"][i]),
+        rows.append({"did": did, "query": shown, "name": query, "present": present, "moves": int(played["moves"][i]),
                      "right": bool(played["answer"][i] == played["label"][i].long())})
     return pd.DataFrame(rows)
 
 
 def main() -> None:
-    args = episode_arguments(__doc__.splitlines()[0], "L3", 1000).parse_args()
+    parser = episode_arguments(__doc__.splitlines()[0], "L3", 1000)
+    parser.add_argument("--by-query", action="store_true", help="also each queried object's accuracy, present and absent")
+    args = parser.parse_args()
     for checkpoint in args.checkpoints:
         frame = classify(checkpoint, args.level, args.episodes, args.stop_when_sure, args.policy)
         wrong = (~frame["right"]).sum()
@@ -97,6 +101,10 @@ def main() -> None:
         print(f"\n{checkpoint} on {args.level} ({args.policy} moves): {len(frame)} episodes, accuracy {frame['right'].mean():.3f}, "
               f"moves {frame['moves'].mean():.2f}")
         print(table.round(3).to_string())
+        if args.by_query:
+            by_query = frame.groupby(["name", "present"]).agg(episodes=("right", "size"), accuracy=("right", "mean"),
+                                                              moves=("moves", "mean"))
+            print(by_query.sort_values("accuracy").round(3).to_string())
 
 
 if __name__ == "__main__":
