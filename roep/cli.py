@@ -44,7 +44,14 @@ def check_overrides(argv, schema, groups=GROUPS, choices=None) -> None:
     """Raise ConfigError for an unknown top-level setting, group option or choice in `argv`."""
     known = {f.name for f in fields(schema)} | {"hydra"}
     choices = choices or {}
-    for key, values in _overrides(argv):
+    overrides = list(_overrides(argv))
+    one_stage = next((values for key, values in overrides if key == "stage"), None)
+    ignored = next((key for key, _ in overrides if key.startswith("stages.")), None)
+    if one_stage and ignored:  # +stage=Lx trains `stage` alone; the curriculum's `stages` would be silently unused
+        setting = ignored.split(".", 2)[-1]
+        raise ConfigError(f"{ignored} has no effect with +stage={one_stage[0]}, which trains that stage alone; "
+                          f"set it as stage.{setting}")
+    for key, values in overrides:
         top = key.split(".")[0].split("@")[0].split("/")[0]
         if top not in known:
             raise ConfigError(f"unknown setting {key!r}; valid settings: {', '.join(sorted(known - {'hydra'}))}")

@@ -19,6 +19,8 @@ CASES = [
     (["train.py", "-m", "holdout=21,13"], "holdout='13' is not valid; valid choices: none, 21, 42"),
     (["train.py", "stages.L2.episodes=-5"], "stages.L2.episodes=-5 is not valid; it must be an integer >= 1"),
     (["train.py", "+stage=L1", "stage.episodes=0"], "stage.episodes=0 is not valid; it must be an integer >= 1"),
+    (["train.py", "+stage=L4", "stages.L4.episodes=6144"],
+     "stages.L4.episodes has no effect with +stage=L4, which trains that stage alone; set it as stage.episodes"),
     (["train.py", "policy=foo"], "policy='foo' is not valid; valid choices: exhaustive, learned, oracle, passive"),
     (["train.py", "profile=fast"], "profile='fast' is not valid; valid choices: paper, quick, smoke"),
     (["train.py", "profile.framing=wide"], "profile.framing='wide' is not valid; valid choices: square, table"),
