@@ -16,7 +16,7 @@ checkpoint's frames) and what the policy did:
 and, for present queries, whether the episode ever showed the queried object (its most pixels in one
 view: 0, 1-29, 30+). Printed: episodes, accuracy and the share of all wrong answers in each row.
 With --by-query, also each queried object's accuracy and moves, present and absent, worst first:
-a seed's prior for one word (session 30) hides in the category cells.
+the category cells do not say which object a seed misses most (session 30).
 """
 from __future__ import annotations
 

@@ -54,11 +54,13 @@ def main(argv=None) -> int:
                         help="a query, then one or two objects (as roep.watch --scene takes them)")
     args = parser.parse_args(argv)
     cases = args.case or CASES
-    for case in cases:
-        if len(case) < 2:
-            parser.error(f"--case {' '.join(case)}: give a query, then one or two objects")
-        if case[0] not in NAMES:
-            parser.error(f"--case: unknown query {case[0]!r}; valid objects: {', '.join(NAMES)}")
+    for query, *objects in cases:  # every case checked before a model is loaded
+        if query not in NAMES:
+            parser.error(f"--case: unknown query {query!r}; valid objects: {', '.join(NAMES)}")
+        try:
+            custom_scene(objects, query)
+        except ValueError as error:
+            parser.error(f"--case {query} {' '.join(objects)}: {error}")
     for checkpoint in args.checkpoints:
         agent, state = load_agent(checkpoint)
         camera = camera_settings(state["config"]["profile"])
