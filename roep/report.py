@@ -235,7 +235,7 @@ def training_curves(runs: dict[str, Path], out: Path, stages=STAGE_SETS) -> Path
                 if taught and style == "-":
                     for ax in (acc_ax, moves_ax, agree_ax):
                         ax.axvspan(offset, offset + taught, color="0.93", lw=0)
-                    moves_ax.text(offset + taught / 2, 0.5, f"{stage}: acted by\nthe oracle", ha="center",
+                    moves_ax.text(offset + taught / 2, 0.5, f"{stage}\nby the\noracle", ha="center",
                                   va="center", fontsize=7, color="0.4", transform=moves_ax.get_xaxis_transform())
                 offset += taught
                 continue
