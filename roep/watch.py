@@ -79,14 +79,15 @@ class FixedScene:
         pass
 
 
-def play(agent, camera: dict, scene: Scene):
-    """One greedy episode of `scene`; returns the episode with per-step pixels and answer logits."""
+def play(agent, camera: dict, scene: Scene, keep=()):
+    """One greedy episode of `scene`; returns the episode with per-step pixels and answer logits, and
+    the other per-step entries named in `keep`."""
     from roep.env import ROEPEnv
     from roep.evaluation import run_episodes
 
     env = ROEPEnv("L4", batch_size=1, seed=0, query_pixels=False, **camera)
     env.sampler = FixedScene(scene)
-    return run_episodes(agent, agent.policy(), env, 1, keep=("pixels", "answer_logits"))
+    return run_episodes(agent, agent.policy(), env, 1, keep=("pixels", "answer_logits", *keep))
 
 
 def steps_of(episode) -> list[dict]:

@@ -14,13 +14,11 @@ from __future__ import annotations
 
 import argparse
 
-import torch
-
 from roep.checkpoint import load_agent
-from roep.env import ROEPEnv, camera_settings
-from roep.evaluation import run_episodes
+from roep.env import camera_settings
 from roep.objects.catalog import NAMES
-from roep.watch import FixedScene, custom_scene
+from roep.scenes import Scene
+from roep.watch import custom_scene, play, steps_of
 
 CASES = [["marble", "cracker_box:0.05,0.0,1.57", "marble:-0.1,0.0"],
          ["marble", "cracker_box:0.05,0.0,1.57"],
@@ -30,17 +28,15 @@ CASES = [["marble", "cracker_box:0.05,0.0,1.57", "marble:-0.1,0.0"],
 TOP = 3  # inventory entries printed
 
 
-def start_view(agent, camera: dict, query: str, objects: list[str]) -> dict:
-    env = ROEPEnv("L4", batch_size=1, seed=0, query_pixels=False, **camera)
-    env.sampler = FixedScene(custom_scene(objects, query))
-    episode = run_episodes(agent, agent.policy(), env, 1, keep=("visual", "answer_logits"))
+def start_view(agent, camera: dict, scene: Scene) -> dict:
+    episode = play(agent, camera, scene, keep=("visual",))
     visual = episode["steps", "visual"][0, 0]
-    row = {"p(there)": float(torch.softmax(episode["steps", "answer_logits"][0, 0].float(), -1)[1])}
+    row = {"p(there)": steps_of(episode)[0]["p_present"]}
     head = agent.head.module
     if getattr(head, "inventory", False):
         end = head.out_dim - head.count  # a counting head's last number follows the inventory
         inventory = visual[end - len(NAMES):end].tolist()
-        row["query's entry"] = inventory[NAMES.index(query)]
+        row["query's entry"] = inventory[NAMES.index(scene.query)]
         row["named most"] = ", ".join(f"{n} {v:.2f}" for v, n in sorted(zip(inventory, NAMES), reverse=True)[:TOP])
         if head.count:
             row["count"] = float(visual[-1])
@@ -53,21 +49,21 @@ def main(argv=None) -> int:
     parser.add_argument("--case", nargs="+", action="append", metavar="QUERY NAME:X,Y",
                         help="a query, then one or two objects (as roep.watch --scene takes them)")
     args = parser.parse_args(argv)
-    cases = args.case or CASES
-    for query, *objects in cases:  # every case checked before a model is loaded
+    scenes = []  # every case built and checked before a model is loaded
+    for query, *objects in args.case or CASES:
         if query not in NAMES:
             parser.error(f"--case: unknown query {query!r}; valid objects: {', '.join(NAMES)}")
         try:
-            custom_scene(objects, query)
+            scenes.append((" + ".join(objects), custom_scene(objects, query)))
         except ValueError as error:
             parser.error(f"--case {query} {' '.join(objects)}: {error}")
     for checkpoint in args.checkpoints:
         agent, state = load_agent(checkpoint)
         camera = camera_settings(state["config"]["profile"])
-        for query, *objects in cases:
-            row = start_view(agent, camera, query, objects)
+        for placed, scene in scenes:
+            row = start_view(agent, camera, scene)
             figures = "  ".join(f"{k} {v:.3f}" if isinstance(v, float) else f"{k}: {v}" for k, v in row.items())
-            print(f"{checkpoint}  {query}? on {' + '.join(objects)}:  {figures}")
+            print(f"{checkpoint}  {scene.query}? on {placed}:  {figures}")
     return 0
 
 
