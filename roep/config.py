@@ -50,6 +50,9 @@ class ProfileConfig:
     # updated: the prediction first learns to read the views after moves, then moving can pay
     actor_warmup: int = 0
     episodes: dict[str, int] = field(default_factory=dict)
+    # the L4 training episodes of the fixed-move baselines (passive, random, exhaustive), which have no
+    # move policy to learn; null: episodes.L4, as the paper's
+    baseline_episodes: Optional[int] = None
     parallel_episodes: int = 32
     episodes_per_update: int = 32
     log_every: int = 1000
@@ -107,6 +110,8 @@ class ProfileConfig:
 @dataclass
 class PolicyConfig:
     name: str = MISSING
+    # this policy's L4 training episodes (the stage's episodes: its value, else profile.episodes.L4)
+    l4_episodes: Optional[int] = None
 
 
 @dataclass
@@ -285,6 +290,8 @@ def validate(cfg) -> None:
     for name, episodes in cfg.profile.teacher.items():
         _choice("profile.teacher", name, STAGE_ORDER)
         _count(f"profile.teacher.{name}", episodes)
+    if p.baseline_episodes is not None:
+        _positive("profile.baseline_episodes", p.baseline_episodes)
     if p.teacher_seen_pixels is not None:
         _count("profile.teacher_seen_pixels", p.teacher_seen_pixels, " (or null: evaluate.py's seen_pixels)")
     _count("profile.imitation_steps", p.imitation_steps)

@@ -63,6 +63,20 @@ def test_stage_overrides():
     assert cfg.stages.L2.episodes == 7 and cfg.stages.L1.episodes == 32 and cfg.stage is None
 
 
+@pytest.mark.parametrize("profile", ["smoke", "quick", "paper"])
+def test_baselines_train_l4_for_the_profiles_baseline_episodes(profile):
+    learned = make(f"profile={profile}", "+stage=L4")
+    own = learned.profile.baseline_episodes
+    assert learned.stage.episodes == learned.stages.L4.episodes == learned.profile.episodes.L4
+    for policy in ("passive", "random", "exhaustive"):
+        cfg = make(f"profile={profile}", f"policy={policy}", "+stage=L4")
+        assert cfg.stage.episodes == (cfg.profile.episodes.L4 if own is None else own)
+        assert make(f"profile={profile}", f"policy={policy}", "+stage=L4", "stage.episodes=5").stage.episodes == 5
+        assert make(f"profile={profile}", f"policy={policy}", "+stage=L4",
+                    "profile.baseline_episodes=7").stage.episodes == 7
+    assert make(f"profile={profile}", "policy=oracle", "+stage=L4").stage.episodes == learned.profile.episodes.L4
+
+
 def _hydra_run_dir(*overrides):
     with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
         return compose("config", overrides=list(overrides), return_hydra_config=True).hydra.run.dir
@@ -113,6 +127,7 @@ def test_evaluate_config_matches_dataclass():
     (["+profile.teacher.L5=8"], "profile.teacher='L5' is not valid; valid choices: L1"),
     (["profile.imitation={L4: -0.5}"], "profile.imitation.L4=-0.5 is not valid; it must be >= 0"),
     (["profile.reinforce_weight={L3: -1.0}"], "profile.reinforce_weight.L3=-1.0 is not valid; it must be >= 0"),
+    (["profile.baseline_episodes=0"], "profile.baseline_episodes=0 is not valid; it must be an integer >= 1"),
     (["profile.teacher_seen_pixels=-1"], "profile.teacher_seen_pixels=-1 is not valid; it must be an integer >= 0"),
     (["profile.imitation_steps=-2"], "profile.imitation_steps=-2 is not valid; it must be an integer >= 0"),
     (["profile.greedy_moves=sample"], "profile.greedy_moves='sample' is not valid; valid choices: argmax, move_or_stop"),

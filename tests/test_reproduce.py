@@ -74,7 +74,8 @@ def test_summary_nests_table_row_test_set(reproduced):
     assert meta["profile"] == "smoke" and meta["backbone_weights"] == "random" and meta["test_episodes"] == 16
     for seed in (0, 1, 2):
         assert meta["runs"][f"learned-holdout_none-seed{seed}"]["training_episodes"] == 4 * 32
-    assert meta["runs"]["passive-holdout_none-seed0"]["training_episodes"] == 32
+    for baseline in ("passive", "random", "exhaustive"):  # the profile's baseline_episodes, not its episodes.L4
+        assert meta["runs"][f"{baseline}-holdout_none-seed0"]["training_episodes"] == 16
     for run in meta["runs"].values():
         assert run["training_seconds"] > 0 and run["evaluation_seconds"] > 0
         assert run["seconds"] == pytest.approx(run["training_seconds"] + run["evaluation_seconds"], abs=0.11)

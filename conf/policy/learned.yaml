@@ -1,2 +1,3 @@
 # the learned actor: sampled in training, argmax in evaluation
 name: learned
+l4_episodes: null  # profile.episodes.L4

@@ -1,2 +1,3 @@
 # stop at once
 name: passive
+l4_episodes: ${profile.baseline_episodes}  # trained on L4 only, from a Model_L1

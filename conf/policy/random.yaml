@@ -1,2 +1,3 @@
 # uniform over the allowed moves
 name: random
+l4_episodes: ${profile.baseline_episodes}  # trained on L4 only, from a Model_L1

@@ -9,6 +9,7 @@ fusion: concat  # the paper's head: two 3x3 convs, average pool, query joined in
 move_input: memory  # what the move policy and its baseline read: memory (m_t, the paper's) | memory_visual (ours: m_t beside this view's v_t) | memory_visual_belief (ours: and the predictor's answer logits)
 lr: 1.0e-4
 episodes: {L1: 900000, L2: 900000, L3: 400000, L4: 400000}
+baseline_episodes: null  # the baselines' L4: episodes.L4
 parallel_episodes: 32
 episodes_per_update: 32
 log_every: 10000

@@ -8,6 +8,7 @@ fusion: detect
 move_input: memory  # what the move policy and its baseline read: memory (m_t, the paper's) | memory_visual (ours: m_t beside this view's v_t) | memory_visual_belief (ours: and the predictor's answer logits)
 lr: 1.0e-3
 episodes: {L1: 32, L2: 32, L3: 32, L4: 32}
+baseline_episodes: 16  # the baselines' L4 (shorter than episodes.L4, so that the tests see it used)
 parallel_episodes: 8
 episodes_per_update: 16
 log_every: 16
