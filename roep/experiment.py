@@ -39,6 +39,7 @@ from roep.checkpoint import (
     rng_state,
     save_checkpoint,
     set_rng_state,
+    widen_predictor,
 )
 from roep.choices import ACTING_DEFAULTS
 from roep.config import STAGE_ORDER, validate
@@ -151,6 +152,7 @@ class Experiment:
         p = self.cfg.perception
         agent = Agent(weights=p.weights, input_size=p.input_size, dropout=p.dropout, fusion=p.fusion,
                       autocast=p.autocast, move_input=p.move_input, greedy_moves=self.cfg.profile.greedy_moves,
+                      tally_excess=p.tally_excess,
                       stop_when_sure=self.cfg.profile.stop_when_sure)
         return agent.to(self.device)
 
@@ -282,7 +284,7 @@ class Experiment:
                     w.set("first_move", torch.full_like(w["moves"], -1))
             truncate_scalars(out / "logs", progress["episodes"])
         elif init is not None:
-            model = read_checkpoint(init)["model"]
+            model = widen_predictor(read_checkpoint(init)["model"], agent, f"init_from={init}")
             fresh_actor = name in profile.fresh_actor_stages
             if fresh_actor:  # re-initialised below, so it may read another input (perception.move_input)
                 model = {k: v for k, v in model.items() if not k.startswith(MOVE_POLICY_PARTS)}
@@ -359,6 +361,7 @@ class Experiment:
             "resolution": int(profile.resolution), "framing": str(profile.framing),
             "input_size": int(cfg.perception.input_size),
             "fusion": cfg.perception.fusion, "move_input": str(cfg.perception.move_input),
+            "tally_excess": bool(cfg.perception.tally_excess),
             "learner": str(profile.learner), "lr": float(cfg.optim.lr),
             "actor_lr": float(cfg.optim.actor_lr or cfg.optim.lr), "alpha": float(stage.alpha),
             "beta": float(stage.beta), "entropy": float(stage.entropy), "parallel_episodes": int(profile.parallel_episodes),

@@ -9,12 +9,12 @@ from tensordict.nn import InteractionType, set_interaction_type
 
 from roep.env import MAX_MOVES, ROEPEnv
 from roep.env.roep_env import CIRCLE_LEFT, STOP, episode_reward
-from roep.checkpoint import load_agent
+from roep.checkpoint import CheckpointError, load_agent, widen_predictor
 from roep.choices import CLASSIFIER_FUSIONS
 from roep.losses import ROEPLoss
 from roep.modules import Agent, Backbone, MemoryCell, mover
 from roep.modules import perception
-from roep.modules.agent import MEMORY_DIM
+from roep.modules.agent import EXCESS_FROM, MEMORY_DIM
 from roep.modules.perception import FeatureMemo
 from roep.modules.policies import SEEN, RandomMoves, oracle_target
 from roep.objects import NAMES
@@ -476,6 +476,31 @@ def test_tally_reaches_the_predictor_alone_as_the_highest_count_so_far(named_wei
     assert torch.equal(loss_fn.values(moved), loss_fn.values(states))
     predictor = agent.predictor[0].module
     assert not torch.allclose(predictor(moved["memory"]), predictor(states["memory"]))
+
+
+def test_tally_excess_lets_the_predictor_read_two_other_objects_named_on_their_own(named_weights):
+    """tally_excess: the predictor also reads relu(c - 1.5) of the memory's highest count c; a model
+    without it loads with that weight at zero and answers as before, and learns it only from
+    memories that name two other objects. The other way round is refused."""
+    torch.manual_seed(0)
+    plain = Agent(named_weights, input_size=RES, fusion="detect_tally").eval()
+    excess = Agent(named_weights, input_size=RES, fusion="detect_tally", tally_excess=True).eval()
+    excess.load_state_dict(widen_predictor(plain.state_dict(), excess, "init_from=plain.pt"))
+    memory = torch.rand(5, MEMORY_DIM + 1)
+    memory[:, -1] = torch.tensor([0.0, 1.0, EXCESS_FROM, 2.0, 2.2])
+    before, predictor = plain.predictor[0].module(memory), excess.predictor[0].module
+    assert torch.allclose(predictor(memory), before, atol=1e-5)
+    predictor(memory[:3]).logsumexp(-1).sum().backward()  # at most one other object named
+    assert torch.all(predictor.weight.grad[:, -1] == 0) and torch.any(predictor.weight.grad[:, :-1] != 0)
+    with torch.no_grad():
+        predictor.weight[:, -1] = torch.tensor([1.0, -1.0])
+    shift = predictor(memory) - before
+    assert torch.allclose(shift[:3], torch.zeros(3, 2), atol=1e-5)
+    assert torch.allclose(shift[3:, 0], torch.tensor([0.5, 0.7]), atol=1e-5)
+    with pytest.raises(CheckpointError, match="its predictor reads the tally's excess"):
+        widen_predictor(excess.state_dict(), plain, "init_from=excess.pt")
+    with pytest.raises(ValueError, match="tally_excess=True reads detect_tally's count"):
+        Agent(named_weights, input_size=RES, fusion="detect_count", tally_excess=True)
 
 
 @pytest.mark.parametrize("fusion", CLASSIFIER_FUSIONS)

@@ -108,6 +108,8 @@ def test_evaluate_config_matches_dataclass():
     (["perception.weights=/no/such.pt"], "perception.weights='/no/such.pt' is not valid"),
     (["init_from=/no/such.pt"], "init_from='/no/such.pt': no such checkpoint file"),
     (["profile.resolution=8"], "profile.resolution=8 is not valid"),
+    (["profile.tally_excess=true"], "perception.tally_excess=true reads detect_tally's count; perception.fusion="
+                                    "detect has none"),
     (["perception.fusion=sum"], "perception.fusion='sum' is not valid; valid choices: concat, film, detect"),
     (["perception.fusion=detect_named"], "perception.fusion=detect_named needs a backbone file that keeps its "
                                          "pretraining classifier; perception.weights="),

@@ -12,7 +12,8 @@
 The memory is carried from step to step in the tensordict under "memory" and starts at zero.
 (fusion=detect_tally, ours: v_t's last number, how many objects other than the queried one the view
 names, skips the memory cell; the memory carries its highest value so far as one more entry, which
-the predictor reads and the move policy and the baseline do not.)
+the predictor reads and the move policy and the baseline do not; with tally_excess, ours, the
+predictor also reads how far that count goes beyond one other object.)
 """
 from __future__ import annotations
 
@@ -98,6 +99,7 @@ class MoveOrStop(MaskedCategorical):
 GREEDY = {"argmax": MaskedCategorical, "move_or_stop": MoveOrStop}  # profile.greedy_moves -> the distribution
 assert tuple(GREEDY) == GREEDY_MOVES
 RULED_OUT = -1e4  # the logit of a move that StopWhenSure rules out
+EXCESS_FROM = 1.5  # a count above this names two objects besides the queried one (TallyPredictor)
 
 
 class StopWhenSure(nn.Module):
@@ -116,6 +118,24 @@ class StopWhenSure(nn.Module):
         stop_only = torch.full_like(move_logits, RULED_OUT)
         stop_only[..., STOP] = 0.0
         return torch.where(sure, stop_only, move_logits)
+
+
+class TallyPredictor(nn.Linear):
+    """The existence predictor, linear in the memory. excess=True (tally_excess, with detect_tally): it
+    also reads relu(c - EXCESS_FROM) of the memory's last entry c, the highest count so far of other
+    objects named. That is zero unless a view has named two objects besides the queried one, which in
+    a world of two objects at most proves it absent; so its weight learns that rule alone, where the
+    count's own weight must also fit one other object and a half-hidden second (BENCHMARKS.md,
+    session 31). Its parameters keep nn.Linear's names, one input column more."""
+
+    def __init__(self, in_features: int, out_features: int, excess: bool = False):
+        super().__init__(in_features + excess, out_features)
+        self.excess = excess
+
+    def forward(self, memory: torch.Tensor) -> torch.Tensor:
+        if self.excess:
+            memory = torch.cat([memory, torch.relu(memory[..., -1:] - EXCESS_FROM)], dim=-1)
+        return super().forward(memory)
 
 
 MOVE_KEYS = {"memory": ["memory"], "memory_visual": ["memory", "visual"],
@@ -139,8 +159,10 @@ class Agent(nn.Module):
 
     def __init__(self, weights: str = "auto", input_size: int = 224, dropout: float = 0.18, fusion: str = "concat",
                  autocast: bool = False, move_input: str = "memory", greedy_moves: str = "argmax",
-                 stop_when_sure: float = NEVER_SURE, classifier: dict | None = None):
+                 stop_when_sure: float = NEVER_SURE, classifier: dict | None = None, tally_excess: bool = False):
         super().__init__()
+        if tally_excess and fusion != "detect_tally":
+            raise ValueError(f"tally_excess=True reads detect_tally's count; fusion={fusion!r} has none")
         if greedy_moves not in GREEDY:
             raise ValueError(f"greedy_moves={greedy_moves!r} is not valid; valid choices: {', '.join(GREEDY)}")
         if not 0.5 <= stop_when_sure <= NEVER_SURE:
@@ -160,7 +182,8 @@ class Agent(nn.Module):
         self.memory = TensorDictModule(MemoryCell(head.out_dim, tally=tally), in_keys=["visual", "word", "memory"],
                                        out_keys=["memory"])
         self.predictor = TensorDictSequential(
-            TensorDictModule(nn.Linear(self.memory_dim, len(ANSWERS)), in_keys=["memory"], out_keys=["answer_logits"]),
+            TensorDictModule(TallyPredictor(self.memory_dim, len(ANSWERS), tally_excess), in_keys=["memory"],
+                             out_keys=["answer_logits"]),
             TensorDictModule(Argmax(), in_keys=["answer_logits"], out_keys=["answer"]),
         )
         self.move_keys = move_keys(move_input)

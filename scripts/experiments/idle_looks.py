@@ -10,7 +10,10 @@ For each episode where the table (`table_says_move`, at evaluate.py's seen rule)
 by the query's category and what the start view holds (with both objects seen, their categories): the share where the policy moved, its moves,
 its accuracy, and the passive accuracy on the same episodes (over all of them, and over those where
 it moved). The table assumes perfect perception; where the passive accuracy is lower, a look the
-table calls unneeded pays for this predictor. Printed per checkpoint and over all of them.
+table calls unneeded pays for this predictor. Printed per checkpoint and over all of them, with how
+sure the predictor is of its answer after the start view (its probability; `sure`: the share above
+the checkpoint's gate, where the gate stops) and, for a counting head (detect_count, detect_tally),
+how many other objects the start view names.
 """
 from __future__ import annotations
 
@@ -43,7 +46,10 @@ def idle_episodes(checkpoint: str, level: str, episodes: int, stop_when_sure: fl
     seen = SEEN.at(profile["resolution"])
     played, passive = test_episodes(agent, profile, level, episodes, [agent.policy(mover(policy, agent, seen)),
                                                                       agent.policy(mover("passive", agent))],
-                                    desc=checkpoint)
+                                    desc=checkpoint, keep=("answer_logits", "visual"))
+    start_belief = passive["steps", "answer_logits"][:, 0].softmax(-1).max(-1).values
+    counts = getattr(agent.head.module, "count", False)
+    gate = state["config"]["profile"]["stop_when_sure"] if stop_when_sure is None else stop_when_sure
     rows = []
     for i in range(len(played)):
         query, scene = query_and_scene(played, i)
@@ -53,7 +59,9 @@ def idle_episodes(checkpoint: str, level: str, episodes: int, stop_when_sure: fl
                      "query": CATEGORIES[size_rank(query)],
                      "moved": int(played["steps", "move"][i, 0]) != STOP, "moves": int(played["moves"][i]),
                      "right": bool(played["answer"][i] == played["label"][i].long()),
-                     "right_passive": bool(passive["answer"][i] == passive["label"][i].long())})
+                     "right_passive": bool(passive["answer"][i] == passive["label"][i].long()),
+                     "belief": float(start_belief[i]), "sure": bool(start_belief[i] > gate),
+                     "count": float(passive["steps", "visual"][i, 0, -1]) if counts else float("nan")})
     return pd.DataFrame(rows)
 
 
@@ -66,7 +74,8 @@ def main() -> None:
                                           passive_accuracy=("right_passive", "mean")).round(4).to_string())
     keys = ["start view", "query"]
     table = frame.groupby(keys).agg(episodes=("moved", "size"), moved=("moved", "mean"), moves=("moves", "mean"),
-                                    accuracy=("right", "mean"), passive_accuracy=("right_passive", "mean"))
+                                    accuracy=("right", "mean"), passive_accuracy=("right_passive", "mean"),
+                                    belief=("belief", "mean"), sure=("sure", "mean"), count=("count", "mean"))
     where_moved = frame[frame["moved"]].groupby(keys).agg(moved_in=("moved", "size"), accuracy_moved=("right", "mean"),
                                                           passive_accuracy_moved=("right_passive", "mean"))
     print(f"\nall {len(args.checkpoints)} checkpoints together:")
