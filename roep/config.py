@@ -44,7 +44,7 @@ class ProfileConfig:
     # memory_visual_belief = also the predictor's answer logits on m_t (ours), how sure it is now
     move_input: str = "memory"
     # with fusion=detect_tally, the predictor also reads how far the highest count goes beyond one other
-    # object named (roep.modules.agent.TallyPredictor; ours)
+    # object named (roep.modules.agent.ExistencePredictor; ours)
     tally_excess: bool = False
     lr: float = 1e-4
     actor_lr: Optional[float] = None

@@ -99,7 +99,7 @@ class MoveOrStop(MaskedCategorical):
 GREEDY = {"argmax": MaskedCategorical, "move_or_stop": MoveOrStop}  # profile.greedy_moves -> the distribution
 assert tuple(GREEDY) == GREEDY_MOVES
 RULED_OUT = -1e4  # the logit of a move that StopWhenSure rules out
-EXCESS_FROM = 1.5  # a count above this names two objects besides the queried one (TallyPredictor)
+EXCESS_FROM = 1.5  # a count above this names two objects besides the queried one (ExistencePredictor)
 
 
 class StopWhenSure(nn.Module):
@@ -120,7 +120,7 @@ class StopWhenSure(nn.Module):
         return torch.where(sure, stop_only, move_logits)
 
 
-class TallyPredictor(nn.Linear):
+class ExistencePredictor(nn.Linear):
     """The existence predictor, linear in the memory. excess=True (tally_excess, with detect_tally): it
     also reads relu(c - EXCESS_FROM) of the memory's last entry c, the highest count so far of other
     objects named. That is zero unless a view has named two objects besides the queried one, which in
@@ -182,7 +182,7 @@ class Agent(nn.Module):
         self.memory = TensorDictModule(MemoryCell(head.out_dim, tally=tally), in_keys=["visual", "word", "memory"],
                                        out_keys=["memory"])
         self.predictor = TensorDictSequential(
-            TensorDictModule(TallyPredictor(self.memory_dim, len(ANSWERS), tally_excess), in_keys=["memory"],
+            TensorDictModule(ExistencePredictor(self.memory_dim, len(ANSWERS), tally_excess), in_keys=["memory"],
                              out_keys=["answer_logits"]),
             TensorDictModule(Argmax(), in_keys=["answer_logits"], out_keys=["answer"]),
         )
