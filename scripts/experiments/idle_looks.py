@@ -20,7 +20,7 @@ from __future__ import annotations
 import pandas as pd
 
 from misses import episode_arguments, test_episodes
-from roep.checkpoint import checkpoint_acting, load_agent
+from roep.checkpoint import load_agent
 from roep.env.roep_env import STOP
 from roep.evaluation import query_and_scene, table_says_move
 from roep.modules.policies import SEEN, mover, visibility
@@ -49,7 +49,7 @@ def idle_episodes(checkpoint: str, level: str, episodes: int, stop_when_sure: fl
                                     desc=checkpoint, keep=("answer_logits", "visual"))
     start_belief = passive["steps", "answer_logits"][:, 0].softmax(-1).max(-1).values
     counts = getattr(agent.head.module, "count", False)
-    gate = checkpoint_acting(state)["stop_when_sure"] if stop_when_sure is None else stop_when_sure
+    gate = agent.stop_when_sure  # the checkpoint's, or --stop-when-sure
     rows = []
     for i in range(len(played)):
         query, scene = query_and_scene(played, i)
