@@ -28,7 +28,7 @@ perception:
   input_size: ${profile.input_size}
   dropout: 0.18
   fusion: ${profile.fusion}  # concat (the paper) | film | detect | detect_where | detect_named | detect_inventory | detect_count | detect_tally (ours: query-conditioned features)
-  tally_excess: ${profile.tally_excess}  # with detect_tally: the predictor also reads the count beyond one other object (ours)
+  tally_excess: ${profile.tally_excess}  # with detect_tally: the predictor also reads the count beyond one other object, times this (ours; 0: not)
   move_input: ${profile.move_input}  # what the move policy reads: memory (the paper) | memory_visual (ours: m_t and v_t) | memory_visual_belief (and the answer logits)
   autocast: false  # true: the frozen backbone in float16 on a GPU (bfloat16 on the CPU)
 

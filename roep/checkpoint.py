@@ -39,7 +39,7 @@ MOVE_POLICY_PARTS = ("actor.", "baseline.")  # their parameters in the agent's s
 RESUME_KEYS = MODEL_KEYS + ("seed", "holdout", "policy.name", "profile.name", "profile.resolution", "profile.framing")
 # what checkpoints written before the setting used
 SETTING_DEFAULTS = {"profile.framing": "square", "profile.move_input": "memory", "perception.move_input": "memory",
-                    "profile.tally_excess": False, "perception.tally_excess": False,
+                    "profile.tally_excess": 0.0, "perception.tally_excess": 0.0,
                     # every stage of roep.config.STAGE_ORDER, spelt out: roep.config imports this module
                     "profile.reinforce_weight": {"L1": 1.0, "L2": 1.0, "L3": 1.0, "L4": 1.0},
                     **{f"profile.{key}": default for key, default in ACTING_DEFAULTS.items()}}
@@ -184,8 +184,8 @@ def widen_predictor(model: dict, agent, source: str) -> dict:
     if have == want:
         return model
     if have + 1 != want:
-        raise CheckpointError(f"{source}: its predictor reads the tally's excess (perception.tally_excess=true) "
-                              "and this run's does not; give perception.tally_excess=true")
+        raise CheckpointError(f"{source}: its predictor reads the tally's excess (perception.tally_excess > 0) "
+                              "and this run's does not; give its perception.tally_excess")
     weight = model[PREDICTOR_WEIGHT]
     return {**model, PREDICTOR_WEIGHT: torch.cat([weight, weight.new_zeros(weight.shape[0], 1)], dim=-1)}
 
@@ -207,7 +207,7 @@ def load_agent(checkpoint: str | Path, device="cpu", autocast: bool | None = Non
                   autocast=autocast, move_input=p.get("move_input", SETTING_DEFAULTS["perception.move_input"]),
                   greedy_moves=greedy_moves or checkpoint_acting(state)["greedy_moves"],
                   stop_when_sure=checkpoint_acting(state)["stop_when_sure"] if stop_when_sure is None else stop_when_sure,
-                  classifier=named, tally_excess=p.get("tally_excess", False))
+                  classifier=named, tally_excess=float(p.get("tally_excess", 0.0)))
     agent.load_state_dict(state["model"])  # the backbone's weights come with the checkpoint
     agent.backbone.module.weights_used = state["meta"]["backbone_weights"]
     return agent.to(device), state

@@ -44,8 +44,8 @@ class ProfileConfig:
     # memory_visual_belief = also the predictor's answer logits on m_t (ours), how sure it is now
     move_input: str = "memory"
     # with fusion=detect_tally, the predictor also reads how far the highest count goes beyond one other
-    # object named (roep.modules.agent.ExistencePredictor; ours)
-    tally_excess: bool = False
+    # object named, times this (roep.modules.agent.ExistencePredictor; ours); 0: it does not
+    tally_excess: float = 0.0
     lr: float = 1e-4
     actor_lr: Optional[float] = None
     fresh_actor_stages: list[str] = field(default_factory=list)  # stages whose move policy starts afresh
@@ -129,7 +129,7 @@ class PerceptionConfig:
     dropout: float = 0.18
     fusion: str = "concat"
     move_input: str = "memory"
-    tally_excess: bool = False
+    tally_excess: float = 0.0
     autocast: bool = False  # the frozen backbone in float16 on a GPU, bfloat16 on the CPU (torch.autocast)
 
 
@@ -308,8 +308,11 @@ def validate(cfg) -> None:
                 raise ConfigError(f"profile.{key}.{name}={weight!r} is not valid; it must be >= 0")
     _choice("perception.fusion", cfg.perception.fusion, FUSIONS)
     _choice("perception.move_input", cfg.perception.move_input, MOVE_INPUTS)
+    if not cfg.perception.tally_excess >= 0:
+        raise ConfigError(f"perception.tally_excess={cfg.perception.tally_excess!r} is not valid; it must be >= 0 "
+                          "(0: the predictor does not read the count's excess)")
     if cfg.perception.tally_excess and cfg.perception.fusion != "detect_tally":
-        raise ConfigError(f"perception.tally_excess=true reads detect_tally's count; perception.fusion="
+        raise ConfigError(f"perception.tally_excess={cfg.perception.tally_excess} reads detect_tally's count; perception.fusion="
                           f"{cfg.perception.fusion} has none (give perception.fusion=detect_tally)")
     try:
         check_weights(cfg.perception.weights)

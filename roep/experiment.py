@@ -361,7 +361,7 @@ class Experiment:
             "resolution": int(profile.resolution), "framing": str(profile.framing),
             "input_size": int(cfg.perception.input_size),
             "fusion": cfg.perception.fusion, "move_input": str(cfg.perception.move_input),
-            "tally_excess": bool(cfg.perception.tally_excess),
+            "tally_excess": float(cfg.perception.tally_excess),
             "learner": str(profile.learner), "lr": float(cfg.optim.lr),
             "actor_lr": float(cfg.optim.actor_lr or cfg.optim.lr), "alpha": float(stage.alpha),
             "beta": float(stage.beta), "entropy": float(stage.entropy), "parallel_episodes": int(profile.parallel_episodes),

@@ -479,12 +479,12 @@ def test_tally_reaches_the_predictor_alone_as_the_highest_count_so_far(named_wei
 
 
 def test_tally_excess_lets_the_predictor_read_two_other_objects_named_on_their_own(named_weights):
-    """tally_excess: the predictor also reads relu(c - 1.5) of the memory's highest count c; a model
-    without it loads with that weight at zero and answers as before, and learns it only from
-    memories that name two other objects. The other way round is refused."""
+    """tally_excess=k: the predictor also reads k * relu(c - 1.5) of the memory's highest count c; a
+    model without it loads with that weight at zero and answers as before, and learns it only from
+    memories that name two other objects. The other way round is refused, and so is k < 0."""
     torch.manual_seed(0)
     plain = Agent(named_weights, input_size=RES, fusion="detect_tally").eval()
-    excess = Agent(named_weights, input_size=RES, fusion="detect_tally", tally_excess=True).eval()
+    excess = Agent(named_weights, input_size=RES, fusion="detect_tally", tally_excess=2.0).eval()
     excess.load_state_dict(widen_predictor(plain.state_dict(), excess, "init_from=plain.pt"))
     memory = torch.rand(5, MEMORY_DIM + 1)
     memory[:, -1] = torch.tensor([0.0, 1.0, EXCESS_FROM, 2.0, 2.2])
@@ -496,11 +496,13 @@ def test_tally_excess_lets_the_predictor_read_two_other_objects_named_on_their_o
         predictor.weight[:, -1] = torch.tensor([1.0, -1.0])
     shift = predictor(memory) - before
     assert torch.allclose(shift[:3], torch.zeros(3, 2), atol=1e-5)
-    assert torch.allclose(shift[3:, 0], torch.tensor([0.5, 0.7]), atol=1e-5)
+    assert torch.allclose(shift[3:, 0], torch.tensor([1.0, 1.4]), atol=1e-5)  # 2 * (c - 1.5)
     with pytest.raises(CheckpointError, match="its predictor reads the tally's excess"):
         widen_predictor(excess.state_dict(), plain, "init_from=excess.pt")
-    with pytest.raises(ValueError, match="tally_excess=True reads detect_tally's count"):
-        Agent(named_weights, input_size=RES, fusion="detect_count", tally_excess=True)
+    with pytest.raises(ValueError, match="tally_excess=1.0 reads detect_tally's count"):
+        Agent(named_weights, input_size=RES, fusion="detect_count", tally_excess=1.0)
+    with pytest.raises(ValueError, match="tally_excess=-1.0 is not valid"):
+        Agent(named_weights, input_size=RES, fusion="detect_tally", tally_excess=-1.0)
 
 
 @pytest.mark.parametrize("fusion", CLASSIFIER_FUSIONS)

@@ -108,8 +108,9 @@ def test_evaluate_config_matches_dataclass():
     (["perception.weights=/no/such.pt"], "perception.weights='/no/such.pt' is not valid"),
     (["init_from=/no/such.pt"], "init_from='/no/such.pt': no such checkpoint file"),
     (["profile.resolution=8"], "profile.resolution=8 is not valid"),
-    (["profile.tally_excess=true"], "perception.tally_excess=true reads detect_tally's count; perception.fusion="
-                                    "detect has none"),
+    (["profile.tally_excess=4"], "perception.tally_excess=4.0 reads detect_tally's count; perception.fusion="
+                                 "detect has none"),
+    (["profile.tally_excess=-1"], "perception.tally_excess=-1.0 is not valid; it must be >= 0"),
     (["perception.fusion=sum"], "perception.fusion='sum' is not valid; valid choices: concat, film, detect"),
     (["perception.fusion=detect_named"], "perception.fusion=detect_named needs a backbone file that keeps its "
                                          "pretraining classifier; perception.weights="),

@@ -7,7 +7,7 @@ input_size: 224
 perception_weights: auto
 fusion: concat  # the paper's head: two 3x3 convs, average pool, query joined in the memory
 move_input: memory  # what the move policy and its baseline read: memory (m_t, the paper's) | memory_visual (ours: m_t beside this view's v_t) | memory_visual_belief (ours: and the predictor's answer logits)
-tally_excess: false  # ours, with detect_tally only
+tally_excess: 0.0  # ours, with detect_tally only (0: none)
 lr: 1.0e-4
 episodes: {L1: 900000, L2: 900000, L3: 400000, L4: 400000}
 baseline_episodes: null  # the baselines' L4: episodes.L4

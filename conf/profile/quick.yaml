@@ -22,7 +22,7 @@ perception_weights: weights/backbone_mixed_table160_long_cls.pt
 # what detect_inventory gives it (session 26)
 fusion: detect_tally
 move_input: memory_visual  # what the move policy and its baseline read: memory (m_t, the paper's) | memory_visual (ours: m_t beside this view's v_t) | memory_visual_belief (ours: and the predictor's answer logits)
-tally_excess: false  # with detect_tally, the predictor also reads how far the count goes beyond one other object (ours; BENCHMARKS.md, session 31)
+tally_excess: 0.0  # with detect_tally, the predictor also reads how far the count goes beyond one other object, times this (0: not at all; ours; BENCHMARKS.md, sessions 31-32)
 lr: 1.0e-3
 episodes: {L1: 4096, L2: 4096, L3: 6144, L4: 12288}  # L4 twice L3's: the move policy goes on learning there (session 26)
 baseline_episodes: 6144  # ours: the baselines' L4 as long as L3, as the paper's L4 is; only our move policy needs the longer L4 (session 31)

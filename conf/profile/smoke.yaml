@@ -6,7 +6,7 @@ input_size: 32
 perception_weights: random
 fusion: detect
 move_input: memory  # what the move policy and its baseline read: memory (m_t, the paper's) | memory_visual (ours: m_t beside this view's v_t) | memory_visual_belief (ours: and the predictor's answer logits)
-tally_excess: false  # ours, with detect_tally only
+tally_excess: 0.0  # ours, with detect_tally only (0: none)
 lr: 1.0e-3
 episodes: {L1: 32, L2: 32, L3: 32, L4: 32}
 baseline_episodes: 16  # the baselines' L4 (shorter than episodes.L4, so that the tests see it used)

@@ -121,20 +121,22 @@ class StopWhenSure(nn.Module):
 
 
 class ExistencePredictor(nn.Linear):
-    """The existence predictor, linear in the memory. excess=True (tally_excess, with detect_tally): it
-    also reads relu(c - EXCESS_FROM) of the memory's last entry c, the highest count so far of other
-    objects named. That is zero unless a view has named two objects besides the queried one, which in
-    a world of two objects at most proves it absent; so its weight learns that rule alone, where the
-    count's own weight must also fit one other object and a half-hidden second (BENCHMARKS.md,
-    session 31). Its parameters keep nn.Linear's names, one input column more."""
+    """The existence predictor, linear in the memory. excess > 0 (tally_excess, with detect_tally): it
+    also reads excess * relu(c - EXCESS_FROM) of the memory's last entry c, the highest count so far of
+    other objects named. That is zero unless a view has named two objects besides the queried one,
+    which in a world of two objects at most proves it absent; so its weight learns that rule alone,
+    where the count's own weight must also fit one other object and a half-hidden second. Adam moves
+    a weight by about its learning rate per update whatever the gradient, so the scale sets how fast
+    that rule's logit can grow (BENCHMARKS.md, sessions 31-32). Its parameters keep nn.Linear's
+    names, one input column more."""
 
-    def __init__(self, in_features: int, out_features: int, excess: bool = False):
-        super().__init__(in_features + excess, out_features)
+    def __init__(self, in_features: int, out_features: int, excess: float = 0.0):
+        super().__init__(in_features + (excess > 0), out_features)
         self.excess = excess
 
     def forward(self, memory: torch.Tensor) -> torch.Tensor:
-        if self.excess:
-            memory = torch.cat([memory, torch.relu(memory[..., -1:] - EXCESS_FROM)], dim=-1)
+        if self.excess > 0:
+            memory = torch.cat([memory, self.excess * torch.relu(memory[..., -1:] - EXCESS_FROM)], dim=-1)
         return super().forward(memory)
 
 
@@ -159,10 +161,12 @@ class Agent(nn.Module):
 
     def __init__(self, weights: str = "auto", input_size: int = 224, dropout: float = 0.18, fusion: str = "concat",
                  autocast: bool = False, move_input: str = "memory", greedy_moves: str = "argmax",
-                 stop_when_sure: float = NEVER_SURE, classifier: dict | None = None, tally_excess: bool = False):
+                 stop_when_sure: float = NEVER_SURE, classifier: dict | None = None, tally_excess: float = 0.0):
         super().__init__()
+        if tally_excess < 0:
+            raise ValueError(f"tally_excess={tally_excess!r} is not valid; it must be >= 0 (0: none)")
         if tally_excess and fusion != "detect_tally":
-            raise ValueError(f"tally_excess=True reads detect_tally's count; fusion={fusion!r} has none")
+            raise ValueError(f"tally_excess={tally_excess!r} reads detect_tally's count; fusion={fusion!r} has none")
         if greedy_moves not in GREEDY:
             raise ValueError(f"greedy_moves={greedy_moves!r} is not valid; valid choices: {', '.join(GREEDY)}")
         if not 0.5 <= stop_when_sure <= NEVER_SURE:
