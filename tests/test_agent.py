@@ -14,7 +14,7 @@ from roep.choices import CLASSIFIER_FUSIONS
 from roep.losses import ROEPLoss
 from roep.modules import Agent, Backbone, MemoryCell, mover
 from roep.modules import perception
-from roep.modules.agent import EXCESS_FROM, MEMORY_DIM
+from roep.modules.agent import EXCESS_FROM, MEMORY_DIM, ExistencePredictor
 from roep.modules.perception import FeatureMemo
 from roep.modules.policies import SEEN, RandomMoves, oracle_target
 from roep.objects import NAMES
@@ -499,6 +499,13 @@ def test_tally_excess_lets_the_predictor_read_two_other_objects_named_on_their_o
     assert torch.allclose(shift[3:, 0], torch.tensor([1.0, 1.4]), atol=1e-5)  # 2 * (c - 1.5)
     with pytest.raises(CheckpointError, match="its predictor reads the tally's excess"):
         widen_predictor(excess.state_dict(), plain, "init_from=excess.pt")
+    torch.manual_seed(1)
+    plain_start, after_plain = ExistencePredictor(MEMORY_DIM + 1, 2), torch.rand(2)
+    torch.manual_seed(1)
+    excess_start, after_excess = ExistencePredictor(MEMORY_DIM + 1, 2, excess=2.0), torch.rand(2)
+    # from the same random state it starts as the plain one, the column at zero, and draws no more
+    assert torch.equal(excess_start.weight, torch.cat([plain_start.weight, torch.zeros(2, 1)], dim=-1))
+    assert torch.equal(excess_start.bias, plain_start.bias) and torch.equal(after_excess, after_plain)
     with pytest.raises(ValueError, match="tally_excess=1.0 reads detect_tally's count"):
         Agent(named_weights, input_size=RES, fusion="detect_count", tally_excess=1.0)
     with pytest.raises(ValueError, match="tally_excess=-1.0 is not valid"):

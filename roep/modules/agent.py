@@ -128,11 +128,20 @@ class ExistencePredictor(nn.Linear):
     where the count's own weight must also fit one other object and a half-hidden second. Adam moves
     a weight by about its learning rate per update whatever the gradient, so the scale sets how fast
     that rule's logit can grow (BENCHMARKS.md, sessions 31-32). Its parameters keep nn.Linear's
-    names, one input column more."""
+    names, one input column more, and start as the plain predictor's would from the same random
+    state, that column at zero: a run with it is one without it until a view names two others."""
 
     def __init__(self, in_features: int, out_features: int, excess: float = 0.0):
+        self.excess = excess  # read by reset_parameters, which nn.Linear's __init__ calls
         super().__init__(in_features + (excess > 0), out_features)
-        self.excess = excess
+
+    def reset_parameters(self) -> None:
+        if self.excess <= 0:
+            return super().reset_parameters()
+        plain = nn.Linear(self.in_features - 1, self.out_features)  # draws what the plain predictor draws
+        with torch.no_grad():
+            self.weight.copy_(torch.cat([plain.weight, plain.weight.new_zeros(self.out_features, 1)], dim=-1))
+            self.bias.copy_(plain.bias)
 
     def forward(self, memory: torch.Tensor) -> torch.Tensor:
         if self.excess > 0:
