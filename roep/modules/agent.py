@@ -125,9 +125,9 @@ class ExistencePredictor(nn.Linear):
     also reads excess * relu(c - EXCESS_FROM) of the memory's last entry c, the highest count so far of
     other objects named. That is zero unless a view has named two objects besides the queried one,
     which in a world of two objects at most proves it absent; so its weight learns that rule alone,
-    where the count's own weight must also fit one other object and a half-hidden second. Adam moves
-    a weight by about its learning rate per update whatever the gradient, so the scale sets how fast
-    that rule's logit can grow (BENCHMARKS.md, sessions 31-32). Its parameters keep nn.Linear's
+    where the count's own weight must also fit one other object and a half-hidden second. Adam's steps
+    do not grow with a gradient's scale, so the scale multiplies how far each step moves that rule's
+    logit (BENCHMARKS.md, sessions 31-32). Its parameters keep nn.Linear's
     names, one input column more, and start as the plain predictor's would from the same random
     state, that column at zero: a run with it is one without it until a view names two others."""
 
