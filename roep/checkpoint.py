@@ -154,6 +154,16 @@ def check_compatible(saved: dict, current: dict, keys, what: str) -> None:
             raise CheckpointError(f"{what} differs from this run in {key}: it has {a}, this run {b}")
 
 
+def check_tally_excess(saved: dict, current: dict, what: str) -> None:
+    """CheckpointError where the saved predictor reads the tally's excess at another scale than this
+    run's: its excess weight was learnt for its own scale. A model without it may start any scale
+    (widen_predictor: the weight starts at zero)."""
+    have, want = (float(_setting(c, "perception.tally_excess")) for c in (saved, current))
+    if have and have != want:
+        raise CheckpointError(f"{what}: its predictor reads the tally's excess times {have:g}, this run's times "
+                              f"{want:g}; give perception.tally_excess={have:g}")
+
+
 def _is_off(value) -> bool:
     return value in (0, False, None) or (isinstance(value, dict) and all(map(_is_off, value.values())))
 

@@ -33,6 +33,7 @@ from roep.checkpoint import (
     MOVE_POLICY_PARTS,
     RESUME_KEYS,
     check_compatible,
+    check_tally_excess,
     checkpoints_newest_first,
     first_difference,
     read_checkpoint,
@@ -107,8 +108,9 @@ class Experiment:
             if self.stages[0][0] in cfg.profile.fresh_actor_stages:  # its move policy starts afresh anyway
                 keys = tuple(k for k in MODEL_KEYS if k not in MOVE_POLICY_KEYS)
             try:
-                check_compatible(read_checkpoint(self.init_from)["config"], self.config, keys,
-                                 f"init_from={self.init_from}")
+                saved = read_checkpoint(self.init_from)["config"]
+                check_compatible(saved, self.config, keys, f"init_from={self.init_from}")
+                check_tally_excess(saved, self.config, f"init_from={self.init_from}")
             except CheckpointError as exc:
                 raise ConfigError(str(exc)) from None
         self._renderer = None

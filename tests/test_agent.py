@@ -9,7 +9,7 @@ from tensordict.nn import InteractionType, set_interaction_type
 
 from roep.env import MAX_MOVES, ROEPEnv
 from roep.env.roep_env import CIRCLE_LEFT, STOP, episode_reward
-from roep.checkpoint import CheckpointError, load_agent, widen_predictor
+from roep.checkpoint import CheckpointError, check_tally_excess, load_agent, widen_predictor
 from roep.choices import CLASSIFIER_FUSIONS
 from roep.losses import ROEPLoss
 from roep.modules import Agent, Backbone, MemoryCell, mover
@@ -506,6 +506,13 @@ def test_tally_excess_lets_the_predictor_read_two_other_objects_named_on_their_o
     # from the same random state it starts as the plain one, the column at zero, and draws no more
     assert torch.equal(excess_start.weight, torch.cat([plain_start.weight, torch.zeros(2, 1)], dim=-1))
     assert torch.equal(excess_start.bias, plain_start.bias) and torch.equal(after_excess, after_plain)
+    # init_from: a model without it starts any scale, one with it only its own
+    for have, want in ((None, 8.0), (0.0, 8.0), (8.0, 8.0)):
+        saved = {"perception": {} if have is None else {"tally_excess": have}}
+        check_tally_excess(saved, {"perception": {"tally_excess": want}}, "init_from=a.pt")
+    with pytest.raises(CheckpointError, match=r"init_from=a.pt: its predictor reads the tally's excess times 1, this "
+                                              r"run's times 8; give perception.tally_excess=1"):
+        check_tally_excess({"perception": {"tally_excess": True}}, {"perception": {"tally_excess": 8.0}}, "init_from=a.pt")
     with pytest.raises(ValueError, match="tally_excess=1.0 reads detect_tally's count"):
         Agent(named_weights, input_size=RES, fusion="detect_count", tally_excess=1.0)
     with pytest.raises(ValueError, match="tally_excess=-1.0 is not valid"):

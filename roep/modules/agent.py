@@ -127,9 +127,9 @@ class ExistencePredictor(nn.Linear):
     which in a world of two objects at most proves it absent; so its weight learns that rule alone,
     where the count's own weight must also fit one other object and a half-hidden second. Adam's steps
     do not grow with a gradient's scale, so the scale multiplies how far each step moves that rule's
-    logit (BENCHMARKS.md, sessions 31-32). Its parameters keep nn.Linear's
-    names, one input column more, and start as the plain predictor's would from the same random
-    state, that column at zero: a run with it is one without it until a view names two others."""
+    logit (BENCHMARKS.md, sessions 31-32). Its parameters keep nn.Linear's names, one input column
+    more, and start as the plain predictor's would from the same random state, that column at zero:
+    a run with it is one without it until a view names two others."""
 
     def __init__(self, in_features: int, out_features: int, excess: float = 0.0):
         self.excess = excess  # read by reset_parameters, which nn.Linear's __init__ calls
