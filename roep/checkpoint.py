@@ -217,7 +217,7 @@ def load_agent(checkpoint: str | Path, device="cpu", autocast: bool | None = Non
                   autocast=autocast, move_input=p.get("move_input", SETTING_DEFAULTS["perception.move_input"]),
                   greedy_moves=greedy_moves or checkpoint_acting(state)["greedy_moves"],
                   stop_when_sure=checkpoint_acting(state)["stop_when_sure"] if stop_when_sure is None else stop_when_sure,
-                  classifier=named, tally_excess=float(p.get("tally_excess", 0.0)))
+                  classifier=named, tally_excess=float(p.get("tally_excess", SETTING_DEFAULTS["perception.tally_excess"])))
     agent.load_state_dict(state["model"])  # the backbone's weights come with the checkpoint
     agent.backbone.module.weights_used = state["meta"]["backbone_weights"]
     return agent.to(device), state
