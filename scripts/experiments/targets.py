@@ -39,10 +39,13 @@ def targets(summary: dict) -> list[tuple[str, str, bool | None]]:
         value = _cell(row, test_set, "accuracy")
         return None if value is None else 100 * value
 
+    def pair(a, b, sep):
+        return "missing" if a is None or b is None else f"{a:.2f}{sep}{b:.2f}"
+
     for test_set, bound, low, high in (("L4", 96.0, 0.0, 1.0), ("L3", 95.0, 0.5, 1.6), ("L2", 96.0, 0.0, 0.2)):
         a, m = acc(final, test_set), _cell(final, test_set, "moves")
         holds = None if a is None or m is None else a >= bound and low <= m <= high
-        rows.append((f"14: final {test_set} >= {bound} with {low}-{high} moves", f"{a:.2f} / {m:.2f}", holds))
+        rows.append((f"14: final {test_set} >= {bound} with {low}-{high} moves", pair(a, m, " / "), holds))
     seeds = _cell(final, "L4", "seeds") or {}
     for seed, figures in sorted(seeds.items()):
         a, m = 100 * figures["accuracy"], figures["moves"]
@@ -58,7 +61,7 @@ def targets(summary: dict) -> list[tuple[str, str, bool | None]]:
     for test_set in ("L3", "L4"):
         oracle, exhaustive = acc(base.get("oracle", {}), test_set), acc(base.get("exhaustive", {}), test_set)
         holds = None if oracle is None or exhaustive is None else oracle >= exhaustive
-        rows.append((f"13: oracle {test_set} >= exhaustive", f"{oracle:.2f} vs {exhaustive:.2f}", holds))
+        rows.append((f"13: oracle {test_set} >= exhaustive", pair(oracle, exhaustive, " vs "), holds))
     moves = _cell(base, "oracle", "L3", "moves")
     rows.append(("13: oracle L3 moves <= about 1.2", "missing" if moves is None else f"{moves:.2f}",
                  None if moves is None else moves <= 1.2))
