@@ -6,7 +6,8 @@ The training steps are the documented train.py commands, one subprocess per run,
 and evaluate=false, so an interrupted reproduction continues where it stopped and a finished run is
 skipped. With --jobs N, N runs train at once, each with its share of the cores' torch threads (same
 numbers: a run's tensors do not depend on its thread count here, tests/test_reproduce.py); a run that
-starts from another's L1 model waits for it. The last step evaluates every model here, as the
+starts from another's L1 model waits for it. With --curriculum-jobs K, our curriculum's runs train
+first, on their own, K at a time: each as fast as it trains without another beside it. The last step evaluates every model here, as the
 evaluate.py commands it prints would, but together: models that meet the same test set share its
 frames and backbone features (same numbers, less time). An eval.json newer than its checkpoint is
 kept. Results land in results/<profile>/.
@@ -72,6 +73,7 @@ class Step:
     runs: list[Run] = field(default_factory=list)  # a training step's runs, in the order they start
     evaluations: list = field(default_factory=list)  # roep.evaluation.EvalJob, one per done file
     acting: dict | None = None  # how the profile's learned policies act greedily, as the evaluations do
+    alone: bool = False  # with --curriculum-jobs: its runs train first, on their own (our curriculum)
 
     def finished(self) -> bool:
         if self.evaluations:  # an evaluation older than its model, or that acted otherwise, is redone
@@ -124,12 +126,12 @@ def plan(layout: Layout) -> list[Step]:
             after = (source.name, source / "L1" / "results.json")
         return Run(directory.name, ["train.py", *common, *overrides], directory / "L4" / "results.json", after)
 
-    def step(title: str, runs: list[Run]) -> Step:
-        return Step(title, [r.done for r in runs], runs)
+    def step(title: str, runs: list[Run], alone: bool = False) -> Step:
+        return Step(title, [r.done for r in runs], runs, alone=alone)
 
     return [
         step(f"curriculum L1 -> L4 (ours), seed={','.join(map(str, SEEDS))}",
-             [run(d, f"seed={s}") for d, s in zip(mains, SEEDS)]),
+             [run(d, f"seed={s}") for d, s in zip(mains, SEEDS)], alone=True),
         step(f"baselines {', '.join(BASELINES)} (the L4 stage from our Model_L1)",
              [run(d, f"policy={b}", "+stage=L4", f"init_from={main / 'L1' / 'final.pt'}", from_l1_of=SEEDS[0])
               for d, b in zip(baselines, BASELINES)]),
@@ -171,11 +173,13 @@ class WallClock:
     in outputs/<profile>/reproduce_clock.json: each invocation's start, seconds so far and --jobs,
     rewritten every minute from a background thread, so that a killed invocation loses at most that."""
 
-    def __init__(self, path: Path, jobs: int):
+    def __init__(self, path: Path, jobs: int, curriculum_jobs: int | None = None):
         self.path, self.started = path, time.time()
         earlier = json.loads(path.read_text())["invocations"] if path.is_file() else []
         self.invocations = [*earlier, {"started": time.strftime("%Y-%m-%dT%H:%M:%S", time.localtime(self.started)),
                                        "seconds": 0.0, "jobs": jobs}]
+        if curriculum_jobs is not None:
+            self.invocations[-1]["curriculum_jobs"] = curriculum_jobs
         self._stop = threading.Event()
         self.tick()
         threading.Thread(target=self._every_minute, daemon=True).start()
@@ -204,9 +208,10 @@ def _clock(seconds: float) -> str:
     return time.strftime("%H:%M:%S", time.gmtime(seconds))
 
 
-def execute(steps: list[Step], start: float, layout: Layout, jobs: int = 1) -> list[str]:
+def execute(steps: list[Step], start: float, layout: Layout, jobs: int = 1, curriculum_jobs: int | None = None) -> list[str]:
     """Run the steps not yet done; returns the titles of those that failed. The training steps' runs
-    go through one queue, `jobs` at a time; the evaluation waits for them all."""
+    go through one queue, `jobs` at a time; with `curriculum_jobs`, the runs of a step marked `alone`
+    train first, on their own, that many at a time. The evaluation waits for them all."""
     failed, queue = [], []
     for k, step in enumerate(steps, 1):
         prefix = f"[reproduce {k}/{len(steps)} {_clock(time.time() - start)}]"
@@ -224,6 +229,11 @@ def execute(steps: list[Step], start: float, layout: Layout, jobs: int = 1) -> l
             continue
         todo = [run for run in step.runs if not run.done.is_file()]
         print(f"{prefix} {step.title}: {len(todo)} run(s) to train", flush=True)
+        if step.alone and curriculum_jobs is not None:
+            failed += train(queue, start, layout, jobs)
+            failed += train([(step.title, run) for run in todo], start, layout, curriculum_jobs)
+            queue = []
+            continue
         queue += [(step.title, run) for run in todo]
     return failed + train(queue, start, layout, jobs)
 
@@ -417,6 +427,9 @@ def main(argv=None) -> int:
     parser.add_argument("--device", default="auto", help="auto | cpu | cuda | cuda:N (roep.devices)")
     parser.add_argument("--workers", default="1", help="renderer processes: N | auto (roep.env.workers)")
     parser.add_argument("--jobs", default="auto", help="training runs at once: N | auto (roep.devices.resolve_jobs)")
+    parser.add_argument("--curriculum-jobs", default="auto",
+                        help="our curriculum's runs at once, trained first on their own: N | auto (beside the "
+                             "other runs, --jobs at a time)")
     parser.add_argument("--check", action="store_true", help="only check the arguments (reproduce.sh, first)")
     args = parser.parse_args(argv)
     if args.profile not in PROFILES:
@@ -429,6 +442,7 @@ def main(argv=None) -> int:
         check_device(args.device)
         check_workers(args.workers, "--workers")
         jobs = resolve_jobs(args.jobs)
+        curriculum_jobs = check_workers(args.curriculum_jobs, "--curriculum-jobs")
     except UsageError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -440,9 +454,10 @@ def main(argv=None) -> int:
     steps = plan(layout)
     failed = []
     if not args.report_only:
-        clock = WallClock(layout.clock, jobs)
+        curriculum_jobs = None if curriculum_jobs == "auto" else curriculum_jobs
+        clock = WallClock(layout.clock, jobs, curriculum_jobs)
         try:
-            failed = execute(steps, start, layout, jobs)
+            failed = execute(steps, start, layout, jobs, curriculum_jobs)
         finally:
             clock.stop()
     missing = [s.title for s in steps if not s.finished()]

@@ -196,6 +196,7 @@ def test_unfinished_run_is_named_and_left_out(reproduced, tmp_path):
 @pytest.mark.parametrize("args, message", [
     (["--profile", "fast"], "--profile 'fast' is not valid; valid choices: smoke, quick, paper"),
     (["--frobnicate"], "unknown argument '--frobnicate'"),
+    (["--curriculum-jobs"], "--curriculum-jobs needs a value: N or auto"),
 ])
 def test_reproduce_refuses_bad_arguments(args, message):
     proc = subprocess.run(["./reproduce.sh", *args], cwd=ROOT, capture_output=True, text=True, timeout=30)
@@ -285,6 +286,29 @@ def test_runs_wait_for_the_model_they_start_from_and_failures_are_named(tmp_path
     assert starts == sorted(starts)
 
 
+@pytest.mark.parametrize("curriculum_jobs", [None, 1])
+def test_the_curriculum_trains_first_on_its_own_with_curriculum_jobs(tmp_path, capsys, curriculum_jobs):
+    """--curriculum-jobs 1: the curriculum step's two runs train one after the other, and a later
+    step's run starts only after both, although --jobs 3 leaves room; without it all three start at once."""
+    from roep.reproduce import Layout, Run, Step, WallClock, execute
+
+    done = [tmp_path / f"seed{s}.done" for s in (0, 1)]
+    curriculum = [Run(f"seed{s}", ["-c", f"import pathlib, time; time.sleep(1); pathlib.Path({str(d)!r}).touch()"], d)
+                  for s, d in zip((0, 1), done)]
+    both = " and ".join(f"pathlib.Path({str(d)!r}).is_file()" for d in done)
+    later = Run("baseline", ["-c", f"import pathlib, sys; sys.exit(0 if {both} else 3)"], tmp_path / "baseline.done")
+    steps = [Step("curriculum", done, curriculum, alone=True), Step("baselines", [later.done], [later])]
+    failed = execute(steps, 0.0, Layout("smoke", tmp_path, tmp_path / "results"), 3, curriculum_jobs)
+    out = capsys.readouterr().out
+    if curriculum_jobs is None:  # one queue: the baseline started beside the curriculum, before its models
+        assert failed == ["baselines"]
+        return
+    assert failed == []
+    assert out.index("seed0: finished") < out.index("seed1: python") < out.index("seed1: finished") < out.index("baseline: python")
+    WallClock(tmp_path / "clock.json", 3, curriculum_jobs).stop()  # the invocation says how it trained
+    assert json.loads((tmp_path / "clock.json").read_text())["invocations"][-1]["curriculum_jobs"] == 1
+
+
 @pytest.mark.parametrize("value, cores, expected", [(1, 2, 1), ("3", 2, 3), ("auto", 1, 1), ("auto", 2, 2),
                                                     ("auto", 16, 4)])
 def test_job_counts(value, cores, expected):
@@ -293,7 +317,8 @@ def test_job_counts(value, cores, expected):
     assert resolve_jobs(value, cores) == expected
 
 
+@pytest.mark.parametrize("option", ["--jobs", "--curriculum-jobs"])
 @pytest.mark.parametrize("value", ["0", "two"])
-def test_bad_job_counts_are_refused(value):
-    proc = _reproduce(ROOT, ROOT, "--jobs", value, "--check")
-    assert proc.returncode == 2 and f"--jobs={value!r} is not valid; it must be an integer >= 1 or auto" in proc.stderr
+def test_bad_job_counts_are_refused(value, option):
+    proc = _reproduce(ROOT, ROOT, option, value, "--check")
+    assert proc.returncode == 2 and f"{option}={value!r} is not valid; it must be an integer >= 1 or auto" in proc.stderr
