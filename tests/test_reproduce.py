@@ -322,3 +322,22 @@ def test_job_counts(value, cores, expected):
 def test_bad_job_counts_are_refused(value, option):
     proc = _reproduce(ROOT, ROOT, option, value, "--check")
     assert proc.returncode == 2 and f"{option}={value!r} is not valid; it must be an integer >= 1 or auto" in proc.stderr
+
+
+def test_same_figures_compares_every_figure_but_the_times(tmp_path):
+    """scripts/experiments/same_figures.py: a rerun that took other times has the same figures; one
+    changed accuracy is named by its path."""
+    summary = {"stages": {"Final": {"L4": {"accuracy": 0.9867, "moves": 0.85}}},
+               "meta": {"profile": "quick", "wall_clock_seconds": 100.0, "runs": {"a": {"seconds": 1.0}}}}
+    rerun = json.loads(json.dumps(summary))
+    rerun["meta"].update(wall_clock_seconds=200.0, runs={"a": {"seconds": 2.0}})
+    changed = json.loads(json.dumps(rerun))
+    changed["stages"]["Final"]["L4"]["accuracy"] = 0.9866
+    for name, content in (("committed", summary), ("rerun", rerun), ("changed", changed)):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "summary.json").write_text(json.dumps(content))
+    script = str(ROOT / "scripts" / "experiments" / "same_figures.py")
+    same = subprocess.run([sys.executable, script, tmp_path / "committed", tmp_path / "rerun"], capture_output=True, text=True)
+    assert same.returncode == 0 and "all 3 values agree" in same.stdout
+    differ = subprocess.run([sys.executable, script, tmp_path / "committed", tmp_path / "changed"], capture_output=True, text=True)
+    assert differ.returncode == 1 and "stages/Final/L4/accuracy: 0.9867 != 0.9866" in differ.stdout
