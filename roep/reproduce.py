@@ -7,10 +7,10 @@ and evaluate=false, so an interrupted reproduction continues where it stopped an
 skipped. With --jobs N, N runs train at once, each with its share of the cores' torch threads (same
 numbers: a run's tensors do not depend on its thread count here, tests/test_reproduce.py); a run that
 starts from another's L1 model waits for it. With --curriculum-jobs K, our curriculum's runs train
-first, on their own, K at a time: each as fast as it trains without another beside it. The last step evaluates every model here, as the
-evaluate.py commands it prints would, but together: models that meet the same test set share its
-frames and backbone features (same numbers, less time). An eval.json newer than its checkpoint is
-kept. Results land in results/<profile>/.
+first, on their own, K at a time: each as fast as it trains without another beside it. The last
+step evaluates every model here, as the evaluate.py commands it prints would, but together: models
+that meet the same test set share its frames and backbone features (same numbers, less time). An
+eval.json newer than its checkpoint is kept. Results land in results/<profile>/.
 """
 from __future__ import annotations
 
@@ -170,8 +170,9 @@ def evaluate_together(step: Step, prefix: str, layout: Layout) -> int:
 
 class WallClock:
     """The reproduction's wall-clock seconds over all its invocations (an interrupted one resumes), kept
-    in outputs/<profile>/reproduce_clock.json: each invocation's start, seconds so far and --jobs,
-    rewritten every minute from a background thread, so that a killed invocation loses at most that."""
+    in outputs/<profile>/reproduce_clock.json: each invocation's start, seconds so far, --jobs and any
+    --curriculum-jobs, rewritten every minute from a background thread, so that a killed invocation
+    loses at most that."""
 
     def __init__(self, path: Path, jobs: int, curriculum_jobs: int | None = None):
         self.path, self.started = path, time.time()
@@ -443,6 +444,7 @@ def main(argv=None) -> int:
         check_workers(args.workers, "--workers")
         jobs = resolve_jobs(args.jobs)
         curriculum_jobs = check_workers(args.curriculum_jobs, "--curriculum-jobs")
+        curriculum_jobs = None if curriculum_jobs == "auto" else curriculum_jobs  # auto: the one queue
     except UsageError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -454,7 +456,6 @@ def main(argv=None) -> int:
     steps = plan(layout)
     failed = []
     if not args.report_only:
-        curriculum_jobs = None if curriculum_jobs == "auto" else curriculum_jobs
         clock = WallClock(layout.clock, jobs, curriculum_jobs)
         try:
             failed = execute(steps, start, layout, jobs, curriculum_jobs)
