@@ -44,12 +44,13 @@ def main(argv: list[str]) -> int:
         print("usage: python scripts/experiments/same_figures.py RESULTS_DIR OTHER_RESULTS_DIR", file=sys.stderr)
         return 2
     a, b = (figures(Path(d)) for d in argv)
-    differ = [(path, a.get(path, "absent"), b.get(path, "absent")) for path in sorted(a.keys() | b.keys())
-              if a.get(path, "absent") != b.get(path, "absent")]
+    paths = sorted(a.keys() | b.keys())
+    pairs = ((path, a.get(path, "absent"), b.get(path, "absent")) for path in paths)
+    differ = [(path, x, y) for path, x, y in pairs if x != y]
     for path, x, y in differ:
         print(f"{'/'.join(path)}: {x!r} != {y!r}")
     if differ:
-        print(f"{len(differ)} of {len(a.keys() | b.keys())} values differ")
+        print(f"{len(differ)} of {len(paths)} values differ")
         return 1
     print(f"same figures: all {len(a)} values agree (meta's times left out)")
     return 0
