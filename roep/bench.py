@@ -5,7 +5,9 @@
 
 render_fps   raw frames per second of TabletopRenderer.render at the profile's resolution (RGB only,
              as training renders; render_segmentation_fps also reads the segmentation)
-env_fps      observations per second of ROEPEnv stepping random moves, batched as the profile trains
+env_fps      observations per second of ROEPEnv stepping random moves, batched as the profile trains;
+             env_over_render = env_fps / render_fps, the two measured in alternating rounds (each
+             round's own ratio in env_over_render_by_round)
 backbone_ms  frozen backbone, inference, per image (batched as in training), channels-last as the
              code runs it; backbone_ms_contiguous: the same with the default memory format (before);
              backbone_train_ms: the same backbone trained instead of frozen, forward + backward
@@ -70,22 +72,46 @@ def bench_first_frame(resolution: int, framing: str, skip_brdf_table: bool) -> f
     return time.perf_counter() - start
 
 
+class RandomMoves:
+    """ROEPEnv stepping random moves (stop included), done elements reset: every step delivers `batch`
+    observations."""
+
+    def __init__(self, renderer, batch: int):
+        from roep.env import ROEPEnv
+
+        self.env = ROEPEnv("L4", batch_size=batch, resolution=renderer.resolution, framing=renderer.framing,
+                           seed=2, renderer=renderer, query_pixels=False)  # as in training
+        self.batch, self.generator = batch, torch.Generator().manual_seed(0)
+        self.td = self.env.reset()
+
+    def seconds(self, steps: int) -> float:
+        from tensordict import TensorDict
+
+        start = time.perf_counter()
+        for _ in range(steps):
+            move = torch.multinomial(self.td["action_mask"].float(), 1, generator=self.generator).squeeze(-1)
+            action = TensorDict(move=move, answer=torch.zeros(self.batch, dtype=torch.int64), batch_size=[self.batch])
+            _, self.td = self.env.step_and_maybe_reset(self.td.update(action))
+        return time.perf_counter() - start
+
+
 def bench_env(renderer, batch: int, steps: int = 40) -> float:
-    """Random moves (stop included), done elements reset: every step delivers `batch` observations."""
-    from tensordict import TensorDict
+    return steps * batch / RandomMoves(renderer, batch).seconds(steps)
 
-    from roep.env import ROEPEnv
 
-    env = ROEPEnv("L4", batch_size=batch, resolution=renderer.resolution, framing=renderer.framing, seed=2,
-                  renderer=renderer, query_pixels=False)  # as in training
-    generator = torch.Generator().manual_seed(0)
-    td = env.reset()
-    start = time.perf_counter()
-    for _ in range(steps):
-        move = torch.multinomial(td["action_mask"].float(), 1, generator=generator).squeeze(-1)
-        action = TensorDict(move=move, answer=torch.zeros(batch, dtype=torch.int64), batch_size=[batch])
-        _, td = env.step_and_maybe_reset(td.update(action))
-    return steps * batch / (time.perf_counter() - start)
+def bench_env_over_render(renderer, batch: int, rounds: int = 6, frames: int = 200, steps: int = 5) -> dict:
+    """render_fps and env_fps measured in alternating rounds of about a second each, so that both meet the
+    same load on a shared machine (one window each drifted 0.68-1.32 here, session 35); each fps is the
+    rounds' total, env_over_render their ratio, env_over_render_by_round each round's own."""
+    env = RandomMoves(renderer, batch)
+    env.seconds(1)  # warm-up
+    render_s, env_s = [], []
+    for _ in range(rounds):
+        render_s.append(frames / bench_render(renderer, frames))
+        env_s.append(env.seconds(steps))
+    render_fps, env_fps = rounds * frames / sum(render_s), rounds * steps * batch / sum(env_s)
+    return {"render_fps": render_fps, "env_fps": env_fps, "env_over_render": env_fps / render_fps,
+            "env_over_render_by_round": [steps * batch * r / (frames * e) for r, e in zip(render_s, env_s)]}
 
 
 def bench_oracle(resolution: int, scenes: int = 200) -> float:
@@ -216,9 +242,9 @@ def run(profile: str = "quick", train_episodes: int = 256) -> dict:
     camera = camera_settings(p)
     first_frame = {skip: bench_first_frame(p.resolution, camera["framing"], skip) for skip in (True, False)}
     renderer = TabletopRenderer(p.resolution, framing=camera["framing"])
-    render_fps = bench_render(renderer)
+    overhead = bench_env_over_render(renderer, p.parallel_episodes)
     render_segmentation_fps = bench_render(renderer, visible=True)
-    env_fps = bench_env(renderer, p.parallel_episodes)
+    env_fps = overhead["env_fps"]
     oracle_ms = bench_oracle(p.resolution)
     weights = cfg.perception.weights if Path(cfg.perception.weights).is_file() else "random"
     networks = bench_networks(cfg.perception.input_size, weights, frame=(renderer.height, renderer.width))
@@ -233,9 +259,9 @@ def run(profile: str = "quick", train_episodes: int = 256) -> dict:
     return {"profile": profile, "resolution": int(p.resolution), "framing": camera["framing"],
             "frame": f"{renderer.width}x{renderer.height}", "input_size": int(cfg.perception.input_size),
             "batch": int(p.parallel_episodes), "threads": torch.get_num_threads(),
-            "render_fps": round(render_fps, 1), "render_segmentation_fps": round(render_segmentation_fps, 1),
-            "env_fps": round(env_fps, 1),
-            "env_over_render": round(env_fps / render_fps, 3), "first_frame_s": round(first_frame[True], 2),
+            "render_fps": round(overhead["render_fps"], 1), "render_segmentation_fps": round(render_segmentation_fps, 1),
+            "env_fps": round(env_fps, 1), "env_over_render": round(overhead["env_over_render"], 3),
+            "env_over_render_by_round": [round(r, 3) for r in overhead["env_over_render_by_round"]], "first_frame_s": round(first_frame[True], 2),
             "first_frame_with_brdf_table_s": round(first_frame[False], 2), "oracle_ms": round(oracle_ms, 2),
             **{k: round(v, 2) for k, v in networks.items()},
             "fusion": cfg.perception.fusion, "head_ms": round(heads[cfg.perception.fusion], 2),

@@ -17,6 +17,9 @@ def test_bench_json_has_every_key():
     assert all(result[key] > 0 for key in KEYS), result
     # The ratio is taken before the fps are rounded to 0.1, so recomputing it from them differs in the third place.
     assert result["env_over_render"] == pytest.approx(result["env_fps"] / result["render_fps"], abs=2e-3)
+    # measured in alternating rounds: the total's ratio lies within the rounds' own
+    rounds = result["env_over_render_by_round"]
+    assert len(rounds) > 1 and min(rounds) - 2e-3 <= result["env_over_render"] <= max(rounds) + 2e-3, result
     assert set(result["head_ms_by_fusion"]) == {"concat", "film", "detect", "detect_where", "detect_named", "detect_inventory", "detect_count", "detect_tally"}
     assert result["head_ms"] == result["head_ms_by_fusion"][result["fusion"]] and result["profile"] == "smoke"
     # the scale-up keys: renderer processes, every device present, and their names
