@@ -96,6 +96,7 @@ class RandomMoves:
 
 
 def bench_env(renderer, batch: int, steps: int = 40) -> float:
+    """env_fps in one window of `steps` steps (the renderer processes' scale-up)."""
     return steps * batch / RandomMoves(renderer, batch).seconds(steps)
 
 
@@ -261,7 +262,8 @@ def run(profile: str = "quick", train_episodes: int = 256) -> dict:
             "batch": int(p.parallel_episodes), "threads": torch.get_num_threads(),
             "render_fps": round(overhead["render_fps"], 1), "render_segmentation_fps": round(render_segmentation_fps, 1),
             "env_fps": round(env_fps, 1), "env_over_render": round(overhead["env_over_render"], 3),
-            "env_over_render_by_round": [round(r, 3) for r in overhead["env_over_render_by_round"]], "first_frame_s": round(first_frame[True], 2),
+            "env_over_render_by_round": [round(r, 3) for r in overhead["env_over_render_by_round"]],
+            "first_frame_s": round(first_frame[True], 2),
             "first_frame_with_brdf_table_s": round(first_frame[False], 2), "oracle_ms": round(oracle_ms, 2),
             **{k: round(v, 2) for k, v in networks.items()},
             "fusion": cfg.perception.fusion, "head_ms": round(heads[cfg.perception.fusion], 2),
