@@ -48,16 +48,20 @@ def _timed(fn, repeat: int) -> float:
     return (time.perf_counter() - start) / repeat
 
 
-def bench_render(renderer, frames: int = 100, visible: bool = False) -> float:
+def l4_scenes(count: int) -> list:
     from roep.scenes import SceneSampler
 
     sampler = SceneSampler("L4", seed=1)
-    scenes = [sampler.sample() for _ in range(frames)]
+    return [sampler.sample() for _ in range(count)]
+
+
+def bench_render(renderer, scenes: list, visible: bool = False) -> float:
+    """Frames per second rendering `scenes`, each from one of the twelve views in turn."""
     renderer.render(scenes[0], 0)
     start = time.perf_counter()
     for i, scene in enumerate(scenes):
         renderer.render(scene, i % 12, visible=visible)
-    return frames / (time.perf_counter() - start)
+    return len(scenes) / (time.perf_counter() - start)
 
 
 def bench_first_frame(resolution: int, framing: str, skip_brdf_table: bool) -> float:
@@ -104,11 +108,11 @@ def bench_env_over_render(renderer, batch: int, rounds: int = 6, frames: int = 2
     """render_fps and env_fps measured in alternating rounds of about a second each, so that both meet the
     same load on a shared machine (one window each drifted 0.68-1.32 here, session 35); each fps is the
     rounds' total, env_over_render their ratio, env_over_render_by_round each round's own."""
-    env = RandomMoves(renderer, batch)
+    scenes, env = l4_scenes(frames), RandomMoves(renderer, batch)
     env.seconds(1)  # warm-up
     render_s, env_s = [], []
     for _ in range(rounds):
-        render_s.append(frames / bench_render(renderer, frames))
+        render_s.append(frames / bench_render(renderer, scenes))
         env_s.append(env.seconds(steps))
     render_fps, env_fps = rounds * frames / sum(render_s), rounds * steps * batch / sum(env_s)
     return {"render_fps": render_fps, "env_fps": env_fps, "env_over_render": env_fps / render_fps,
@@ -244,7 +248,7 @@ def run(profile: str = "quick", train_episodes: int = 256) -> dict:
     first_frame = {skip: bench_first_frame(p.resolution, camera["framing"], skip) for skip in (True, False)}
     renderer = TabletopRenderer(p.resolution, framing=camera["framing"])
     overhead = bench_env_over_render(renderer, p.parallel_episodes)
-    render_segmentation_fps = bench_render(renderer, visible=True)
+    render_segmentation_fps = bench_render(renderer, l4_scenes(100), visible=True)
     env_fps = overhead["env_fps"]
     oracle_ms = bench_oracle(p.resolution)
     weights = cfg.perception.weights if Path(cfg.perception.weights).is_file() else "random"
