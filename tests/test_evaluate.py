@@ -426,3 +426,44 @@ def test_a_run_that_predates_the_greedy_settings_acts_as_it_was_evaluated():
                                                                               "stop_when_sure": 1.0}
     kept = {"name": "quick", "greedy_moves": "argmax", "stop_when_sure": 0.9}
     assert checkpoint_acting({"config": {"profile": kept}}) == {"greedy_moves": "argmax", "stop_when_sure": 0.9}
+
+
+def test_two_gates_reads_a_gated_play_off_the_ungated_one(small_renderer):
+    """scripts/experiments/two_gates.py: a gate only turns a move into a stop, so the episodes played
+    with stop_when_sure=C are the ungated ones cut where the predictor is first surer than C; and a
+    start gate of its own cuts only the first step."""
+    import importlib.util
+
+    from conftest import ROOT
+    from roep.evaluation import Player, run_together
+    from roep.modules import Agent
+
+    spec = importlib.util.spec_from_file_location("two_gates", ROOT / "scripts" / "experiments" / "two_gates.py")
+    two_gates = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(two_gates)
+
+    def play(sure: float):
+        torch.manual_seed(4)
+        agent = Agent("random", input_size=32, fusion="detect", greedy_moves="move_or_stop", stop_when_sure=sure)
+        with torch.no_grad():
+            agent.actor[0].module.net[-1].bias.copy_(torch.tensor([3.0, 3.0, -3.0]))  # a policy that keeps moving
+        env = ROEPEnv("L3", batch_size=8, resolution=32, seed=9, renderer=small_renderer, query_pixels=False)
+        (played, _), = run_together([Player(agent, agent.policy(), env)], 16, keep=("answer_logits",), seed=1)
+        return played
+
+    ungated = two_gates.reduce_play(play(1.0), SEEN.at(32))
+    assert ungated["moves"].float().mean() > 3  # the ungated policy moves, so a gate has steps to cut
+    c = ungated["sure"][ungated["mask"]].median().item()
+    real = play(c)
+    cut = two_gates.gated(ungated, c, c)
+    assert 0 < real["moves"].float().mean() < ungated["moves"].float().mean()
+    assert cut["moves"] == pytest.approx(real["moves"].double().mean().item())
+    assert cut["accuracy"] == pytest.approx(100 * (real["answer"] == real["label"].long()).double().mean().item())
+    assert cut["table_agreement"] == pytest.approx(
+        (two_gates.reduce_play(real, SEEN.at(32))["needed"] == (real["steps", "move"][:, 0] != STOP)).double().mean().item())
+    # a start gate that never fires: the first action is the policy's, later steps are cut as before
+    late = two_gates.gated(ungated, 1.0, c)
+    fires = (ungated["sure"] > c) & ungated["mask"]
+    assert late["table_agreement"] == pytest.approx((ungated["needed"] == (ungated["move"][:, 0] != STOP)).double().mean().item())
+    after_start = torch.where(fires[:, 1:].any(1), fires[:, 1:].float().argmax(1) + 1, ungated["moves"])
+    assert late["moves"] == pytest.approx(after_start.double().mean().item())

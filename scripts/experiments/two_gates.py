@@ -1,0 +1,193 @@
+"""Two gates: stop where the predictor is surer than C_START at the start view, or than C_AFTER after
+a look (profile.stop_when_sure is one C for both). Evaluation only.
+
+    python scripts/experiments/two_gates.py CHECKPOINT [CHECKPOINT ...] [--validation] [--episodes 2000]
+                                            [--start C ...] [--after C ...] [--replot] [--figure PNG]
+
+Each checkpoint plays the first EPISODES episodes of L2, L3 and L4 (--validation: L2-validation ..
+L4-validation) once without a gate, as evaluate.py plays them, keeping the predictor's answer logits at
+every step. A gate only ever turns a move into a stop, and the greedy move policy's action depends on
+the views so far alone, so a gated episode is the ungated one cut at its first step where the gate fires: every
+(C_START, C_AFTER) is read off that one play. The pair (C, C) is the single gate C, so the ungated
+play reproduces eval.json's figures at the checkpoint's own gate (printed as a check). Printed: the
+mean over the checkpoints of each pair, then each checkpoint's; the plays are kept in
+outputs/two_gates/ for another look (--replot, e.g. on another grid); --figure draws the mean
+(docs/two_gates.png; BENCHMARKS.md, session 36).
+"""
+from __future__ import annotations
+
+import argparse
+import hashlib
+import itertools
+import json
+from pathlib import Path
+
+import pandas as pd
+import torch
+
+from roep.checkpoint import load_agent
+from roep.env import ROEPEnv, camera_settings
+from roep.env.roep_env import STOP
+from roep.env.workers import make_renderer
+from roep.evaluation import Player, SharedViews, best_first_moves, query_and_scene, run_together, table_says_move
+from roep.modules.policies import SEEN
+from roep.scenes.testsets import TEST_SETS, seed_of_test_set
+
+OUT = Path("outputs/two_gates")
+
+
+def play_ungated(checkpoints: list[str], name: str, episodes: int) -> list[dict]:
+    """Each checkpoint's ungated play of test set `name` (as evaluate.py plays it), reduced (reduce_play)."""
+    loaded = [load_agent(c, stop_when_sure=1.0) for c in checkpoints]
+    profile = loaded[0][1]["config"]["profile"]
+    camera = camera_settings(profile)
+    if any(camera_settings(s["config"]["profile"]) != camera for _, s in loaded):
+        raise SystemExit("error: the checkpoints see different frames; play them apart")
+    level, pairs = TEST_SETS[name]
+    shared = SharedViews(make_renderer(**camera))
+    players = [Player(agent, agent.policy(), ROEPEnv(level, batch_size=50, seed=seed_of_test_set(name), pairs=pairs or "train",
+                                                   renderer=shared, query_pixels=True, **camera))
+               for agent, _ in loaded]
+    together = run_together(players, episodes, f"{name} ({len(players)} models, no gate)", keep=("answer_logits",),
+                            shared=shared, seed=seed_of_test_set(name))
+    seen = SEEN.at(profile["resolution"])
+    return [reduce_play(played, seen) for played, _ in together]
+
+
+def reduce_play(played, seen) -> dict:
+    """Episodes played with keep=("answer_logits",), as a gate reads them: per step the predictor's
+    confidence and answer and the policy's move; per episode its end, the truth and the table's verdict
+    (whether the start view needs a look, and the best first moves)."""
+    needed, best = [], []
+    for i in range(len(played)):
+        query, scene = query_and_scene(played, i)
+        needed.append(table_says_move(query, scene, seen))
+        best.append(sorted(best_first_moves(query, scene, seen) or ()))
+    probs = played["steps", "answer_logits"].softmax(-1)
+    return {"sure": probs.amax(-1), "answer": probs.argmax(-1), "move": played["steps", "move"],
+            "mask": played["steps", "mask"], "moves": played["moves"], "final_answer": played["answer"],
+            "label": played["label"].long(), "needed": torch.tensor(needed), "best": best}
+
+
+def gated(play: dict, start: float, after: float) -> dict:
+    """Accuracy, moves and the reasoning metrics of the play cut by the gate (start, after)."""
+    n, steps = play["sure"].shape
+    bar = torch.full((steps,), after)
+    bar[0] = start
+    fires = (play["sure"] > bar) & play["mask"]
+    # the first step where the gate fires, else where the episode itself ended
+    cut = torch.where(fires.any(1), fires.float().argmax(1), play["moves"])
+    rows = torch.arange(n)
+    answer = torch.where(fires.any(1), play["answer"][rows, cut], play["final_answer"])
+    first = torch.where(fires[:, 0], torch.full((n,), STOP), play["move"][:, 0])
+    needed = play["needed"]
+    moved = first != STOP
+    aiming = [i for i in range(n) if moved[i] and play["best"][i]]
+    return {"accuracy": 100 * (answer == play["label"]).double().mean().item(), "moves": cut.double().mean().item(),
+            "table_agreement": (needed == moved).double().mean().item(),
+            "moves_no_move_needed": cut[~needed].double().mean().item(),
+            "best_side_share": sum(int(first[i]) in play["best"][i] for i in aiming) / max(len(aiming), 1)}
+
+
+def check_against_eval(checkpoint: str, name: str, play: dict) -> str:
+    """The pair (C, C) at the checkpoint's own C against its eval.json, or '' where that has no such set."""
+    path = Path(checkpoint).parent / ("eval_validation.json" if "validation" in name else "eval.json")
+    if not path.is_file():
+        return ""
+    report = json.loads(path.read_text())
+    if name not in report["test_sets"] or report["test_episodes"] != len(play["label"]):
+        return ""
+    c = report["stop_when_sure"]
+    mine, theirs = gated(play, c, c), report["test_sets"][name]
+    same = all(abs(mine[key] / (100 if key == "accuracy" else 1) - theirs[key]) < 1e-6  # eval.json's are float32 means
+               for key in ("accuracy", "moves", "table_agreement", "moves_no_move_needed", "best_side_share"))
+    return f"{checkpoint} {name} at C={c}: {'same as' if same else 'DIFFERS FROM'} eval.json"
+
+
+def draw(mean: pd.DataFrame, sets: list[str], path: Path) -> None:
+    """L3 accuracy and L4 table agreement against L2 moves, one line per C_START along C_AFTER, the
+    single gates (C, C) marked, and issue 14's targets dashed."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    l2, l3, l4 = sets
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    for start, rows in mean.groupby(level="start", sort=False):
+        for ax, key in zip(axes, (f"{l3} accuracy", f"{l4} table_agreement")):
+            ax.plot(rows[f"{l2} moves"], rows[key], marker="o", ms=3, label=f"C_start {start}")
+    single = mean[[a == b for a, b in mean.index]]
+    for ax, key, target, name in zip(axes, (f"{l3} accuracy", f"{l4} table_agreement"), (95.0, 0.90),
+                                     (f"{l3} accuracy %", f"{l4} table_agreement")):
+        ax.plot(single[f"{l2} moves"], single[key], "kx", ms=8, label="one gate (C, C)")
+        ax.axhline(target, color="grey", ls="--", lw=1)
+        ax.axvline(0.2, color="grey", ls="--", lw=1)
+        ax.set_xlabel(f"{l2} moves per episode (issue 14: <= 0.2)")
+        ax.set_ylabel(f"{name} (issue 14: >= {target})")
+    axes[0].set_title("along each line C_after falls to the left")
+    axes[1].set_title("the first action depends on C_start alone")
+    axes[1].legend(fontsize=7, loc="lower right")
+    fig.suptitle(f"two gates, mean of {mean.attrs['checkpoints']} models on {', '.join(sets)}")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    print(f"wrote {path}")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("checkpoints", nargs="+")
+    parser.add_argument("--validation", action="store_true")
+    parser.add_argument("--episodes", type=int, default=2000)
+    parser.add_argument("--start", type=float, nargs="+", default=[1.0, 0.999, 0.995, 0.99, 0.98, 0.97, 0.95])
+    parser.add_argument("--after", type=float, nargs="+", default=[1.0, 0.99, 0.98, 0.97, 0.95, 0.9, 0.8])
+    parser.add_argument("--replot", action="store_true", help="read the kept plays instead of playing")
+    parser.add_argument("--figure", type=Path, help="also draw the pairs' mean (e.g. docs/two_gates.png)")
+    args = parser.parse_args()
+    for c in args.checkpoints:
+        if not Path(c).is_file():
+            parser.error(f"no checkpoint {c}")
+    for c in [*args.start, *args.after]:
+        if not 0.5 <= c <= 1.0:
+            parser.error(f"gate {c} is not valid; it must be in [0.5, 1.0] (1.0: never)")
+    sets = [f"{level}{'-validation' if args.validation else ''}" for level in ("L2", "L3", "L4")]
+    OUT.mkdir(parents=True, exist_ok=True)
+    plays = {}
+    for name in sets:
+        kept = OUT / f"{name}-e{args.episodes}-{hashlib.sha256(repr(args.checkpoints).encode()).hexdigest()[:8]}.pt"
+        if args.replot:
+            if not kept.is_file():
+                raise SystemExit(f"error: no kept play {kept} of these checkpoints and --episodes; run without --replot first")
+            plays[name] = torch.load(kept, weights_only=False)
+        else:
+            plays[name] = play_ungated(args.checkpoints, name, args.episodes)
+            torch.save(plays[name], kept)
+        for checkpoint, play in zip(args.checkpoints, plays[name]):
+            line = check_against_eval(checkpoint, name, play)
+            if line:
+                print(line, flush=True)
+    rows = []
+    for start, after in itertools.product(sorted(set(args.start), reverse=True), sorted(set(args.after), reverse=True)):
+        for k, checkpoint in enumerate(args.checkpoints):
+            row = {"start": start, "after": after, "checkpoint": checkpoint}
+            for name in sets:
+                for key, value in gated(plays[name][k], start, after).items():
+                    row[f"{name} {key}"] = value
+            rows.append(row)
+    frame = pd.DataFrame(rows)
+    keys = [f"{s} {k}" for s in sets for k in ("accuracy", "moves")]
+    keys += [f"{sets[0]} moves_no_move_needed", f"{sets[2]} table_agreement", f"{sets[2]} best_side_share"]
+    pd.set_option("display.width", 250)
+    mean = frame.groupby(["start", "after"], sort=False)[keys].mean()
+    mean.attrs["checkpoints"] = len(args.checkpoints)
+    print("\nmean over the checkpoints")
+    print(mean.round(3).to_string())
+    print("\nper checkpoint")
+    print(frame.set_index(["start", "after", "checkpoint"])[keys].round(3).to_string())
+    if args.figure:
+        draw(mean, sets, args.figure)
+
+
+if __name__ == "__main__":
+    main()
