@@ -10,8 +10,9 @@ every step. A gate only ever turns a move into a stop, and the greedy move polic
 the views so far alone, so a gated episode is the ungated one cut at its first step where the gate fires: every
 (C_START, C_AFTER) is read off that one play. The pair (C, C) is the single gate C, so the ungated
 play reproduces eval.json's figures at the checkpoint's own gate (printed as a check). Printed: the
-mean over the checkpoints of each pair, then each checkpoint's; the plays are kept in
-outputs/two_gates/ for another look (--replot, e.g. on another grid); --figure draws the mean
+mean over the checkpoints of each pair, the pair with the fewest L2 moves at L3 >= 95% and the one
+that beats the single gates most, then each checkpoint's pairs; each checkpoint's plays are kept in
+outputs/two_gates/ for another look (--replot: another grid, other checkpoints together); --figure draws the mean
 (docs/two_gates.png; BENCHMARKS.md, session 36).
 """
 from __future__ import annotations
@@ -22,6 +23,7 @@ import itertools
 import json
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import torch
 
@@ -30,6 +32,7 @@ from roep.env import ROEPEnv, camera_settings
 from roep.env.roep_env import STOP
 from roep.env.workers import make_renderer
 from roep.evaluation import Player, SharedViews, best_first_moves, query_and_scene, run_together, table_says_move
+from roep.io import atomic_path
 from roep.modules.policies import SEEN
 from roep.scenes.testsets import TEST_SETS, seed_of_test_set
 
@@ -89,6 +92,31 @@ def gated(play: dict, start: float, after: float) -> dict:
             "best_side_share": sum(int(first[i]) in play["best"][i] for i in aiming) / max(len(aiming), 1)}
 
 
+def kept_play(checkpoint: str, name: str, episodes: int) -> Path:
+    """Where a checkpoint's ungated play of a set is kept, so that --replot can join any checkpoints."""
+    return OUT / f"{name}-e{episodes}" / f"{hashlib.sha256(str(Path(checkpoint).resolve()).encode()).hexdigest()[:12]}.pt"
+
+
+def single_gate_margin(mean: pd.DataFrame, sets: list[str], floor: float = 95.0) -> list[str]:
+    """Two lines: the pair with the fewest L2 moves at L3 accuracy >= floor, and the pair that makes the
+    most fewer L2 moves than the single gates (C, C), C < 1, interpolated at its L3 accuracy (pairs
+    outside those gates' accuracies are left out)."""
+    l2, l3 = f"{sets[0]} moves", f"{sets[1]} accuracy"
+    lines = []
+    above = mean[mean[l3] >= floor]
+    if len(above):
+        pair = above[l2].idxmin()
+        lines.append(f"fewest {l2} at {l3} >= {floor}: ({pair[0]}, {pair[1]}), {above.loc[pair, l2]:.3f} moves "
+                     f"at {above.loc[pair, l3]:.2f}")
+    single = mean[[a == b < 1.0 for a, b in mean.index]].sort_values(l3)
+    if len(single) > 1:
+        inside = mean[(mean[l3] >= single[l3].min()) & (mean[l3] <= single[l3].max())]
+        saved = np.interp(inside[l3], single[l3], single[l2]) - inside[l2]
+        pair = saved.idxmax()
+        lines.append(f"most {l2} saved against the single gates at equal {l3}: ({pair[0]}, {pair[1]}), {saved[pair]:.3f}")
+    return lines
+
+
 def check_against_eval(checkpoint: str, name: str, play: dict) -> str:
     """The pair (C, C) at the checkpoint's own C against its eval.json, or '' where that has no such set."""
     path = Path(checkpoint).parent / ("eval_validation.json" if "validation" in name else "eval.json")
@@ -130,8 +158,8 @@ def draw(mean: pd.DataFrame, sets: list[str], path: Path) -> None:
     axes[1].legend(fontsize=7, loc="lower right")
     fig.suptitle(f"two gates, mean of {mean.attrs['checkpoints']} models on {', '.join(sets)}")
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110)
     print(f"wrote {path}")
 
 
@@ -152,17 +180,19 @@ def main() -> None:
         if not 0.5 <= c <= 1.0:
             parser.error(f"gate {c} is not valid; it must be in [0.5, 1.0] (1.0: never)")
     sets = [f"{level}{'-validation' if args.validation else ''}" for level in ("L2", "L3", "L4")]
-    OUT.mkdir(parents=True, exist_ok=True)
     plays = {}
     for name in sets:
-        kept = OUT / f"{name}-e{args.episodes}-{hashlib.sha256(repr(args.checkpoints).encode()).hexdigest()[:8]}.pt"
+        kept = [kept_play(c, name, args.episodes) for c in args.checkpoints]
         if args.replot:
-            if not kept.is_file():
-                raise SystemExit(f"error: no kept play {kept} of these checkpoints and --episodes; run without --replot first")
-            plays[name] = torch.load(kept, weights_only=False)
+            missing = [str(k) for k in kept if not k.is_file()]
+            if missing:
+                raise SystemExit(f"error: no kept play {missing[0]}; run without --replot first")
+            plays[name] = [torch.load(k, weights_only=False) for k in kept]
         else:
             plays[name] = play_ungated(args.checkpoints, name, args.episodes)
-            torch.save(plays[name], kept)
+            for k, play in zip(kept, plays[name]):
+                with atomic_path(k) as tmp:
+                    torch.save(play, tmp)
         for checkpoint, play in zip(args.checkpoints, plays[name]):
             line = check_against_eval(checkpoint, name, play)
             if line:
@@ -183,6 +213,7 @@ def main() -> None:
     mean.attrs["checkpoints"] = len(args.checkpoints)
     print("\nmean over the checkpoints")
     print(mean.round(3).to_string())
+    print("\n".join(single_gate_margin(mean, sets)))
     print("\nper checkpoint")
     print(frame.set_index(["start", "after", "checkpoint"])[keys].round(3).to_string())
     if args.figure:
