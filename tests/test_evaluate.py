@@ -434,6 +434,8 @@ def test_two_gates_reads_a_gated_play_off_the_ungated_one(small_renderer):
     start gate of its own cuts only the first step."""
     import importlib.util
 
+    import pandas as pd
+
     from conftest import ROOT
     from roep.evaluation import Player, run_together
     from roep.modules import Agent
@@ -468,8 +470,6 @@ def test_two_gates_reads_a_gated_play_off_the_ungated_one(small_renderer):
     after_start = torch.where(fires[:, 1:].any(1), fires[:, 1:].float().argmax(1) + 1, ungated["moves"])
     assert late["moves"] == pytest.approx(after_start.double().mean().item())
     # the summary: the fewest L2 moves at L3 >= 95, and the most saved against the single gates (C, C < 1)
-    import pandas as pd
-
     index = pd.MultiIndex.from_tuples([(1.0, 1.0), (0.99, 0.99), (0.9, 0.9), (0.99, 0.9), (0.9, 0.99)], names=["start", "after"])
     mean = pd.DataFrame({"L2 moves": [0.9, 0.5, 0.1, 0.2, 0.45], "L3 accuracy": [97.0, 96.0, 94.0, 95.0, 95.0]}, index=index)
     fewest, saved = two_gates.single_gate_margin(mean, ["L2", "L3", "L4"])
