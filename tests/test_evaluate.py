@@ -437,7 +437,7 @@ def test_two_gates_reads_a_gated_play_off_the_ungated_one(small_renderer):
     import pandas as pd
 
     from conftest import ROOT
-    from roep.evaluation import Player, run_together
+    from roep.evaluation import Player, query_and_scene, run_together
     from roep.modules import Agent
 
     spec = importlib.util.spec_from_file_location("two_gates", ROOT / "scripts" / "experiments" / "two_gates.py")
@@ -453,8 +453,10 @@ def test_two_gates_reads_a_gated_play_off_the_ungated_one(small_renderer):
         (played, _), = run_together([Player(agent, agent.policy(), env)], 16, keep=("answer_logits",), seed=1)
         return played
 
-    ungated = two_gates.reduce_play(play(1.0), SEEN.at(32))
+    played = play(1.0)
+    ungated = two_gates.reduce_play(played, SEEN.at(32))
     assert ungated["moves"].float().mean() > 3  # the ungated policy moves, so a gate has steps to cut
+    assert ungated["needed"].tolist() == [table_says_move(*query_and_scene(played, i), SEEN.at(32)) for i in range(len(played))]
     c = ungated["sure"][ungated["mask"]].median().item()
     real = play(c)
     cut = two_gates.gated(ungated, c, c)

@@ -31,10 +31,10 @@ from roep.checkpoint import load_agent
 from roep.env import ROEPEnv, camera_settings
 from roep.env.roep_env import STOP
 from roep.env.workers import make_renderer
-from roep.evaluation import Player, SharedViews, best_first_moves, query_and_scene, run_together, table_says_move
+from roep.evaluation import Player, SharedViews, best_first_moves, eval_path, query_and_scene, run_together
 from roep.io import atomic_path
 from roep.modules.policies import SEEN
-from roep.scenes.testsets import TEST_SETS, seed_of_test_set
+from roep.scenes.testsets import TEST_SETS, VALIDATION_SETS, seed_of_test_set
 
 OUT = Path("outputs/two_gates")
 
@@ -61,11 +61,10 @@ def reduce_play(played, seen) -> dict:
     """Episodes played with keep=("answer_logits",), as a gate reads them: per step the predictor's
     confidence and answer and the policy's move; per episode its end, the truth and the table's verdict
     (whether the start view needs a look, and the best first moves)."""
-    needed, best = [], []
-    for i in range(len(played)):
-        query, scene = query_and_scene(played, i)
-        needed.append(table_says_move(query, scene, seen))
-        best.append(sorted(best_first_moves(query, scene, seen) or ()))
+    # best_first_moves is None exactly where table_says_move is False: one oracle target per episode
+    sides = [best_first_moves(*query_and_scene(played, i), seen) for i in range(len(played))]
+    needed = [found is not None for found in sides]
+    best = [sorted(found or ()) for found in sides]
     probs = played["steps", "answer_logits"].softmax(-1)
     return {"sure": probs.amax(-1), "answer": probs.argmax(-1), "move": played["steps", "move"],
             "mask": played["steps", "mask"], "moves": played["moves"], "final_answer": played["answer"],
@@ -119,7 +118,7 @@ def single_gate_margin(mean: pd.DataFrame, sets: list[str], floor: float = 95.0)
 
 def check_against_eval(checkpoint: str, name: str, play: dict) -> str:
     """The pair (C, C) at the checkpoint's own C against its eval.json, or '' where that has no such set."""
-    path = Path(checkpoint).parent / ("eval_validation.json" if "validation" in name else "eval.json")
+    path = eval_path(checkpoint, None, validation=name in VALIDATION_SETS)
     if not path.is_file():
         return ""
     report = json.loads(path.read_text())
