@@ -32,6 +32,7 @@ WEIGHT_CHOICES = ("auto", "imagenet", "random")  # roep.modules.perception.Backb
 ADVANTAGES = ("baseline", "stop")  # roep.losses: R - b(m_t), the paper's; R - r_stop(t), ours
 REWARDS = ("paper", "probability", "clipped_linear")  # roep.losses.internal_reward
 MOVE_STATES = ("training", "acting")  # roep.losses: what the move policy learns on: the prediction's states (dropout) or as acted
+IMITATION_TIES = ("right", "split")  # roep.modules.policies.oracle_targets: where both sides are best, the oracle's circle_right, or half each
 PREDICTION_LOSSES = ("final", "every_step")  # roep.losses: after the last view (the paper's), or after each
 FRAMINGS = ("square", "table")  # roep.scenes.geometry: the whole view, or the band that holds the table
 BUILTIN_LEARNERS = ("reinforce",)  # roep.learner.LEARNERS, which a user may extend

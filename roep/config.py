@@ -101,6 +101,9 @@ class ProfileConfig:
     # extra optimiser steps of the imitation cross-entropy alone (the move policy only) on each batch
     # whose moves it imitates, on its states computed once; 0: none (one step per batch, with the rest)
     imitation_steps: int = 0
+    # what the imitation targets say where both sides show the hiding place in as few moves: right
+    # (the oracle's own move, circle_right) or split (half each, ours: no side taught over the other)
+    imitation_ties: str = "right"
     # how the learned move policy acts when it does not sample (evaluation): argmax over its three
     # actions (the paper's), or move_or_stop (ours: stop unless both moves together are likelier);
     # training samples its moves, so this changes no training
@@ -241,7 +244,7 @@ def validate(cfg) -> None:
     """Check every value that would fail later, cheaply: no rendering, no model building."""
     # no torch here (roep.choices; only the classifier's heads open their weights file): a bad value is
     # answered before torch's import, about 3 s
-    from roep.choices import (ADVANTAGES, BUILTIN_LEARNERS, CLASSIFIER_FUSIONS, FRAMINGS, FUSIONS, GREEDY_MOVES,
+    from roep.choices import (ADVANTAGES, BUILTIN_LEARNERS, CLASSIFIER_FUSIONS, FRAMINGS, FUSIONS, GREEDY_MOVES, IMITATION_TIES,
                               MOVE_INPUTS, POLICIES, MOVE_STATES, PREDICTION_LOSSES, REWARDS, check_weights,
                               keeps_classifier)
     from roep.devices import check_device, check_workers
@@ -299,6 +302,7 @@ def validate(cfg) -> None:
     if p.teacher_seen_pixels is not None:
         _count("profile.teacher_seen_pixels", p.teacher_seen_pixels, " (or null: evaluate.py's seen_pixels)")
     _count("profile.imitation_steps", p.imitation_steps)
+    _choice("profile.imitation_ties", p.imitation_ties, IMITATION_TIES)
     _choice("profile.greedy_moves", p.greedy_moves, GREEDY_MOVES)
     _sure("profile.stop_when_sure", p.stop_when_sure)
     for key in ("imitation", "reinforce_weight"):

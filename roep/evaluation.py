@@ -28,7 +28,7 @@ from roep.env import ROEPEnv, camera_settings
 from roep.env.roep_env import STOP
 from roep.io import atomic_write_text
 from roep.modules.perception import FeatureMemo
-from roep.modules.policies import SEEN, Seen, moves_to_see, oracle_target, scene_objects
+from roep.modules.policies import SEEN, Seen, best_moves, oracle_target, scene_objects
 from roep.objects import CATALOG, NAMES
 from roep.rollout import collect_episodes
 from roep.errors import UsageError
@@ -63,11 +63,8 @@ def table_says_move(query: str, scene: tuple, seen: Seen = SEEN) -> bool:
 def best_first_moves(query: str, scene: tuple, seen: Seen = SEEN) -> set[int] | None:
     """The first moves that show what is hidden from the start in the fewest moves, or None when
     nothing needs to be seen (the oracle's target, roep.modules.policies)."""
-    target = oracle_target(query, scene, 0, seen)
-    if target is None or not any(target):
-        return None
-    steps = moves_to_see(target, 0)
-    return {move for move, k in steps.items() if k == min(steps.values())}
+    best = best_moves(query, scene, 0, seen)
+    return None if best == (STOP,) else set(best)
 
 
 def query_and_scene(episodes: TensorDict, i: int) -> tuple[str, tuple]:

@@ -376,6 +376,7 @@ class Experiment:
             "teacher": int(profile.teacher.get(name, 0)) if learned else 0,  # only a learned policy imitates
             "imitation": float(profile.imitation.get(name, 0.0)) if learned else 0.0,
             "imitation_steps": int(profile.imitation_steps) if learned else 0,
+            "imitation_ties": str(profile.imitation_ties) if learned else "right",
             "reinforce_weight": float(profile.reinforce_weight.get(name, 1.0)),
             "teacher_seen_pixels": teacher_seen(profile).pixels,  # the teacher's and the imitation targets' floor
             "advantage": str(profile.advantage), "reward": str(profile.reward),

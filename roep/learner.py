@@ -15,7 +15,7 @@ from tensordict import TensorDictBase
 
 from roep.losses import ROEPLoss
 from roep.modules import Agent, mover
-from roep.modules.policies import SEEN, Seen, oracle_moves
+from roep.modules.policies import SEEN, Seen, oracle_targets
 from roep.rollout import collect_episodes
 
 
@@ -110,6 +110,7 @@ class ReinforceLearner(Learner):
         self.explore, self.warmup, self.teacher = meta["explore"], meta["actor_warmup"], meta["teacher"]
         self.imitation, self.imitation_steps = meta["imitation"], meta["imitation_steps"]
         self.reinforce_weight = meta.get("reinforce_weight", 1.0)
+        self.ties = meta.get("imitation_ties", "right")
         self.exploring = agent.policy(mover("random", agent)) if self.explore > 0 else None
         self.seen = teacher_seen(profile)
         self.teaching = agent.policy(mover("oracle", agent, self.seen)) if self.teacher > 0 else None
@@ -169,7 +170,7 @@ class ReinforceLearner(Learner):
             losses.update(loss_actor=self.reinforce_weight * losses["loss_actor"],
                           loss_entropy=self.reinforce_weight * losses["loss_entropy"])
         if not warm and self.imitation > 0:  # and towards the oracle's move wherever it went
-            labels = oracle_moves(fresh, self.seen)
+            labels = oracle_targets(fresh, self.seen, self.ties)
             losses["loss_imitation"] = self.imitation * self.loss_fn.imitation(fresh, labels)
         self.step(losses, fresh)
         if labels is not None:
@@ -181,10 +182,12 @@ class ReinforceLearner(Learner):
         self.agent.train()
         losses = self.loss_fn(taught)
         zero = torch.zeros((), device=self.agent.device)
+        # the moves it made are the oracle's, circle_right on a tie; split ties are relabelled
+        targets = None if self.ties == "right" else oracle_targets(taught, self.seen, self.ties)
         losses.update(loss_actor=zero, loss_baseline=zero, loss_entropy=zero,
-                      loss_imitation=self.loss_fn.imitation(taught))
+                      loss_imitation=self.loss_fn.imitation(taught, targets))
         self.step(losses, taught)
-        self.imitate_more(taught)
+        self.imitate_more(taught, targets)
 
     def imitate_more(self, episodes: TensorDictBase, targets: torch.Tensor | None = None) -> None:
         """profile.imitation_steps more steps of the imitation loss alone (None targets: the moves made).

@@ -213,3 +213,62 @@ def test_reinforce_weight_scales_the_policy_gradient_and_zero_leaves_imitation_a
     assert losses["loss_actor"] == 0 and not actor_moved and baseline_moved
     losses, actor_moved, _ = update(0.0, 1.0)
     assert losses["loss_actor"] == 0 and losses["loss_imitation"] > 0 and actor_moved
+
+
+def test_split_ties_teach_both_best_sides_and_the_update_follows_them(smoke_run, small_renderer):
+    """profile.imitation_ties=split: where both sides show the hiding place in as few moves, the
+    imitation target gives each half, elsewhere it is the oracle's move; a step on it leaves
+    circle_left higher against circle_right at those ties than a step on the oracle's own moves does,
+    and the learner imitates those targets when the stage's meta asks for them."""
+    from omegaconf import OmegaConf
+
+    from roep.env.roep_env import CIRCLE_LEFT, CIRCLE_RIGHT, STOP
+    from roep.learner import ReinforceLearner, teacher_seen
+    from roep.modules.policies import oracle_moves, oracle_targets
+
+    agent, _, taught = taught_episodes(smoke_run, small_renderer)
+    mask = taught["steps", "mask"]
+    right, split = oracle_targets(taught), oracle_targets(taught, ties="split")
+    assert torch.equal(right, oracle_moves(taught))
+    assert torch.allclose(split[mask].sum(-1), torch.ones(int(mask.sum())))
+    assert (split[~mask][:, STOP] == 1).all()  # padding: a plain stop, never scored
+    tie = mask & (split[..., CIRCLE_LEFT] == 0.5) & (split[..., CIRCLE_RIGHT] == 0.5)
+    assert tie.sum() >= 2 and (right[tie] == CIRCLE_RIGHT).all()
+    single = mask & ~tie
+    assert torch.equal(split[single].argmax(-1), right[single]) and (split[single].max(-1).values == 1).all()
+    one_hot = torch.nn.functional.one_hot(right, 3).float()
+    assert torch.allclose(ROEPLoss(agent).imitation(taught, one_hot), ROEPLoss(agent).imitation(taught, right))
+
+    def left_over_right(targets) -> torch.Tensor:
+        """The move policy's circle_left - circle_right logit at the ties, after one step on `targets`."""
+        model = copy.deepcopy(agent)
+        loss_fn = ROEPLoss(model)
+        if targets is not None:
+            optimizer = torch.optim.SGD(model.actor.parameters(), lr=1e-2)
+            loss_fn.imitation(taught, targets).backward()
+            optimizer.step()
+        with torch.no_grad():
+            logits = loss_fn.move_logits(loss_fn.policy_states(taught["steps"]))
+        return (logits[..., CIRCLE_LEFT] - logits[..., CIRCLE_RIGHT])[tie]
+
+    # the two steps differ only by the ties' targets: to first order, split's raises left there
+    before, after_right, after_split = left_over_right(None), left_over_right(right), left_over_right(split)
+    assert (after_split - after_right).mean() > 0 and not torch.equal(after_right, before)
+
+    stage = OmegaConf.create({"alpha": 1.0, "beta": 1.0, "entropy": 0.0})
+    profile = OmegaConf.create({"advantage": "baseline", "reward": "paper", "prediction_loss": "final", "move_states": "training",
+                                "replay_updates": 0, "episodes_per_update": 32, "resolution": 32,
+                                "teacher_seen_pixels": None})
+    optim = OmegaConf.create({"lr": 1e-3, "actor_lr": 5e-3})
+    seen = teacher_seen(profile)  # the learner's: at the profile's resolution
+    for ties, targets in (("right", None), ("split", oracle_targets(taught, seen, "split"))):
+        meta = {"explore": 0.0, "actor_warmup": 0, "teacher": 32, "imitation": 1.0, "imitation_steps": 0,
+                "imitation_ties": ties}
+        learner = ReinforceLearner(copy.deepcopy(agent), stage, profile, optim, "learned", meta)
+        expected = ROEPLoss(copy.deepcopy(agent).train())
+        torch.manual_seed(0)  # the same dropout as the learner's update below
+        expected(taught)
+        expected = expected.imitation(taught, targets)
+        torch.manual_seed(0)
+        learner.imitate(taught)
+        assert torch.allclose(learner.losses["loss_imitation"], expected), ties

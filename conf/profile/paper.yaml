@@ -33,6 +33,7 @@ teacher: {L1: 0, L2: 0, L3: 0, L4: 0}  # stage -> episodes at its start acted by
 teacher_seen_pixels: null  # pixels of a partly hidden object that the teacher and the imitation targets count as seeing it (null: evaluate.py's seen_pixels)
 imitation: {L1: 0.0, L2: 0.0, L3: 0.0, L4: 0.0}  # stage -> weight of imitating the oracle's move at every state the policy's own episodes reach (the paper: none)
 imitation_steps: 0  # extra steps of the imitation loss alone on each imitated batch (the move policy only; 0: none)
+imitation_ties: right  # where both sides show the hiding place as soon, the imitation targets say: right (the oracle's circle_right) | split (half each)
 reinforce_weight: {L1: 1.0, L2: 1.0, L3: 1.0, L4: 1.0}  # stage -> weight of the move policy's REINFORCE term after its warm-up (the paper: 1; 0 with imitation: it imitates the oracle alone, DAgger)
 greedy_moves: argmax  # how the learned move policy acts in evaluation: argmax (the paper's) | move_or_stop (ours: stop unless both moves together are likelier)
 stop_when_sure: 1.0  # acting greedily, stop where the predictor is surer of its answer than this: 1.0 never (the paper's)

@@ -51,6 +51,7 @@ teacher: {L1: 4096, L2: 4096, L3: 2048, L4: 0}
 teacher_seen_pixels: null  # pixels of a partly hidden object that the teacher and the imitation targets count as seeing it (null: evaluate.py's seen_pixels)
 imitation: {L1: 0.0, L2: 0.0, L3: 1.0, L4: 1.0}  # stage -> weight of imitating the oracle's move at every state the policy's own episodes reach (the paper: none)
 imitation_steps: 0  # extra steps of the imitation loss alone on each imitated batch (the move policy only; 0: none)
+imitation_ties: right  # where both sides show the hiding place as soon, the imitation targets say: right (the oracle's circle_right) | split (half each)
 reinforce_weight: {L1: 1.0, L2: 1.0, L3: 1.0, L4: 1.0}  # stage -> weight of the move policy's REINFORCE term after its warm-up (the paper: 1; 0 with imitation: it imitates the oracle alone, DAgger)
 # ours: stop unless both moves together are likelier than stopping, then the likelier side; argmax stops
 # where the wish to move is split between the sides (BENCHMARKS.md, session 15). Changes no training

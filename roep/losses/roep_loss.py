@@ -160,14 +160,20 @@ class ROEPLoss(LossModule):
 
     def imitation(self, episodes: TensorDictBase, targets: torch.Tensor | None = None,
                   states: TensorDictBase | None = None) -> torch.Tensor:
-        """Cross-entropy of the move policy against `targets` [B, T] (None: the moves the episodes
-        made, a teacher's), over their real steps; like REINFORCE it reads a detached memory, so it
-        trains the action head only. `states`: the episodes' policy_states where they are computed already."""
+        """Cross-entropy of the move policy against `targets`, moves [B, T] or probabilities [B, T, 3]
+        (None: the moves the episodes made, a teacher's), over their real steps; like REINFORCE it
+        reads a detached memory, so it trains the action head only. `states`: the episodes'
+        policy_states where they are computed already."""
         steps = episodes["steps"]
         mask = steps["mask"]
         logits = self.move_logits(self.policy_states(steps) if states is None else states)[mask]
         logits = logits.masked_fill(~steps["action_mask"][mask], float("-inf"))
-        return F.cross_entropy(logits, (steps["move"] if targets is None else targets)[mask])
+        targets = (steps["move"] if targets is None else targets)[mask]
+        if not targets.is_floating_point():
+            return F.cross_entropy(logits, targets)
+        # a disallowed move has no probability and a log-probability of -inf: leave it out of the product
+        log_probs = torch.log_softmax(logits, -1)
+        return -torch.where(targets > 0, targets * log_probs, 0.0).sum(-1).mean()
 
     def forward(self, episodes: TensorDictBase) -> TensorDict:
         agent, steps = self.agent, episodes["steps"]

@@ -14,7 +14,7 @@ import torch
 from torch import nn
 from tensordict.nn import TensorDictModule
 
-from roep.choices import POLICIES
+from roep.choices import IMITATION_TIES, POLICIES
 from roep.env.roep_env import CIRCLE_LEFT, CIRCLE_RIGHT, MAX_MOVES, STOP, VIEW_DELTA
 from roep.objects import CATALOG, NAMES, size_rank
 from roep.scenes.geometry import NUM_VIEWS, Silhouette, camera_pose, visible_fraction
@@ -157,14 +157,19 @@ def oracle_target(query: str, objects: tuple, view: int, seen: Seen = SEEN) -> S
     return None if target[view] else target
 
 
-def oracle_move(query: str, objects: tuple, view: int, seen: Seen = SEEN) -> int:
-    """The oracle's action from `view`: STOP when nothing is left to see (or no view shows it), else
-    the side that shows it in fewer moves (circle_right on a tie)."""
+def best_moves(query: str, objects: tuple, view: int, seen: Seen = SEEN) -> tuple[int, ...]:
+    """The oracle's equally good actions from `view`: (STOP,) when nothing is left to see (or no view
+    shows it), else the sides that show it in the fewest moves, circle_right first."""
     target = oracle_target(query, objects, view, seen)
     if target is None or not any(target):
-        return STOP
+        return (STOP,)
     steps = moves_to_see(target, view)
-    return CIRCLE_RIGHT if steps[CIRCLE_RIGHT] <= steps[CIRCLE_LEFT] else CIRCLE_LEFT
+    return tuple(move for move in (CIRCLE_RIGHT, CIRCLE_LEFT) if steps[move] == min(steps.values()))
+
+
+def oracle_move(query: str, objects: tuple, view: int, seen: Seen = SEEN) -> int:
+    """The oracle's action from `view`: the first of its best moves (circle_right on a tie)."""
+    return best_moves(query, objects, view, seen)[0]
 
 
 class Oracle(nn.Module):
@@ -195,6 +200,27 @@ def oracle_moves(episodes, seen: Seen = SEEN) -> torch.Tensor:
     labels[i, k] = Oracle(seen)(episodes["query"][i], k, steps["view"][i, k], episodes["objects"][i],
                                 episodes["poses"][i])
     return labels
+
+
+def oracle_targets(episodes, seen: Seen = SEEN, ties: str = "right") -> torch.Tensor:
+    """What the move policy imitates at every real step of `episodes`: `ties`="right", the oracle's
+    moves [B, T] (oracle_moves); "split", [B, T, 3] probabilities shared equally by its best moves, so
+    that where both sides show the hiding place as soon, neither is taught over the other."""
+    if ties == "right":
+        return oracle_moves(episodes, seen)
+    if ties not in IMITATION_TIES:
+        raise ValueError(f"unknown ties {ties!r}; valid: {', '.join(IMITATION_TIES)}")
+    steps = episodes["steps"]
+    b, t = steps["mask"].shape
+    targets = torch.zeros((b, t, 3), device=steps["mask"].device)
+    targets[..., STOP] = 1.0
+    for i, k in steps["mask"].nonzero().tolist():
+        targets[i, k] = 0.0
+        best = (STOP,) if k >= MAX_MOVES else best_moves(NAMES[int(episodes["query"][i])],
+                                                         scene_objects(episodes["objects"][i], episodes["poses"][i]),
+                                                         int(steps["view"][i, k]), seen)
+        targets[i, k, list(best)] = 1.0 / len(best)
+    return targets
 
 
 def mover(policy: str, agent, seen: Seen = SEEN) -> TensorDictModule:
