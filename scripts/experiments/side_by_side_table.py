@@ -3,9 +3,12 @@ then each option's mean over its evaluated seeds, with the gate each was evaluat
 its eval.json: an arm evaluated before the profile's gate changed keeps its old one; sure_stop.py plays
 any arm at another).
 
-    python scripts/experiments/side_by_side_table.py [NAME ...]     (default: every option found)
+    python scripts/experiments/side_by_side_table.py [NAME ...] [--summary RESULTS_DIR]
+    (default: every option found)
 
-ROEP_SIDE_OUT=DIR reads the options side_by_side.sh put there.
+ROEP_SIDE_OUT=DIR reads the options side_by_side.sh put there. --summary adds a reproduction's own
+final models as the option "summary:RESULTS_DIR" (from its summary.json: each seed's accuracy and
+moves; the reasoning figures only as its mean over seeds), the control of an arm trained like them.
 """
 import json
 import os
@@ -37,7 +40,32 @@ def row(seed: int, name: str, rd: Path) -> dict:
     return r
 
 
-names = sys.argv[1:] or sorted({d.name for d in out.glob("seed*/*") if d.name != "L12"})
+def summary_rows(results: Path) -> tuple[list[dict], dict]:
+    """Each seed's row of a reproduction's final models, and its mean over seeds with the reasoning figures."""
+    path = results / "summary.json"
+    if not path.is_file():
+        sys.exit(f"error: --summary {results}: no {path}")
+    summary = json.loads(path.read_text())
+    final, gate, name = summary["stages"]["Final"], summary["meta"]["stop_when_sure"], f"summary:{results}"
+    rows = [{"seed": int(seed), "option": name, "gate": gate,
+             **{k: v for s in SETS for k, v in ((f"{s} acc", 100 * final[s]["seeds"][seed]["accuracy"]),
+                                                 (f"{s} moves", final[s]["seeds"][seed]["moves"]))}}
+            for seed in final["L4"]["seeds"]]
+    mean = {"seed": "mean of " + ",".join(final["L4"]["seeds"]), "option": name, "gate": gate}
+    for s in SETS:
+        mean[f"{s} acc"], mean[f"{s} moves"] = 100 * final[s]["accuracy"], final[s]["moves"]
+    return rows, {**mean, **{f"{s} {key}": final[s][key] for s, key in REASONING}}
+
+
+args = sys.argv[1:]
+control = None
+if "--summary" in args:
+    at = args.index("--summary")
+    if at + 1 >= len(args):
+        sys.exit("error: --summary needs a results directory, e.g. --summary results/quick")
+    control = summary_rows(Path(args[at + 1]))
+    del args[at:at + 2]
+names = args or sorted({d.name for d in out.glob("seed*/*") if d.name != "L12"})
 seeds = sorted(int(d.name[4:]) for d in out.glob("seed*"))
 table = pd.DataFrame([row(seed, name, out / f"seed{seed}" / name) for seed in seeds for name in names
                       if (out / f"seed{seed}" / name).is_dir()])
@@ -48,6 +76,10 @@ mean = done.groupby("option", sort=False).mean(numeric_only=True).reset_index()
 mean["seed"] = "mean of " + done.groupby("option", sort=False)["seed"].apply(
     lambda s: ",".join(map(str, s))).values
 table = pd.concat([table.astype({"seed": str}).assign(seed=lambda d: "seed " + d["seed"]), mean])
+if control is not None:
+    seed_rows, control_mean = control
+    table = pd.concat([table, pd.DataFrame(seed_rows).astype({"seed": str}).assign(seed=lambda d: "seed " + d["seed"]),
+                       pd.DataFrame([control_mean])])
 fmt = lambda v, digits=2: "-" if pd.isna(v) else f"{v:.{digits}f}"
 head = ["seed", "option", "gate", "L3 train moves", "L4 train moves"] + [f"{s} acc / moves" for s in SETS] + \
     [f"{s} {key}" for s, key in REASONING]
