@@ -244,9 +244,9 @@ def validate(cfg) -> None:
     """Check every value that would fail later, cheaply: no rendering, no model building."""
     # no torch here (roep.choices; only the classifier's heads open their weights file): a bad value is
     # answered before torch's import, about 3 s
-    from roep.choices import (ADVANTAGES, BUILTIN_LEARNERS, CLASSIFIER_FUSIONS, FRAMINGS, FUSIONS, GREEDY_MOVES, IMITATION_TIES,
-                              MOVE_INPUTS, POLICIES, MOVE_STATES, PREDICTION_LOSSES, REWARDS, check_weights,
-                              keeps_classifier)
+    from roep.choices import (ADVANTAGES, BUILTIN_LEARNERS, CLASSIFIER_FUSIONS, FRAMINGS, FUSIONS, GREEDY_MOVES,
+                              IMITATION_TIES, MOVE_INPUTS, POLICIES, MOVE_STATES, PREDICTION_LOSSES, REWARDS,
+                              check_weights, keeps_classifier)
     from roep.devices import check_device, check_workers
 
     check_device(cfg.device)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import os
 import platform
 import re
+import subprocess
 from pathlib import Path
 
 from roep.errors import ConfigError
@@ -83,14 +84,42 @@ def device_name(device) -> str:
     return cpu_name()
 
 
+# what a rerun must match, beside the CPU and the thread count, to repeat a run's tensors
+RECORDED_PACKAGES = ("torch", "torchvision", "torchrl", "tensordict", "sapien", "numpy")
+
+
+def package_versions() -> dict[str, str | None]:
+    """The installed versions of RECORDED_PACKAGES, and of Debian's Mesa Vulkan drivers (lavapipe, which
+    renders every frame on the CPU) where dpkg knows them; None where not installed or not known."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    def installed(name: str) -> str | None:
+        try:
+            return version(name)
+        except PackageNotFoundError:
+            return None
+
+    versions = {name: installed(name) for name in RECORDED_PACKAGES}
+    try:
+        mesa = subprocess.run(["dpkg-query", "-W", "-f=${Version}", "mesa-vulkan-drivers"], capture_output=True,
+                              text=True, timeout=10)
+        versions["mesa-vulkan-drivers"] = (mesa.stdout.strip() or None) if mesa.returncode == 0 else None
+    except (OSError, subprocess.TimeoutExpired):
+        versions["mesa-vulkan-drivers"] = None
+    return versions
+
+
 def where_it_runs(device, workers: int) -> dict:
-    """What results record of where a run ran: the device, its name, the renderer processes and torch's
-    CPU threads (here a run's tensors are the same at one and two threads, tests/test_reproduce.py;
-    another CPU or thread count may round differently)."""
+    """What results record of where a run ran: the device, its name, the renderer processes, torch's
+    CPU threads, the instruction set its CPU kernels use (AVX2, AVX512: they round differently) and
+    the packages' versions. A quick run's tensors differ at one and two threads
+    (BENCHMARKS.md, session 37; the smoke profile's tiny ones do not, tests/test_reproduce.py), and
+    another CPU or package version may round differently."""
     import torch
 
     return {"device": str(device), "device_name": device_name(device), "render_workers": int(workers),
-            "torch_threads": torch.get_num_threads()}
+            "torch_threads": torch.get_num_threads(), "cpu_capability": torch.backends.cpu.get_cpu_capability(),
+            "versions": package_versions()}
 
 
 def available_devices() -> list[str]:

@@ -332,6 +332,8 @@ def report(layout: Layout, started: float, report_only: bool = False) -> dict:
     runs = {d.name: d for d in [*mains.values(), *(run_dir(b) for b in BASELINES),
                                 *(run_dir("learned", h, s) for h in HOLDOUTS for s in SEEDS)]}
     per_run = {name: run_seconds(d) for name, d in runs.items()}
+    records = [json.loads(f.read_text()) for d in runs.values()
+               for f in [*d.glob("L*/results.json"), *d.glob("L*/eval*.json")]]
     any_eval = next((e for e in [*(f for found in stage_evals.values() for f in found.values()),
                                  *baseline_evals.values()] if e), None)
     meta = {
@@ -348,9 +350,9 @@ def report(layout: Layout, started: float, report_only: bool = False) -> dict:
         "this_invocation_seconds": round(time.time() - started, 1),
         # with --jobs N the runs overlap: the reproduction's own wall clock, over its invocations
         **read_wall_clock(layout),
-        # where the runs trained and were evaluated (device=, roep.devices)
-        "devices": sorted({json.loads(f.read_text()).get("device_name", "not recorded")
-                           for d in runs.values() for f in [*d.glob("L*/results.json"), *d.glob("L*/eval*.json")]}),
+        # where the runs trained and were evaluated (device=, roep.devices), and with which packages
+        "devices": sorted({r.get("device_name", "not recorded") for r in records}),
+        "versions": [json.loads(v) for v in sorted({json.dumps(r.get("versions"), sort_keys=True) for r in records})],
     }
     earlier = out / "summary.json"
     if report_only and earlier.is_file():

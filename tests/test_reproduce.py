@@ -72,6 +72,7 @@ def test_summary_nests_table_row_test_set(reproduced):
     assert all("breakdown" in cells["L3"] for cells in summary["baselines"].values())
     meta = summary["meta"]
     assert meta["profile"] == "smoke" and meta["backbone_weights"] == "random" and meta["test_episodes"] == 16
+    assert len(meta["versions"]) == 1 and meta["versions"][0]["torchrl"]  # every run and evaluation in one set-up
     for seed in (0, 1, 2):
         assert meta["runs"][f"learned-holdout_none-seed{seed}"]["training_episodes"] == 4 * 32
     for baseline in ("passive", "random", "exhaustive"):  # the profile's baseline_episodes, not its episodes.L4

@@ -63,6 +63,8 @@ def test_single_stage_after_the_curriculum(curriculum, tmp_path):
         assert result["episodes"] == 16 and result["init_from"] == str(run_dir / "L2" / "final.pt")
         assert result["device"] == "cpu" and result["render_workers"] == workers and result["device_name"]
         assert result["torch_threads"] >= 1  # a CPU run repeats bit for bit only at the same thread count
+        assert torch.__version__.startswith(result["versions"]["torch"]) and result["versions"]["tensordict"]  # and versions
+        assert result["cpu_capability"] == torch.backends.cpu.get_cpu_capability()
         assert result["framing"] == "square"
         finals.append(torch.load(run_dir / "L3" / "final.pt", weights_only=True)["model"])
     assert all(torch.equal(finals[0][k], finals[1][k]) for k in finals[0])

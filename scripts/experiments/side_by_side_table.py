@@ -87,7 +87,7 @@ print("| " + " | ".join(head) + " |")
 print("|" + " --- |" * len(head))
 for _, r in table.iterrows():
     cells = [r["seed"], r["option"], fmt(r.get("gate"), 3), fmt(r.get("L3 train moves")), fmt(r.get("L4 train moves"))]
-    cells += [f"{fmt(r.get(f'{s} acc'), 1)} / {fmt(r.get(f'{s} moves'))}" for s in SETS]
+    cells += [f"{fmt(r.get(f'{s} acc'))} / {fmt(r.get(f'{s} moves'))}" for s in SETS]
     cells += [fmt(r.get(f"{s} {key}")) for s, key in REASONING]
     print("| " + " | ".join(cells) + " |")
 gates = done.groupby("option", sort=False)["gate"].unique() if "gate" in done else pd.Series(dtype=object)
