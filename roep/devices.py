@@ -112,9 +112,8 @@ def package_versions() -> dict[str, str | None]:
 def where_it_runs(device, workers: int) -> dict:
     """What results record of where a run ran: the device, its name, the renderer processes, torch's
     CPU threads, the instruction set its CPU kernels use (AVX2, AVX512: they round differently) and
-    the packages' versions. A quick run's tensors differ at one and two threads
-    (BENCHMARKS.md, session 37; the smoke profile's tiny ones do not, tests/test_reproduce.py), and
-    another CPU or package version may round differently."""
+    the packages' versions. On session 37's machine a run's tensors differ at one and two threads
+    (BENCHMARKS.md), and another CPU or package version may round differently."""
     import torch
 
     return {"device": str(device), "device_name": device_name(device), "render_workers": int(workers),

@@ -254,11 +254,13 @@ def test_tables_at_a_glance(reproduced, tmp_path):
 
 def test_a_run_trained_beside_others_equals_it_trained_alone(reproduced, tmp_path):
     """--jobs 2 trained seed 1's curriculum beside another run, with one torch thread; the same command
-    alone with two threads gives the very same tensors, so --jobs changes no number."""
+    alone at one thread gives the very same tensors, so training side by side changes no number. (At
+    two threads it did on the machines of sessions 28-36 and does not on session 37's: there the
+    thread count, which --jobs sets, changes the numbers; BENCHMARKS.md, session 37.)"""
     import torch
 
     proc = run_cli("train.py", "profile=smoke", "seed=1", "evaluate=false", f"run_dir={tmp_path}",
-                   env={"OMP_NUM_THREADS": "2"}, timeout=600)
+                   env={"OMP_NUM_THREADS": "1"}, timeout=600)
     assert proc.returncode == 0, proc.stderr[-2000:]
     beside = reproduced[0] / "smoke" / "learned-holdout_none-seed1"
     assert "> " + str(beside / "reproduce.log") in reproduced[2].stdout  # it trained as one of two
