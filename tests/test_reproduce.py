@@ -254,9 +254,9 @@ def test_tables_at_a_glance(reproduced, tmp_path):
 
 def test_a_run_trained_beside_others_equals_it_trained_alone(reproduced, tmp_path):
     """--jobs 2 trained seed 1's curriculum beside another run, with one torch thread; the same command
-    alone at one thread gives the very same tensors, so training side by side changes no number. (At
-    two threads it did on the machines of sessions 28-36 and does not on session 37's: there the
-    thread count, which --jobs sets, changes the numbers; BENCHMARKS.md, session 37.)"""
+    alone at one thread gives the very same tensors, so training side by side changes no number. (Alone
+    at two threads gave them too on the machines of sessions 28-36, and does not on session 37's:
+    there the thread count, which --jobs sets, changes the numbers; BENCHMARKS.md, session 37.)"""
     import torch
 
     proc = run_cli("train.py", "profile=smoke", "seed=1", "evaluate=false", f"run_dir={tmp_path}",
