@@ -265,10 +265,10 @@ def test_split_ties_teach_both_best_sides_and_the_update_follows_them(smoke_run,
         meta = {"explore": 0.0, "actor_warmup": 0, "teacher": 32, "imitation": 1.0, "imitation_steps": 0,
                 "imitation_ties": ties}
         learner = ReinforceLearner(copy.deepcopy(agent), stage, profile, optim, "learned", meta)
-        expected = ROEPLoss(copy.deepcopy(agent).train())
+        reference = ROEPLoss(copy.deepcopy(agent).train())
         torch.manual_seed(0)  # the same dropout as the learner's update below
-        expected(taught)
-        expected = expected.imitation(taught, targets)
+        reference(taught)
+        expected = reference.imitation(taught, targets)
         torch.manual_seed(0)
         learner.imitate(taught)
         assert torch.allclose(learner.losses["loss_imitation"], expected), ties

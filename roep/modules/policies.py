@@ -172,6 +172,14 @@ def oracle_move(query: str, objects: tuple, view: int, seen: Seen = SEEN) -> int
     return best_moves(query, objects, view, seen)[0]
 
 
+def best_moves_of(query, moves, view, objects, poses, seen: Seen = SEEN) -> list[tuple[int, ...]]:
+    """Per batch row of `info` tensors: the oracle's best moves from where it stands (best_moves), and
+    only STOP once it has made MAX_MOVES."""
+    return [(STOP,) if moves[i] >= MAX_MOVES else
+            best_moves(NAMES[int(query[i])], scene_objects(objects[i], poses[i]), int(view[i]), seen)
+            for i in range(len(moves))]
+
+
 class Oracle(nn.Module):
     """Ground truth from `info`: moves only while the queried object could be hidden from the current
     view, towards the side that shows the hiding place in fewer moves; evaluation only. `seen`: how
@@ -182,23 +190,26 @@ class Oracle(nn.Module):
         self.seen = seen
 
     def forward(self, query, moves, view, objects, poses):
-        out = torch.full_like(moves, STOP)
-        for i in range(len(moves)):
-            if moves[i] < MAX_MOVES:
-                out[i] = oracle_move(NAMES[int(query[i])], scene_objects(objects[i], poses[i]), int(view[i]), self.seen)
-        return out
+        best = best_moves_of(query, moves, view, objects, poses, self.seen)
+        return torch.tensor([first for first, *_ in best], dtype=moves.dtype, device=moves.device).reshape(moves.shape)
+
+
+def best_moves_at_real_steps(episodes, seen: Seen = SEEN) -> tuple[torch.Tensor, torch.Tensor, list[tuple[int, ...]]]:
+    """The episodes' real steps (episode i, step k) and the oracle's best moves at each, from where
+    they stood."""
+    steps = episodes["steps"]
+    i, k = steps["mask"].nonzero().unbind(1)
+    return i, k, best_moves_of(episodes["query"][i], k, steps["view"][i, k], episodes["objects"][i],
+                               episodes["poses"][i], seen)
 
 
 def oracle_moves(episodes, seen: Seen = SEEN) -> torch.Tensor:
     """[B, T]: the oracle's move at every real step of `episodes`, from where they stood (STOP on
     padding): a teacher's labels for the states a policy reaches by itself."""
-    steps = episodes["steps"]
-    b, t = steps["mask"].shape
-    real = steps["mask"].nonzero()
-    i, k = real[:, 0], real[:, 1]
-    labels = torch.full((b, t), STOP, dtype=torch.int64, device=steps["mask"].device)
-    labels[i, k] = Oracle(seen)(episodes["query"][i], k, steps["view"][i, k], episodes["objects"][i],
-                                episodes["poses"][i])
+    mask = episodes["steps", "mask"]
+    i, k, best = best_moves_at_real_steps(episodes, seen)
+    labels = torch.full(mask.shape, STOP, dtype=torch.int64, device=mask.device)
+    labels[i, k] = torch.tensor([first for first, *_ in best], dtype=torch.int64, device=mask.device)
     return labels
 
 
@@ -210,16 +221,13 @@ def oracle_targets(episodes, seen: Seen = SEEN, ties: str = "right") -> torch.Te
         return oracle_moves(episodes, seen)
     if ties not in IMITATION_TIES:
         raise ValueError(f"unknown ties {ties!r}; valid: {', '.join(IMITATION_TIES)}")
-    steps = episodes["steps"]
-    b, t = steps["mask"].shape
-    targets = torch.zeros((b, t, 3), device=steps["mask"].device)
-    targets[..., STOP] = 1.0
-    for i, k in steps["mask"].nonzero().tolist():
-        targets[i, k] = 0.0
-        best = (STOP,) if k >= MAX_MOVES else best_moves(NAMES[int(episodes["query"][i])],
-                                                         scene_objects(episodes["objects"][i], episodes["poses"][i]),
-                                                         int(steps["view"][i, k]), seen)
-        targets[i, k, list(best)] = 1.0 / len(best)
+    mask = episodes["steps", "mask"]
+    targets = torch.zeros((*mask.shape, 3), device=mask.device)
+    targets[..., STOP] = 1.0  # padding, never scored
+    i, k, best = best_moves_at_real_steps(episodes, seen)
+    targets[i, k] = 0.0
+    for row, (ii, kk) in enumerate(zip(i.tolist(), k.tolist())):
+        targets[ii, kk, list(best[row])] = 1.0 / len(best[row])
     return targets
 
 

@@ -46,15 +46,16 @@ def summary_rows(results: Path) -> tuple[list[dict], dict]:
     if not path.is_file():
         sys.exit(f"error: --summary {results}: no {path}")
     summary = json.loads(path.read_text())
-    final, gate, name = summary["stages"]["Final"], summary["meta"]["stop_when_sure"], f"summary:{results}"
-    rows = [{"seed": int(seed), "option": name, "gate": gate,
-             **{k: v for s in SETS for k, v in ((f"{s} acc", 100 * final[s]["seeds"][seed]["accuracy"]),
-                                                 (f"{s} moves", final[s]["seeds"][seed]["moves"]))}}
-            for seed in final["L4"]["seeds"]]
-    mean = {"seed": "mean of " + ",".join(final["L4"]["seeds"]), "option": name, "gate": gate}
-    for s in SETS:
-        mean[f"{s} acc"], mean[f"{s} moves"] = 100 * final[s]["accuracy"], final[s]["moves"]
-    return rows, {**mean, **{f"{s} {key}": final[s][key] for s, key in REASONING}}
+    final, seeds = summary["stages"]["Final"], list(summary["stages"]["Final"]["L4"]["seeds"])
+    shared = {"option": f"summary:{results}", "gate": summary["meta"]["stop_when_sure"]}
+
+    def figures(cell) -> dict:  # cell(test set) -> {accuracy, moves}
+        return {k: v for s in SETS for k, v in ((f"{s} acc", 100 * cell(s)["accuracy"]), (f"{s} moves", cell(s)["moves"]))}
+
+    rows = [{"seed": f"seed {seed}", **shared, **figures(lambda s: final[s]["seeds"][seed])} for seed in seeds]
+    mean = {"seed": "mean of " + ",".join(seeds), **shared, **figures(lambda s: final[s]),
+            **{f"{s} {key}": final[s][key] for s, key in REASONING}}
+    return rows, mean
 
 
 args = sys.argv[1:]
@@ -78,8 +79,7 @@ mean["seed"] = "mean of " + done.groupby("option", sort=False)["seed"].apply(
 table = pd.concat([table.astype({"seed": str}).assign(seed=lambda d: "seed " + d["seed"]), mean])
 if control is not None:
     seed_rows, control_mean = control
-    table = pd.concat([table, pd.DataFrame(seed_rows).astype({"seed": str}).assign(seed=lambda d: "seed " + d["seed"]),
-                       pd.DataFrame([control_mean])])
+    table = pd.concat([table, pd.DataFrame([*seed_rows, control_mean])])
 fmt = lambda v, digits=2: "-" if pd.isna(v) else f"{v:.{digits}f}"
 head = ["seed", "option", "gate", "L3 train moves", "L4 train moves"] + [f"{s} acc / moves" for s in SETS] + \
     [f"{s} {key}" for s, key in REASONING]
