@@ -24,18 +24,28 @@ first_frame_s  a process's first renderer, built and rendering its first frame (
              SAPIEN compute its BRDF lookup table, as the renderer did before (it skips it now)
 devices      the name of each device present (the CPU's model and cores, each GPU's name), and
              render_device: the Vulkan device SAPIEN renders with (sapien.render.get_device_summary)
+cpu_capability, cpu_kernels  the instruction set of torch's CPU kernels and the variables that pin
+             it (roep.CPU_KERNELS: AVX2 unless set otherwise; with them unset torch takes AVX-512 where
+             the CPU has it)
 """
 from __future__ import annotations
 
 import argparse
 import copy
 import json
+import os
 import sys
 import tempfile
 import time
 from pathlib import Path
 
 import torch
+
+from roep import CPU_KERNELS
+
+# torchrl logs to stdout unless told otherwise (read when torchrl is first imported, below): --json's
+# stdout is the JSON object alone
+os.environ.setdefault("TORCHRL_CONSOLE_STREAM", "stderr")
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -276,7 +286,9 @@ def run(profile: str = "quick", train_episodes: int = 256) -> dict:
             "env_fps_by_workers": {k: round(v, 1) for k, v in env_by_workers.items()},
             "train_eps_by_workers": {k: round(v, 2) for k, v in train_by_workers.items()},
             "train_eps_by_device": {k: round(v, 2) for k, v in by_device.items()},
-            "devices": {d: device_name(d) for d in available_devices()}, "render_device": render_device()}
+            "devices": {d: device_name(d) for d in available_devices()}, "render_device": render_device(),
+            "cpu_capability": torch.backends.cpu.get_cpu_capability(),
+            "cpu_kernels": {name: os.environ.get(name) for name in CPU_KERNELS}}
 
 
 def main(argv=None) -> int:

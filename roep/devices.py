@@ -111,14 +111,16 @@ def package_versions() -> dict[str, str | None]:
 
 def where_it_runs(device, workers: int) -> dict:
     """What results record of where a run ran: the device, its name, the renderer processes, torch's
-    CPU threads, the instruction set its CPU kernels use (AVX2, AVX512: they round differently) and
-    the packages' versions. On session 37's machine a run's tensors differ at one and two threads
-    (BENCHMARKS.md), and another CPU or package version may round differently."""
+    CPU threads, the instruction set its CPU kernels use (AVX2, AVX512: they round differently), the
+    kernel variables roep pins (roep.CPU_KERNELS, as this process has them) and the packages'
+    versions. Another package version may round differently."""
     import torch
+
+    from roep import CPU_KERNELS
 
     return {"device": str(device), "device_name": device_name(device), "render_workers": int(workers),
             "torch_threads": torch.get_num_threads(), "cpu_capability": torch.backends.cpu.get_cpu_capability(),
-            "versions": package_versions()}
+            "cpu_kernels": {name: os.environ.get(name) for name in CPU_KERNELS}, "versions": package_versions()}
 
 
 def available_devices() -> list[str]:

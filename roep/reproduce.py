@@ -199,6 +199,11 @@ class WallClock:
         self.tick()
 
 
+def distinct(records: list[dict], key: str) -> list:
+    """The distinct values of records' `key` (dicts, or None where a record predates it), in a stable order."""
+    return [json.loads(v) for v in sorted({json.dumps(r.get(key), sort_keys=True) for r in records})]
+
+
 def read_wall_clock(layout: Layout) -> dict:
     """meta's share of the clock: the wall-clock seconds of every invocation that trained or evaluated."""
     invocations = json.loads(layout.clock.read_text())["invocations"] if layout.clock.is_file() else []
@@ -352,7 +357,8 @@ def report(layout: Layout, started: float, report_only: bool = False) -> dict:
         **read_wall_clock(layout),
         # where the runs trained and were evaluated (device=, roep.devices), and with which packages
         "devices": sorted({r.get("device_name", "not recorded") for r in records}),
-        "versions": [json.loads(v) for v in sorted({json.dumps(r.get("versions"), sort_keys=True) for r in records})],
+        "versions": distinct(records, "versions"),
+        "cpu_kernels": distinct(records, "cpu_kernels"),
     }
     earlier = out / "summary.json"
     if report_only and earlier.is_file():

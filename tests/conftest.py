@@ -5,6 +5,8 @@ from pathlib import Path
 
 import pytest
 
+import roep  # noqa: F401  (first: it pins torch's CPU kernels, roep/__init__.py, before any test's torch runs)
+
 ROOT = Path(__file__).resolve().parents[1]
 
 if "PYTEST_XDIST_WORKER_COUNT" in os.environ:

@@ -1,9 +1,12 @@
 """python -m roep.bench: the keys the performance issue names, measured in one run."""
 import json
+import os
 
 import pytest
+import torch
 
 from conftest import run_cli
+from roep import CPU_KERNELS
 
 KEYS = ("render_fps", "render_segmentation_fps", "env_fps", "env_over_render", "backbone_ms",
         "backbone_ms_contiguous", "backbone_train_ms", "head_ms", "train_eps", "oracle_ms",
@@ -13,7 +16,7 @@ KEYS = ("render_fps", "render_segmentation_fps", "env_fps", "env_over_render", "
 def test_bench_json_has_every_key():
     proc = run_cli("-m", "roep.bench", "--json", "--profile", "smoke", "--train-episodes", "16", timeout=300)
     assert proc.returncode == 0, proc.stderr[-3000:]
-    result = json.loads(proc.stdout.strip().splitlines()[-1])
+    result = json.loads(proc.stdout)  # stdout holds the JSON object alone
     assert all(result[key] > 0 for key in KEYS), result
     # The ratio is taken before the fps are rounded to 0.1, so recomputing it from them differs in the third place.
     assert result["env_over_render"] == pytest.approx(result["env_fps"] / result["render_fps"], abs=2e-3)
@@ -29,6 +32,9 @@ def test_bench_json_has_every_key():
     assert result["train_eps_by_workers"]["1"] == result["train_eps"] and result["train_eps_by_workers"]["2"] > 0
     assert "cpu" in result["train_eps_by_device"] and set(result["devices"]) == set(result["train_eps_by_device"])
     assert result["train_eps"] == result["train_eps_by_device"][result["device"]] and result["render_device"]
+    # the kernels it measured, as this process's own roep import pinned them (conftest)
+    assert result["cpu_capability"] == torch.backends.cpu.get_cpu_capability()
+    assert result["cpu_kernels"] == {name: os.environ.get(name) for name in CPU_KERNELS}
 
 
 def test_bench_refuses_bad_arguments():

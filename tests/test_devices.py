@@ -1,5 +1,11 @@
 """device=auto|cpu|cuda|cuda:N: the choice, its refusal where CUDA is absent, and checkpoints that
-load on another device than the one that saved them."""
+load on another device than the one that saved them; torch's CPU kernels pinned by importing roep."""
+import os
+import platform
+import subprocess
+import sys
+from pathlib import Path
+
 import pytest
 import torch
 
@@ -113,3 +119,28 @@ def test_gpu_check_says_there_is_no_gpu_in_one_line():
     proc = subprocess.run(["./scripts/gpu_check.sh"], cwd=ROOT, capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0 and proc.stdout.strip().splitlines() == [
         "gpu_check: no NVIDIA GPU on this machine (nvidia-smi finds none); nothing to check"]
+
+
+def cpu_has_avx2() -> bool:
+    cpuinfo = Path("/proc/cpuinfo")
+    return cpuinfo.is_file() and " avx2" in cpuinfo.read_text()
+
+
+@pytest.mark.skipif(platform.machine().lower() not in ("x86_64", "amd64") or not cpu_has_avx2(),
+                    reason="roep pins torch's CPU kernels to AVX2 on x86 machines, which needs a CPU with AVX2")
+def test_importing_roep_pins_the_cpu_kernels_unless_they_are_already_set():
+    """A fresh process that imports roep runs torch's kernels at AVX2 (and oneDNN's and MKL's are told
+    so); a variable its environment sets already is kept."""
+    from roep import CPU_KERNELS
+
+    code = "import os, roep, torch; print(torch.backends.cpu.get_cpu_capability(), *(os.environ[n] for n in roep.CPU_KERNELS))"
+    clean = {k: v for k, v in os.environ.items() if k not in CPU_KERNELS}
+
+    def run(**env):
+        proc = subprocess.run([sys.executable, "-c", code], env={**clean, **env}, capture_output=True, text=True, timeout=120)
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        return proc.stdout.split()
+
+    assert run() == ["AVX2", *CPU_KERNELS.values()]
+    assert run(ATEN_CPU_CAPABILITY="default") == ["DEFAULT", CPU_KERNELS["ONEDNN_MAX_CPU_ISA"], "default",
+                                                 CPU_KERNELS["MKL_ENABLE_INSTRUCTIONS"]]

@@ -10,6 +10,7 @@ import pytest
 from PIL import Image
 
 from conftest import ROOT, run_cli
+from roep import CPU_KERNELS
 
 STAGE_COLUMNS = ["model", "test set", "seeds", "accuracy %", "accuracy sd", "moves", "moves sd", "table agreement",
                  "moves where none needed", "best side share", "paper accuracy %", "paper moves"]
@@ -73,6 +74,7 @@ def test_summary_nests_table_row_test_set(reproduced):
     meta = summary["meta"]
     assert meta["profile"] == "smoke" and meta["backbone_weights"] == "random" and meta["test_episodes"] == 16
     assert len(meta["versions"]) == 1 and meta["versions"][0]["torchrl"]  # every run and evaluation in one set-up
+    assert len(meta["cpu_kernels"]) == 1 and set(meta["cpu_kernels"][0]) == set(CPU_KERNELS)  # with one kernel pinning
     for seed in (0, 1, 2):
         assert meta["runs"][f"learned-holdout_none-seed{seed}"]["training_episodes"] == 4 * 32
     for baseline in ("passive", "random", "exhaustive"):  # the profile's baseline_episodes, not its episodes.L4
@@ -254,13 +256,13 @@ def test_tables_at_a_glance(reproduced, tmp_path):
 
 def test_a_run_trained_beside_others_equals_it_trained_alone(reproduced, tmp_path):
     """--jobs 2 trained seed 1's curriculum beside another run, with one torch thread; the same command
-    alone at one thread gives the very same tensors, so training side by side changes no number. (Alone
-    at two threads gave them too on the machines of sessions 28-36, and does not on session 37's:
-    there the thread count, which --jobs sets, changes the numbers; BENCHMARKS.md, session 37.)"""
+    alone with two threads gives the very same tensors, so neither the run beside it nor the thread
+    count that --jobs sets changes a number. (The thread count did on session 37's machine, until roep
+    pinned torch's CPU kernels to AVX2: roep/__init__.py, BENCHMARKS.md, session 38.)"""
     import torch
 
     proc = run_cli("train.py", "profile=smoke", "seed=1", "evaluate=false", f"run_dir={tmp_path}",
-                   env={"OMP_NUM_THREADS": "1"}, timeout=600)
+                   env={"OMP_NUM_THREADS": "2"}, timeout=600)
     assert proc.returncode == 0, proc.stderr[-2000:]
     beside = reproduced[0] / "smoke" / "learned-holdout_none-seed1"
     assert "> " + str(beside / "reproduce.log") in reproduced[2].stdout  # it trained as one of two

@@ -1,10 +1,12 @@
 import json
+import os
 import shutil
 
 import pandas as pd
 import pytest
 
 from conftest import run_cli
+from roep import CPU_KERNELS
 
 SMOKE = ["train.py", "profile=smoke", "evaluate=false"]
 
@@ -65,6 +67,7 @@ def test_single_stage_after_the_curriculum(curriculum, tmp_path):
         assert result["torch_threads"] >= 1  # a CPU run repeats bit for bit only at the same thread count
         assert torch.__version__.startswith(result["versions"]["torch"]) and result["versions"]["tensordict"]  # and versions
         assert result["cpu_capability"] == torch.backends.cpu.get_cpu_capability()
+        assert result["cpu_kernels"] == {name: os.environ.get(name) for name in CPU_KERNELS}  # as roep pinned them
         assert result["framing"] == "square"
         finals.append(torch.load(run_dir / "L3" / "final.pt", weights_only=True)["model"])
     assert all(torch.equal(finals[0][k], finals[1][k]) for k in finals[0])
