@@ -428,21 +428,27 @@ def test_a_run_that_predates_the_greedy_settings_acts_as_it_was_evaluated():
     assert checkpoint_acting({"config": {"profile": kept}}) == {"greedy_moves": "argmax", "stop_when_sure": 0.9}
 
 
-def test_two_gates_reads_a_gated_play_off_the_ungated_one(small_renderer):
+@pytest.fixture
+def two_gates():
+    """scripts/experiments/two_gates.py as a module."""
+    import importlib.util
+
+    from conftest import ROOT
+
+    spec = importlib.util.spec_from_file_location("two_gates", ROOT / "scripts" / "experiments" / "two_gates.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_two_gates_reads_a_gated_play_off_the_ungated_one(small_renderer, two_gates):
     """scripts/experiments/two_gates.py: a gate only turns a move into a stop, so the episodes played
     with stop_when_sure=C are the ungated ones cut where the predictor is first surer than C; and a
     start gate of its own cuts only the first step."""
-    import importlib.util
-
     import pandas as pd
 
-    from conftest import ROOT
     from roep.evaluation import Player, query_and_scene, run_together
     from roep.modules import Agent
-
-    spec = importlib.util.spec_from_file_location("two_gates", ROOT / "scripts" / "experiments" / "two_gates.py")
-    two_gates = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(two_gates)
 
     def play(sure: float):
         torch.manual_seed(4)
@@ -477,3 +483,22 @@ def test_two_gates_reads_a_gated_play_off_the_ungated_one(small_renderer):
     fewest, saved = two_gates.single_gate_margin(mean, ["L2", "L3", "L4"])
     assert "(0.99, 0.9), 0.200 moves at 95.00" in fewest
     assert saved.endswith("(0.99, 0.9), 0.100")  # the single gates give 0.3 moves at 95.0
+
+
+def test_two_gates_says_where_a_gate_s_wrong_answers_lie(two_gates):
+    """--unsure C: the episodes sure at the start view, and the unsure ones split by the policy's own
+    first action, each with its wrong answers at the gate; the looked ones' moves as the gate cuts them."""
+    left = CIRCLE_LEFT
+    play = {"sure": torch.tensor([[0.995, 0.6, 0.6], [0.8, 0.6, 0.6], [0.8, 0.995, 0.6], [0.8, 0.9, 0.7]]),
+            "answer": torch.tensor([[1, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 0]]),
+            "move": torch.tensor([[left, left, STOP], [STOP, STOP, STOP], [left, left, STOP], [left, left, STOP]]),
+            "mask": torch.tensor([[True, True, True], [True, False, False], [True, True, True], [True, True, True]]),
+            "moves": torch.tensor([2, 0, 2, 2]), "final_answer": torch.tensor([0, 1, 0, 0]),
+            "label": torch.tensor([1, 0, 1, 1]), "needed": torch.tensor([False, True, True, True]),
+            "best": [[], [CIRCLE_LEFT], [CIRCLE_LEFT], [CIRCLE_RIGHT]]}
+    # episode 0: sure and right at the start; 1: unsure, stops, wrong; 2: looks once, then sure and
+    # right; 3: looks twice, never sure, wrong
+    assert two_gates.unsure_starts(play, 0.99) == {
+        "sure": 1, "sure wrong": 0, "unsure, stopped": 1, "unsure, stopped, wrong": 1, "unsure, looked": 2,
+        "unsure, looked, wrong": 1, "moves per look": 1.5}
+    assert two_gates.gated(play, 0.99, 0.99)["accuracy"] == 50.0  # the same cut as the gate's figures

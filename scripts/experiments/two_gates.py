@@ -3,6 +3,7 @@ a look (profile.stop_when_sure is one C for both). Evaluation only.
 
     python scripts/experiments/two_gates.py CHECKPOINT [CHECKPOINT ...] [--validation] [--episodes 2000]
                                             [--start C ...] [--after C ...] [--replot] [--figure PNG]
+                                            [--unsure C]
 
 Each checkpoint plays the first EPISODES episodes of L2, L3 and L4 (--validation: L2-validation ..
 L4-validation) once without a gate, as evaluate.py plays them, keeping the predictor's answer logits at
@@ -13,7 +14,9 @@ play reproduces eval.json's figures at the checkpoint's own gate (printed as a c
 mean over the checkpoints of each pair, the pair with the fewest L2 moves at L3 >= 95% and the one
 that beats the single gates most, then each checkpoint's pairs; each checkpoint's plays are kept in
 outputs/two_gates/ for another look (--replot: another grid, other checkpoints together); --figure draws the mean
-(docs/two_gates.png; BENCHMARKS.md, session 36).
+(docs/two_gates.png; BENCHMARKS.md, session 36); --unsure C counts where the single gate C's wrong
+answers lie: at start views it is sure of, or unsure ones where the policy stopped anyway or looked
+(session 38).
 """
 from __future__ import annotations
 
@@ -71,16 +74,23 @@ def reduce_play(played, seen) -> dict:
             "label": played["label"].long(), "needed": torch.tensor(needed), "best": best}
 
 
-def gated(play: dict, start: float, after: float) -> dict:
-    """Accuracy, moves and the reasoning metrics of the play cut by the gate (start, after)."""
+def cut_by_gate(play: dict, start: float, after: float) -> tuple:
+    """Where the gate (start, after) fires per episode (a bool per step), the episode's moves once cut
+    there, and its answer."""
     n, steps = play["sure"].shape
     bar = torch.full((steps,), after)
     bar[0] = start
     fires = (play["sure"] > bar) & play["mask"]
     # the first step where the gate fires, else where the episode itself ended
     cut = torch.where(fires.any(1), fires.float().argmax(1), play["moves"])
-    rows = torch.arange(n)
-    answer = torch.where(fires.any(1), play["answer"][rows, cut], play["final_answer"])
+    answer = torch.where(fires.any(1), play["answer"][torch.arange(n), cut], play["final_answer"])
+    return fires, cut, answer
+
+
+def gated(play: dict, start: float, after: float) -> dict:
+    """Accuracy, moves and the reasoning metrics of the play cut by the gate (start, after)."""
+    n = len(play["label"])
+    fires, cut, answer = cut_by_gate(play, start, after)
     first = torch.where(fires[:, 0], torch.full((n,), STOP), play["move"][:, 0])
     needed = play["needed"]
     moved = first != STOP
@@ -89,6 +99,21 @@ def gated(play: dict, start: float, after: float) -> dict:
             "table_agreement": (needed == moved).double().mean().item(),
             "moves_no_move_needed": cut[~needed].double().mean().item(),
             "best_side_share": sum(int(first[i]) in play["best"][i] for i in aiming) / max(len(aiming), 1)}
+
+
+def unsure_starts(play: dict, gate: float) -> dict:
+    """Where the single gate C's wrong answers lie: episodes the gate stops at the start view (sure
+    there), and those unsure there, split by the policy's own first action (it stopped anyway, or
+    looked); with the looked ones' moves, as the gate cuts them."""
+    fires, cut, answer = cut_by_gate(play, gate, gate)
+    wrong = answer != play["label"]
+    sure = fires[:, 0]
+    stopped = ~sure & (play["move"][:, 0] == STOP)
+    looked = ~sure & ~stopped
+    return {"sure": int(sure.sum()), "sure wrong": int((wrong & sure).sum()),
+            "unsure, stopped": int(stopped.sum()), "unsure, stopped, wrong": int((wrong & stopped).sum()),
+            "unsure, looked": int(looked.sum()), "unsure, looked, wrong": int((wrong & looked).sum()),
+            "moves per look": cut[looked].double().mean().item() if looked.any() else 0.0}
 
 
 def kept_play(checkpoint: str, name: str, episodes: int) -> Path:
@@ -171,11 +196,13 @@ def main() -> None:
     parser.add_argument("--after", type=float, nargs="+", default=[1.0, 0.99, 0.98, 0.97, 0.95, 0.9, 0.8])
     parser.add_argument("--replot", action="store_true", help="read the kept plays instead of playing")
     parser.add_argument("--figure", type=Path, help="also draw the pairs' mean (e.g. docs/two_gates.png)")
+    parser.add_argument("--unsure", type=float, metavar="C",
+                        help="also say where the single gate C's wrong answers lie (unsure_starts)")
     args = parser.parse_args()
     for c in args.checkpoints:
         if not Path(c).is_file():
             parser.error(f"no checkpoint {c}")
-    for c in [*args.start, *args.after]:
+    for c in [*args.start, *args.after, *([] if args.unsure is None else [args.unsure])]:
         if not 0.5 <= c <= 1.0:
             parser.error(f"gate {c} is not valid; it must be in [0.5, 1.0] (1.0: never)")
     sets = [f"{level}{'-validation' if args.validation else ''}" for level in ("L2", "L3", "L4")]
@@ -217,6 +244,13 @@ def main() -> None:
     print(frame.set_index(["start", "after", "checkpoint"])[keys].round(3).to_string())
     if args.figure:
         draw(mean, sets, args.figure)
+    if args.unsure is not None:
+        where = pd.DataFrame([{"set": name, "checkpoint": c, **unsure_starts(play, args.unsure)}
+                              for name in sets for c, play in zip(args.checkpoints, plays[name])])
+        print(f"\nwhere the gate {args.unsure}'s wrong answers lie, mean over the checkpoints")
+        print(where.groupby("set", sort=False).mean(numeric_only=True).round(2).to_string())
+        print("\nper checkpoint")
+        print(where.set_index(["set", "checkpoint"]).round(2).to_string())
 
 
 if __name__ == "__main__":
