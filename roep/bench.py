@@ -41,7 +41,7 @@ from pathlib import Path
 
 import torch
 
-from roep import CPU_KERNELS
+from roep import cpu_kernels
 
 # torchrl logs to stdout unless told otherwise (read when torchrl is first imported, below): --json's
 # stdout is the JSON object alone
@@ -288,7 +288,7 @@ def run(profile: str = "quick", train_episodes: int = 256) -> dict:
             "train_eps_by_device": {k: round(v, 2) for k, v in by_device.items()},
             "devices": {d: device_name(d) for d in available_devices()}, "render_device": render_device(),
             "cpu_capability": torch.backends.cpu.get_cpu_capability(),
-            "cpu_kernels": {name: os.environ.get(name) for name in CPU_KERNELS}}
+            "cpu_kernels": cpu_kernels()}
 
 
 def main(argv=None) -> int:

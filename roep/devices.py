@@ -116,11 +116,11 @@ def where_it_runs(device, workers: int) -> dict:
     versions. Another package version may round differently."""
     import torch
 
-    from roep import CPU_KERNELS
+    from roep import cpu_kernels
 
     return {"device": str(device), "device_name": device_name(device), "render_workers": int(workers),
             "torch_threads": torch.get_num_threads(), "cpu_capability": torch.backends.cpu.get_cpu_capability(),
-            "cpu_kernels": {name: os.environ.get(name) for name in CPU_KERNELS}, "versions": package_versions()}
+            "cpu_kernels": cpu_kernels(), "versions": package_versions()}
 
 
 def available_devices() -> list[str]:

@@ -1,7 +1,6 @@
 """device=auto|cpu|cuda|cuda:N: the choice, its refusal where CUDA is absent, and checkpoints that
 load on another device than the one that saved them; torch's CPU kernels pinned by importing roep."""
 import os
-import platform
 import subprocess
 import sys
 from pathlib import Path
@@ -9,6 +8,7 @@ from pathlib import Path
 import pytest
 import torch
 
+from roep import PINS_CPU_KERNELS
 from roep.errors import ConfigError
 
 
@@ -112,8 +112,6 @@ def test_autocast_backbone_gives_float32_features_close_to_full_precision():
 @pytest.mark.skipif(__import__("shutil").which("nvidia-smi") is not None,
                     reason="an NVIDIA driver is here: the script would run the whole GPU check")
 def test_gpu_check_says_there_is_no_gpu_in_one_line():
-    import subprocess
-
     from conftest import ROOT
 
     proc = subprocess.run(["./scripts/gpu_check.sh"], cwd=ROOT, capture_output=True, text=True, timeout=60)
@@ -126,7 +124,8 @@ def cpu_has_avx2() -> bool:
     return cpuinfo.is_file() and " avx2" in cpuinfo.read_text()
 
 
-@pytest.mark.skipif(platform.machine().lower() not in ("x86_64", "amd64") or not cpu_has_avx2(),
+# Skipped off x86 (roep pins nothing there) and on an x86 CPU without AVX2 (torch cannot run AVX2 kernels there)
+@pytest.mark.skipif(not PINS_CPU_KERNELS or not cpu_has_avx2(),
                     reason="roep pins torch's CPU kernels to AVX2 on x86 machines, which needs a CPU with AVX2")
 def test_importing_roep_pins_the_cpu_kernels_unless_they_are_already_set():
     """A fresh process that imports roep runs torch's kernels at AVX2 (and oneDNN's and MKL's are told
