@@ -14,7 +14,7 @@ from omegaconf import DictConfig, OmegaConf
 from roep.cli import check_argv
 from roep.config import EvaluateConfig, register, validate_evaluation
 from roep.errors import UsageError
-from roep.choices import POLICIES
+from roep.choices import ACTING_DEFAULTS, POLICIES
 
 register()
 
@@ -29,8 +29,7 @@ def main(cfg: DictConfig) -> None:
         checkpoint = validate_evaluation(cfg)
         report, out = evaluate_checkpoint(checkpoint, test_sets, cfg.episodes, cfg.mover, cfg.batch,
                                           seen=Seen(cfg.seen_share, cfg.seen_pixels, cfg.seen_of_largest), device=cfg.device, workers=cfg.workers,
-                                          autocast=cfg.autocast, greedy_moves=cfg.greedy_moves,
-                                          stop_when_sure=cfg.stop_when_sure)
+                                          autocast=cfg.autocast, **{key: cfg[key] for key in ACTING_DEFAULTS})
     except UsageError as exc:  # a bad value, or a checkpoint that is damaged, unsafe or foreign
         print(f"error: {exc}", file=sys.stderr)
         sys.exit(2)

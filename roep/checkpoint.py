@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from roep.choices import ACTING_DEFAULTS, NEVER_SURE, profile_acting
+from roep.choices import ACTING_DEFAULTS, profile_acting
 from roep.errors import CheckpointError, ConfigError, first_line
 from roep.io import atomic_path
 from roep.scenes import LEVELS
@@ -200,36 +200,41 @@ def widen_predictor(model: dict, agent, source: str) -> dict:
     return {**model, PREDICTOR_WEIGHT: torch.cat([weight, weight.new_zeros(weight.shape[0], 1)], dim=-1)}
 
 
-def load_agent(checkpoint: str | Path, device="cpu", autocast: bool | None = None, greedy_moves: str | None = None,
-               stop_when_sure: float | None = None):
+def load_agent(checkpoint: str | Path, device="cpu", autocast: bool | None = None, **acting):
     """The agent saved in `checkpoint` (built with the perception settings of its run) on `device`,
-    and the file's contents; autocast None: the backbone's precision as trained; greedy_moves and
-    stop_when_sure None: its run's way of acting greedily (checkpoint_acting)."""
+    and the file's contents; autocast None: the backbone's precision as trained; `acting`: any of
+    ACTING_DEFAULTS' keys (greedy_moves, stop_when_sure, ...), each None or left out: its run's way of
+    acting greedily (checkpoint_acting)."""
+    unknown = sorted(set(acting) - set(ACTING_DEFAULTS))
+    if unknown:
+        raise TypeError(f"load_agent: no acting setting {unknown[0]!r}; valid: {', '.join(ACTING_DEFAULTS)}")
     from roep.modules import Agent
 
     state = read_checkpoint(checkpoint)
     p = state["config"]["perception"]
     autocast = p.get("autocast", False) if autocast is None else autocast
+    own = checkpoint_acting(state)
+    acting = {key: own[key] if acting.get(key) is None else acting[key] for key in ACTING_DEFAULTS}
     model = state["model"]
     named = ({"weight": model["head.module.named_weight"], "bias": model["head.module.named_bias"]}
              if "head.module.named_weight" in model else None)  # fusion=detect_named's classifier
     agent = Agent(weights="random", input_size=p["input_size"], dropout=p["dropout"], fusion=p["fusion"],
                   autocast=autocast, move_input=p.get("move_input", SETTING_DEFAULTS["perception.move_input"]),
-                  greedy_moves=greedy_moves or checkpoint_acting(state)["greedy_moves"],
-                  stop_when_sure=checkpoint_acting(state)["stop_when_sure"] if stop_when_sure is None else stop_when_sure,
-                  classifier=named, tally_excess=float(p.get("tally_excess", SETTING_DEFAULTS["perception.tally_excess"])))
+                  classifier=named, tally_excess=float(p.get("tally_excess", SETTING_DEFAULTS["perception.tally_excess"])),
+                  **acting)
     agent.load_state_dict(state["model"])  # the backbone's weights come with the checkpoint
     agent.backbone.module.weights_used = state["meta"]["backbone_weights"]
     return agent.to(device), state
 
 
 def checkpoint_acting(state: dict) -> dict:
-    """{greedy_moves, stop_when_sure}: how a checkpoint's run acts greedily. Neither changes training.
-    A run that predates greedy_moves acts by its profile's as it is now (session 15 evaluated session
-    14's runs so); one that predates stop_when_sure never stops early, as such runs were evaluated, so
-    that their recorded figures stay their own (evaluate.py stop_when_sure=C tries the gate)."""
+    """How a checkpoint's run acts greedily (ACTING_DEFAULTS' keys). None changes training. A run that
+    predates greedy_moves acts by its profile's as it is now (session 15 evaluated session 14's runs
+    so); one that predates a gate (stop_when_sure and the ones after it) acts without it, as such runs
+    were evaluated, so that their recorded figures stay their own (evaluate.py stop_when_sure=C tries
+    the gate)."""
     profile = state["config"]["profile"]
-    predates = {**profile_acting(profile["name"]), "stop_when_sure": NEVER_SURE}
+    predates = {**ACTING_DEFAULTS, "greedy_moves": profile_acting(profile["name"])["greedy_moves"]}
     return {key: profile[key] if key in profile else predates[key] for key in ACTING_DEFAULTS}
 
 

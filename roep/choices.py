@@ -28,6 +28,10 @@ GREEDY_MOVES = ("argmax", "move_or_stop")
 # profile.stop_when_sure: acting greedily, stop wherever the predictor's probability of its own answer
 # exceeds this; 1.0 never does (the paper's, and what runs before the setting used)
 NEVER_SURE = 1.0
+# profile.stop_when_named (detect_tally): acting greedily, stop wherever the memory's count of other
+# objects named exceeds this and the predictor answers no; the catalogue's 21 objects leave at most 20
+# others, so 20 never does (what runs before the setting used)
+NEVER_NAMED = 20.0
 WEIGHT_CHOICES = ("auto", "imagenet", "random")  # roep.modules.perception.Backbone, or a file
 ADVANTAGES = ("baseline", "stop")  # roep.losses: R - b(m_t), the paper's; R - r_stop(t), ours
 REWARDS = ("paper", "probability", "clipped_linear")  # roep.losses.internal_reward
@@ -39,12 +43,13 @@ BUILTIN_LEARNERS = ("reinforce",)  # roep.learner.LEARNERS, which a user may ext
 
 
 # how the learned move policy acts greedily, and what runs before each setting used
-ACTING_DEFAULTS = {"greedy_moves": GREEDY_MOVES[0], "stop_when_sure": NEVER_SURE}
+ACTING_DEFAULTS = {"greedy_moves": GREEDY_MOVES[0], "stop_when_sure": NEVER_SURE, "stop_when_sure_from": 0,
+                   "stop_when_named": NEVER_NAMED}
 
 
 def profile_acting(name: str) -> dict:
-    """{greedy_moves, stop_when_sure} of the profile `name` as conf/profile/ says now (ACTING_DEFAULTS
-    where it says nothing, or for another name)."""
+    """How the profile `name`'s learned policies act greedily (ACTING_DEFAULTS' keys) as conf/profile/
+    says now (ACTING_DEFAULTS where it says nothing, or for another name)."""
     from omegaconf import OmegaConf
 
     path = Path(__file__).resolve().parents[1] / "conf" / "profile" / f"{name}.yaml"

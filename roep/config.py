@@ -111,6 +111,13 @@ class ProfileConfig:
     # acting greedily, stop wherever the predictor's probability of its own answer exceeds this (ours,
     # BENCHMARKS.md session 20); 1.0: never (the paper's). Changes no training either
     stop_when_sure: float = 1.0
+    # stop_when_sure's gate from the view after this many moves on (0: every view, the start view too;
+    # ours, session 39: 1 leaves the start view's first action to the move policy)
+    stop_when_sure_from: int = 0
+    # acting greedily with fusion=detect_tally, stop wherever the memory's count of other objects named
+    # exceeds this and the predictor answers no (ours, session 39: two others named prove the query
+    # absent); 20.0: never (no view names more others than the catalogue holds)
+    stop_when_named: float = 20.0
 
 
 @dataclass
@@ -195,6 +202,8 @@ class EvaluateConfig:
     autocast: Optional[bool] = None  # the backbone in half precision; null: as the checkpoint was trained
     greedy_moves: Optional[str] = None  # how a learned move policy acts: argmax | move_or_stop; null: its profile's
     stop_when_sure: Optional[float] = None  # stop where the predictor is surer than this (1.0: never); null: its profile's
+    stop_when_sure_from: Optional[int] = None  # that gate from the view after this many moves on; null: its profile's
+    stop_when_named: Optional[float] = None  # stop where more others are named and the answer is no (20.0: never); null: its profile's
 
 
 def register() -> None:
@@ -240,12 +249,20 @@ def _sure(name: str, value: Any) -> None:
         raise ConfigError(f"{name}={value!r} is not valid; it must be a probability in [0.5, 1.0] (1.0: never)")
 
 
+def _named(name: str, value: Any) -> None:
+    """A count of other objects named that StopWhenSure's count gate must exceed."""
+    from roep.choices import NEVER_NAMED
+
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value <= NEVER_NAMED:
+        raise ConfigError(f"{name}={value!r} is not valid; it must be a count in [0, {NEVER_NAMED:g}] ({NEVER_NAMED:g}: never)")
+
+
 def validate(cfg) -> None:
     """Check every value that would fail later, cheaply: no rendering, no model building."""
     # no torch here (roep.choices; only the classifier's heads open their weights file): a bad value is
     # answered before torch's import, about 3 s
     from roep.choices import (ADVANTAGES, BUILTIN_LEARNERS, CLASSIFIER_FUSIONS, FRAMINGS, FUSIONS, GREEDY_MOVES,
-                              IMITATION_TIES, MOVE_INPUTS, POLICIES, MOVE_STATES, PREDICTION_LOSSES, REWARDS,
+                              IMITATION_TIES, MOVE_INPUTS, NEVER_NAMED, POLICIES, MOVE_STATES, PREDICTION_LOSSES, REWARDS,
                               check_weights, keeps_classifier)
     from roep.devices import check_device, check_workers
 
@@ -305,6 +322,11 @@ def validate(cfg) -> None:
     _choice("profile.imitation_ties", p.imitation_ties, IMITATION_TIES)
     _choice("profile.greedy_moves", p.greedy_moves, GREEDY_MOVES)
     _sure("profile.stop_when_sure", p.stop_when_sure)
+    _count("profile.stop_when_sure_from", p.stop_when_sure_from, " (0: every view)")
+    _named("profile.stop_when_named", p.stop_when_named)
+    if p.stop_when_named < NEVER_NAMED and cfg.perception.fusion != "detect_tally":
+        raise ConfigError(f"profile.stop_when_named={p.stop_when_named} reads detect_tally's count; perception.fusion="
+                          f"{cfg.perception.fusion} has none (give perception.fusion=detect_tally, or {NEVER_NAMED:g}: never)")
     for key in ("imitation", "reinforce_weight"):
         for name, weight in cfg.profile[key].items():
             _choice(f"profile.{key}", name, STAGE_ORDER)
@@ -363,6 +385,10 @@ def validate_evaluation(cfg) -> "Path":
         _choice("greedy_moves", cfg.greedy_moves, GREEDY_MOVES)
     if cfg.stop_when_sure is not None:
         _sure("stop_when_sure", cfg.stop_when_sure)
+    if cfg.stop_when_sure_from is not None:
+        _count("stop_when_sure_from", cfg.stop_when_sure_from, " (0: every view)")
+    if cfg.stop_when_named is not None:
+        _named("stop_when_named", cfg.stop_when_named)
     if not 0 < cfg.seen_share <= 1:
         raise ConfigError(f"seen_share={cfg.seen_share!r} is not valid; it must be in (0, 1]")
     _count("seen_pixels", cfg.seen_pixels)

@@ -263,7 +263,7 @@ def eval_path(checkpoint: str | Path, policy: str | None, trained_policy: str | 
 
 def is_fresh(evaluation: Path, checkpoint: str | Path, acting: dict | None = None) -> bool:
     """An evaluation file written after its checkpoint (an older one belongs to an earlier model) and,
-    where `acting` is given ({greedy_moves, stop_when_sure}, roep.choices.ACTING_DEFAULTS), acting so
+    where `acting` is given (roep.choices.ACTING_DEFAULTS' keys: greedy_moves, stop_when_sure, ...), acting so
     (a setting the file predates as that setting's default)."""
     checkpoint = Path(checkpoint)
     if not (evaluation.is_file() and checkpoint.is_file() and evaluation.stat().st_mtime >= checkpoint.stat().st_mtime):
@@ -286,8 +286,8 @@ def _same_evaluation(p: dict) -> dict:
 
 
 def acting(agent) -> dict:
-    """How `agent` acts greedily ({greedy_moves, stop_when_sure}), as eval.json records it."""
-    return {"greedy_moves": agent.greedy_moves, "stop_when_sure": agent.stop_when_sure}
+    """How `agent` acts greedily (ACTING_DEFAULTS' keys), as eval.json records it."""
+    return {key: getattr(agent, key) for key in ACTING_DEFAULTS}
 
 
 def _kept_test_sets(p: dict) -> dict:
@@ -315,15 +315,14 @@ def evaluate_checkpoint(checkpoint: str | Path, test_sets=None, episodes: int | 
                         policy: str | None = None, batch: int = 50, progress: bool = True,
                         seen: Seen = SEEN, **where) -> tuple[dict, Path]:
     """Evaluate a checkpoint on its test sets; writes and returns eval.json (atomically). `where`:
-    evaluate_checkpoints' device, workers, autocast, greedy_moves and stop_when_sure."""
+    evaluate_checkpoints' device, workers, autocast and acting settings."""
     return evaluate_checkpoints([EvalJob(checkpoint, test_sets, policy)], episodes, batch, progress, seen,
                                 **where)[0]
 
 
 def evaluate_checkpoints(jobs: list[EvalJob], episodes: int | None = None, batch: int = 50,
                          progress: bool = True, seen: Seen = SEEN, device="auto", workers=1,
-                         autocast: bool | None = None, greedy_moves: str | None = None,
-                         stop_when_sure: float | None = None) -> list[tuple[dict, Path]]:
+                         autocast: bool | None = None, **acting) -> list[tuple[dict, Path]]:
     """Evaluate several checkpoints, each as evaluate_checkpoint would; those that meet the same test
     set play it together and share its frames and features (the numbers are those of separate runs,
     the time is not). Each eval.json records the seconds its own episodes took. `seen` (its share and
@@ -331,8 +330,8 @@ def evaluate_checkpoints(jobs: list[EvalJob], episodes: int | None = None, batch
     for the oracle and the reasoning metrics alike; eval.json records it. The models run on
     `device` (roep.devices), `workers` processes render (roep.env.workers), and autocast (None: as
     each checkpoint was trained) sets the backbone's precision; eval.json records all three, and
-    `greedy_moves` and `stop_when_sure` (None: each checkpoint's profile's), how a learned move policy
-    acts. Each
+    `acting` (ACTING_DEFAULTS' keys: greedy_moves, stop_when_sure, ...; None or left out: each
+    checkpoint's profile's), how a learned move policy acts. Each
     finished test set is kept in eval.partial.json until eval.json is written, so an interrupted
     evaluation plays only the test sets it had not finished (the same numbers: each model's episodes
     do not depend on who plays beside it)."""
@@ -346,7 +345,7 @@ def evaluate_checkpoints(jobs: list[EvalJob], episodes: int | None = None, batch
     prepared = []
     for job in jobs:  # every check before the first frame
         checkpoint = resolve_checkpoint(job.checkpoint)
-        agent, state = load_agent(checkpoint, device, autocast, greedy_moves, stop_when_sure)
+        agent, state = load_agent(checkpoint, device, autocast, **acting)
         state = {key: state[key] for key in ("config", "meta", "episodes")}  # not an old file's replay
         cfg = state["config"]
         trained = cfg["policy"]["name"]

@@ -154,8 +154,9 @@ class Experiment:
         p = self.cfg.perception
         agent = Agent(weights=p.weights, input_size=p.input_size, dropout=p.dropout, fusion=p.fusion,
                       autocast=p.autocast, move_input=p.move_input, greedy_moves=self.cfg.profile.greedy_moves,
-                      tally_excess=p.tally_excess,
-                      stop_when_sure=self.cfg.profile.stop_when_sure)
+                      tally_excess=p.tally_excess, stop_when_sure=self.cfg.profile.stop_when_sure,
+                      stop_when_sure_from=self.cfg.profile.stop_when_sure_from,
+                      stop_when_named=self.cfg.profile.stop_when_named)
         return agent.to(self.device)
 
     def build_learner(self, agent: Agent, stage: DictConfig, meta: dict) -> Learner:

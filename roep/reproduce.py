@@ -26,7 +26,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from roep.choices import ACTING_DEFAULTS, NEVER_SURE, profile_acting
+from roep.choices import ACTING_DEFAULTS, NEVER_NAMED, NEVER_SURE, profile_acting
 from roep.io import atomic_write_text
 from roep.report import (
     GENERALIZATION_SETS,
@@ -345,8 +345,8 @@ def report(layout: Layout, started: float, report_only: bool = False) -> dict:
         "profile": profile,
         "backbone_weights": any_eval["backbone_weights"] if any_eval else None,
         "test_episodes": any_eval["test_episodes"] if any_eval else None,
-        # how the learned move policies acted (profile.greedy_moves and stop_when_sure; the defaults in
-        # evaluations that predate them)
+        # how the learned move policies acted (profile.greedy_moves and the gates, ACTING_DEFAULTS; the
+        # defaults in evaluations that predate them)
         **{key: any_eval.get(key, default) if any_eval else None for key, default in ACTING_DEFAULTS.items()},
         "runs": per_run,
         "total_training_seconds": round(sum(r["training_seconds"] for r in per_run.values()), 1),
@@ -368,7 +368,12 @@ def report(layout: Layout, started: float, report_only: bool = False) -> dict:
     header = [f"profile `{profile}`; backbone weights `{meta['backbone_weights']}`; learned move policies act by "
               f"`{meta['greedy_moves']}` (profile.greedy_moves)"
               + ("" if meta["stop_when_sure"] in (None, NEVER_SURE) else
-                 f" and stop where the predictor is surer than {meta['stop_when_sure']} (profile.stop_when_sure)"),
+                 f" and stop where the predictor is surer than {meta['stop_when_sure']} (profile.stop_when_sure)"
+                 + ("" if not meta["stop_when_sure_from"] else
+                    f" after {meta['stop_when_sure_from']} move(s) or more (profile.stop_when_sure_from)"))
+              + ("" if meta["stop_when_named"] in (None, NEVER_NAMED) else
+                 f", and where more than {meta['stop_when_named']} other objects are named and the predictor answers "
+                 "no (profile.stop_when_named)"),
               f"test episodes per test set: {meta['test_episodes']} (fixed test seeds, the same for every model)",
               "accuracy in %, 95% CI is the Wilson interval; moves: mean moves per episode; "
               "paper: the published figure"]

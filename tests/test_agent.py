@@ -10,7 +10,7 @@ from tensordict.nn import InteractionType, set_interaction_type
 from roep.env import MAX_MOVES, ROEPEnv
 from roep.env.roep_env import CIRCLE_LEFT, STOP, episode_reward
 from roep.checkpoint import CheckpointError, check_tally_excess, load_agent, widen_predictor
-from roep.choices import CLASSIFIER_FUSIONS
+from roep.choices import CLASSIFIER_FUSIONS, NEVER_NAMED, NEVER_SURE
 from roep.losses import ROEPLoss
 from roep.modules import Agent, Backbone, MemoryCell, mover
 from roep.modules import perception
@@ -105,11 +105,14 @@ def test_stop_when_sure_stops_greedy_episodes_only_where_the_predictor_is_sure(e
     gate = StopWhenSure(0.9)
     moves = torch.tensor([[2.0, 1.0, 0.0], [2.0, 1.0, 0.0]])
     answers = torch.tensor([[3.0, 0.0], [0.5, 0.0]])  # p = 0.95 and 0.62 of the likelier answer
+    made, memory = torch.tensor([0, 0]), torch.zeros(2, 4)
     with set_interaction_type(InteractionType.DETERMINISTIC):
-        gated = gate(moves, answers)
+        gated = gate(moves, answers, made, memory)
+        assert torch.equal(StopWhenSure(0.9, sure_from=1)(moves, answers, made, memory), moves)  # not at the start view
+        assert StopWhenSure(0.9, sure_from=1)(moves, answers, made + 1, memory)[0].argmax().item() == STOP
     assert gated[0].argmax().item() == STOP and torch.equal(gated[1], moves[1])
     with set_interaction_type(InteractionType.RANDOM):
-        assert torch.equal(gate(moves, answers), moves)
+        assert torch.equal(gate(moves, answers, made, memory), moves)
     torch.manual_seed(0)
     agent = Agent("random", input_size=RES, fusion="detect", greedy_moves="move_or_stop", stop_when_sure=0.5).eval()
     td = env.reset().set("memory", agent.initial_memory(6))
@@ -476,6 +479,47 @@ def test_tally_reaches_the_predictor_alone_as_the_highest_count_so_far(named_wei
     assert torch.equal(loss_fn.values(moved), loss_fn.values(states))
     predictor = agent.predictor[0].module
     assert not torch.allclose(predictor(moved["memory"]), predictor(states["memory"]))
+
+
+def test_the_count_gate_stops_where_two_others_are_named_and_the_predictor_answers_no(named_weights, env):
+    """profile.stop_when_named=N (detect_tally): acting greedily, a step stops where the memory's count
+    of other objects named exceeds N and the predictor answers no; a count at N, or a yes, is left to
+    the other rules; sampled moves never; an agent whose policy plays it stops where the gate says."""
+    from roep.modules.agent import NO, StopWhenSure
+
+    gate = StopWhenSure(NEVER_SURE, named=1.9)
+    moves = torch.tensor([[2.0, 1.0, 0.0]]).expand(3, 3)
+    answers = torch.tensor([[0.6, 0.0], [0.0, 0.6], [0.6, 0.0]])  # no, yes, no: never sure (p 0.65)
+    assert answers.argmax(-1).tolist() == [NO, 1 - NO, NO]
+    memory = torch.zeros(3, MEMORY_DIM + 1)
+    memory[:, -1] = torch.tensor([2.05, 2.05, 1.9])
+    made = torch.zeros(3, dtype=torch.int64)
+    with set_interaction_type(InteractionType.DETERMINISTIC):
+        gated = gate(moves, answers, made, memory)
+    assert gated.argmax(-1).tolist() == [STOP, 0, 0]
+    with set_interaction_type(InteractionType.RANDOM):
+        assert torch.equal(gate(moves, answers, made, memory), moves)
+    td = env.reset()
+    played = {}
+    for named in (NEVER_NAMED, 0.0):
+        torch.manual_seed(0)
+        agent = Agent(named_weights, input_size=RES, fusion="detect_tally", greedy_moves="move_or_stop",
+                      stop_when_named=named).eval()
+        with torch.no_grad():
+            agent.actor[0].module.net[-1].bias.copy_(torch.tensor([3.0, 3.0, -3.0]))  # a policy that keeps moving
+            agent.predictor[0].module.bias.copy_(torch.tensor([5.0, -5.0]) * (1 if NO == 0 else -1))  # it answers no
+        with set_interaction_type(InteractionType.DETERMINISTIC):
+            played[named] = agent.policy()(td.clone().set("memory", agent.initial_memory(6)))
+    assert len(agent.actor.module) == 3  # the gate sits between the action head and the distribution
+    counted = played[0.0]["memory"][:, -1] > 0
+    assert counted.any() and (played[NEVER_NAMED]["move"] != STOP).all()
+    assert torch.equal(played[0.0]["move"] == STOP, counted)
+    with pytest.raises(ValueError, match="stop_when_named=1.9 reads detect_tally's count; fusion='detect_count' has none"):
+        Agent(named_weights, input_size=RES, fusion="detect_count", stop_when_named=1.9)
+    with pytest.raises(ValueError, match=r"stop_when_named=-1.0 is not valid; it must be in \[0, 20\] \(20: never\)"):
+        Agent(named_weights, input_size=RES, fusion="detect_tally", stop_when_named=-1.0)
+    with pytest.raises(ValueError, match=r"stop_when_sure_from=-1 is not valid; it must be >= 0"):
+        Agent("random", input_size=RES, fusion="detect", stop_when_sure_from=-1)
 
 
 def test_tally_excess_lets_the_predictor_read_two_other_objects_named_on_their_own(named_weights):

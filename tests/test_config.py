@@ -136,6 +136,11 @@ def test_evaluate_config_matches_dataclass():
     (["profile.greedy_moves=sample"], "profile.greedy_moves='sample' is not valid; valid choices: argmax, move_or_stop"),
     (["profile.stop_when_sure=1.5"], "profile.stop_when_sure=1.5 is not valid; it must be a probability in [0.5, 1.0] "
                                      "(1.0: never)"),
+    (["profile.stop_when_sure_from=-1"], "profile.stop_when_sure_from=-1 is not valid; it must be an integer >= 0 "
+                                         "(0: every view)"),
+    (["profile.stop_when_named=25"], "profile.stop_when_named=25.0 is not valid; it must be a count in [0, 20] (20: never)"),
+    (["profile.stop_when_named=1.9"], "profile.stop_when_named=1.9 reads detect_tally's count; perception.fusion=detect "
+                                      "has none"),
     (["profile.explore={L3: 0.5}", "profile.replay_updates=0"], "profile.explore.L3=0.5 needs profile.replay_updates >= 1"),
     (["test_sets=[L2-holdout]"], "unknown test set 'L2-holdout'"),
     (["test_sets=[L4,L4-validation]"], "L4-validation is a validation set, played by evaluate.py"),

@@ -51,6 +51,8 @@ CASES = [
     (["evaluate.py", "checkpoint=/no/such.pt", "episodes=1.5"], "episodes=1.5 is not valid: Value '1.5'"),
     (["evaluate.py", "checkpoint=README.md", "greedy_moves=max"],
      "greedy_moves='max' is not valid; valid choices: argmax, move_or_stop"),
+    (["evaluate.py", "checkpoint=README.md", "stop_when_named=-3"],
+     "stop_when_named=-3.0 is not valid; it must be a count in [0, 20] (20: never)"),
     (["evaluate.py", "checkpoint=README.md", "stop_when_sure=0.2"],
      "stop_when_sure=0.2 is not valid; it must be a probability in [0.5, 1.0] (1.0: never)"),
     (["evaluate.py", "checkpoint=README.md", "seen_share=0"], "seen_share=0.0 is not valid; it must be in (0, 1]"),

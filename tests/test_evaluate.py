@@ -6,6 +6,7 @@ import pytest
 import torch
 
 from conftest import run_cli
+from roep.choices import NEVER_NAMED
 from roep.config import MAX_SEED, STAGE_ORDER
 from roep.env import ROEPEnv
 from roep.env.roep_env import CIRCLE_LEFT, CIRCLE_RIGHT, STOP
@@ -406,26 +407,33 @@ def test_the_greedy_move_rule_is_recorded_and_another_one_evaluates_again(smoke_
     sure, _ = evaluation.evaluate_checkpoint(copy, ["L3"], progress=False, stop_when_sure=0.5)
     assert sure["stop_when_sure"] == 0.5 and not evaluation.is_fresh(out, copy, {"stop_when_sure": 1.0})
     assert sure["test_sets"]["L3"]["moves"] == 0  # at 0.5 the predictor is always sure enough, so it never looks
+    # the gate's later settings are recorded too (what they do: tests/test_agent.py; this smoke model
+    # never moves, so its episodes cannot show it)
+    late, _ = evaluation.evaluate_checkpoint(copy, ["L3"], progress=False, stop_when_sure=0.5, stop_when_sure_from=1)
+    assert late["stop_when_sure_from"] == 1 and late["stop_when_named"] == NEVER_NAMED
+    assert evaluation.is_fresh(out, copy, {"stop_when_sure": 0.5, "stop_when_sure_from": 1})
+    assert not evaluation.is_fresh(out, copy, {"stop_when_sure": 0.5, "stop_when_sure_from": 0})
 
 
 def test_a_run_that_predates_the_greedy_settings_acts_as_it_was_evaluated():
     """A checkpoint without profile.greedy_moves acts by its profile's rule as conf/profile/ says now
     (the defaults for a profile of one's own); one without stop_when_sure never stops early, as such
-    runs were evaluated (quick says 0.99 now)."""
+    runs were evaluated (quick says 0.99 now), and so for the gates after it."""
     from omegaconf import OmegaConf
 
     from conftest import ROOT
-    from roep.checkpoint import checkpoint_acting
+    from roep.checkpoint import checkpoint_acting, load_agent
 
     assert OmegaConf.load(ROOT / "conf" / "profile" / "quick.yaml").stop_when_sure < 1.0
+    ungated = {"stop_when_sure": 1.0, "stop_when_sure_from": 0, "stop_when_named": NEVER_NAMED}
     for name in ("quick", "smoke", "paper"):
         now = OmegaConf.load(ROOT / "conf" / "profile" / f"{name}.yaml")
-        assert checkpoint_acting({"config": {"profile": {"name": name}}}) == {
-            "greedy_moves": now.greedy_moves, "stop_when_sure": 1.0}
-    assert checkpoint_acting({"config": {"profile": {"name": "mine"}}}) == {"greedy_moves": "argmax",
-                                                                              "stop_when_sure": 1.0}
+        assert checkpoint_acting({"config": {"profile": {"name": name}}}) == {"greedy_moves": now.greedy_moves, **ungated}
+    assert checkpoint_acting({"config": {"profile": {"name": "mine"}}}) == {"greedy_moves": "argmax", **ungated}
     kept = {"name": "quick", "greedy_moves": "argmax", "stop_when_sure": 0.9}
-    assert checkpoint_acting({"config": {"profile": kept}}) == {"greedy_moves": "argmax", "stop_when_sure": 0.9}
+    assert checkpoint_acting({"config": {"profile": kept}}) == {**ungated, "greedy_moves": "argmax", "stop_when_sure": 0.9}
+    with pytest.raises(TypeError, match="load_agent: no acting setting 'stop_when'; valid: greedy_moves, stop_when_sure"):
+        load_agent("unread.pt", stop_when=0.9)
 
 
 @pytest.fixture

@@ -37,3 +37,5 @@ imitation_ties: right  # where both sides show the hiding place as soon, the imi
 reinforce_weight: {L1: 1.0, L2: 1.0, L3: 1.0, L4: 1.0}  # stage -> weight of the move policy's REINFORCE term after its warm-up (the paper: 1; 0 with imitation: it imitates the oracle alone, DAgger)
 greedy_moves: argmax  # how the learned move policy acts in evaluation: argmax (the paper's) | move_or_stop (ours: stop unless both moves together are likelier)
 stop_when_sure: 1.0  # acting greedily, stop where the predictor is surer of its answer than this: 1.0 never (the paper's)
+stop_when_sure_from: 0  # that gate from the view after this many moves on (0: every view)
+stop_when_named: 20.0  # with detect_tally, stop where more other objects than this are named and the predictor answers no: 20.0 never (the paper's)

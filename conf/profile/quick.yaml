@@ -61,3 +61,11 @@ greedy_moves: move_or_stop  # how the learned move policy acts in evaluation: ar
 # session 20); chosen on the validation sets by a rule fixed beforehand (session 23): 0.98 then, 0.99 for
 # detect_tally with the longer L4 (session 26). Changes no training
 stop_when_sure: 0.99
+# ours: that gate only after a look; at the start view the move policy decides, as the reasoning table
+# does: the start gate stopped where the table asks for a look and the predictor answers from a peek,
+# so each step down took the first-move agreement down (BENCHMARKS.md, sessions 36 and 39). Changes no training
+stop_when_sure_from: 1
+# ours: and stop wherever more than this many other objects are named (detect_tally's count; two named
+# prove the query absent) and the predictor answers no: the table's two-object rule, which the predictor
+# alone is not 99% sure of; 1.9 sits under the 2.0-2.2 two fully named objects give (session 39). Changes no training
+stop_when_named: 1.9

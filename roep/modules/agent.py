@@ -29,7 +29,7 @@ from tensordict.nn.probabilistic import interaction_type
 from torch import nn
 from torchrl.modules import MaskedCategorical
 
-from roep.choices import GREEDY_MOVES, MOVE_INPUTS, NEVER_SURE
+from roep.choices import GREEDY_MOVES, MOVE_INPUTS, NEVER_NAMED, NEVER_SURE
 from roep.env import ANSWERS, MOVES
 from roep.env.roep_env import STOP
 from roep.objects import NAMES
@@ -100,24 +100,36 @@ GREEDY = {"argmax": MaskedCategorical, "move_or_stop": MoveOrStop}  # profile.gr
 assert tuple(GREEDY) == GREEDY_MOVES
 RULED_OUT = -1e4  # the logit of a move that StopWhenSure rules out
 EXCESS_FROM = 1.5  # a count above this names two objects besides the queried one (ExistencePredictor)
+NO = ANSWERS.index("no")
+assert NEVER_NAMED == len(NAMES) - 1  # no view names more other objects than the catalogue holds
 
 
 class StopWhenSure(nn.Module):
     """Acting greedily (evaluation), stop wherever the predictor's probability of its own answer exceeds
-    `sure` (profile.stop_when_sure): a look cannot change an answer it is that sure of. Sampled moves
+    `sure` (profile.stop_when_sure), from the view after `sure_from` moves on (profile.stop_when_sure_from;
+    0: every view): a look cannot change an answer it is that sure of. And, with `named` below
+    NEVER_NAMED (profile.stop_when_named, fusion=detect_tally), wherever the memory's count of other
+    objects named (its last entry) exceeds `named` and the predictor answers no: the reasoning table's
+    rule that two objects in view leave nothing hidden, as a world of two objects at most proves the
+    query absent once two others are named. The answer must agree, since a query in view that the
+    classifier also names as another object adds to the count (BENCHMARKS.md, session 39). Sampled moves
     (training) are left as they are."""
 
-    def __init__(self, sure: float):
+    def __init__(self, sure: float, sure_from: int = 0, named: float = NEVER_NAMED):
         super().__init__()
-        self.sure = sure
+        self.sure, self.sure_from, self.named = sure, sure_from, named
 
-    def forward(self, move_logits: torch.Tensor, answer_logits: torch.Tensor) -> torch.Tensor:
+    def forward(self, move_logits: torch.Tensor, answer_logits: torch.Tensor, moves: torch.Tensor,
+                memory: torch.Tensor) -> torch.Tensor:
         if interaction_type() not in (InteractionType.DETERMINISTIC, InteractionType.MODE):
             return move_logits
-        sure = answer_logits.softmax(-1).amax(-1, keepdim=True) > self.sure
+        probs = answer_logits.softmax(-1)
+        stop = (probs.amax(-1) > self.sure) & (moves >= self.sure_from)
+        if self.named < NEVER_NAMED:
+            stop |= (memory[..., -1] > self.named) & (probs.argmax(-1) == NO)
         stop_only = torch.full_like(move_logits, RULED_OUT)
         stop_only[..., STOP] = 0.0
-        return torch.where(sure, stop_only, move_logits)
+        return torch.where(stop.unsqueeze(-1), stop_only, move_logits)
 
 
 class ExistencePredictor(nn.Linear):
@@ -170,7 +182,8 @@ class Agent(nn.Module):
 
     def __init__(self, weights: str = "auto", input_size: int = 224, dropout: float = 0.18, fusion: str = "concat",
                  autocast: bool = False, move_input: str = "memory", greedy_moves: str = "argmax",
-                 stop_when_sure: float = NEVER_SURE, classifier: dict | None = None, tally_excess: float = 0.0):
+                 stop_when_sure: float = NEVER_SURE, classifier: dict | None = None, tally_excess: float = 0.0,
+                 stop_when_sure_from: int = 0, stop_when_named: float = NEVER_NAMED):
         super().__init__()
         if tally_excess < 0:
             raise ValueError(f"tally_excess={tally_excess!r} is not valid; it must be >= 0 (0: none)")
@@ -180,8 +193,16 @@ class Agent(nn.Module):
             raise ValueError(f"greedy_moves={greedy_moves!r} is not valid; valid choices: {', '.join(GREEDY)}")
         if not 0.5 <= stop_when_sure <= NEVER_SURE:
             raise ValueError(f"stop_when_sure={stop_when_sure!r} is not valid; it must be in [0.5, 1.0] (1.0: never)")
+        if not 0 <= stop_when_sure_from:
+            raise ValueError(f"stop_when_sure_from={stop_when_sure_from!r} is not valid; it must be >= 0 (0: every view)")
+        if not 0 <= stop_when_named <= NEVER_NAMED:
+            raise ValueError(f"stop_when_named={stop_when_named!r} is not valid; it must be in [0, {NEVER_NAMED:g}] "
+                             f"({NEVER_NAMED:g}: never)")
+        if stop_when_named < NEVER_NAMED and fusion != "detect_tally":
+            raise ValueError(f"stop_when_named={stop_when_named!r} reads detect_tally's count; fusion={fusion!r} has none")
         # only acting without sampling (evaluation) reads them
         self.greedy_moves, self.stop_when_sure = greedy_moves, stop_when_sure
+        self.stop_when_sure_from, self.stop_when_named = stop_when_sure_from, stop_when_named
         self.backbone = TensorDictModule(Backbone(weights, input_size, autocast), in_keys=["pixels"],
                                          out_keys=["features"])
         # fusion=detect_named's frozen classifier: the weights file's (a checkpoint passes its own)
@@ -203,8 +224,9 @@ class Agent(nn.Module):
         # what the move policy and the baseline read of each: detect_tally's count stays out of both
         widths = {"memory": MEMORY_DIM, "visual": head.out_dim - tally, "answer_logits": len(ANSWERS)}
         move_widths = [widths[key] for key in self.move_keys]
-        gate = ([TensorDictModule(StopWhenSure(stop_when_sure), in_keys=["move_logits", "answer_logits"],
-                                  out_keys=["move_logits"])] if stop_when_sure < NEVER_SURE else [])
+        gate = ([TensorDictModule(StopWhenSure(stop_when_sure, stop_when_sure_from, stop_when_named),
+                                  in_keys=["move_logits", "answer_logits", "moves", "memory"], out_keys=["move_logits"])]
+                if stop_when_sure < NEVER_SURE or stop_when_named < NEVER_NAMED else [])
         self.actor = ProbabilisticTensorDictSequential(
             TensorDictModule(action_head(move_widths), in_keys=self.move_keys, out_keys=["move_logits"]),
             *gate,

@@ -36,8 +36,8 @@ def main(argv: list[str]) -> int:
     runs = [(c, sure) for c in checkpoints for sure in levels]
     gates = iter(sure for _, sure in runs)  # evaluate_checkpoints loads one agent per job, in job order
     load_agent = evaluation.load_agent
-    evaluation.load_agent = lambda checkpoint, device, autocast, greedy_moves, stop_when_sure: load_agent(
-        checkpoint, device, autocast, greedy_moves, next(gates))
+    evaluation.load_agent = lambda checkpoint, device, autocast, **acting: load_agent(
+        checkpoint, device, autocast, **{**acting, "stop_when_sure": next(gates)})
     # each copy named by its run's directory and the two above it (outputs/irrl/seed0/quick -> irrl_seed0_quick)
     names = {c: "_".join(c.resolve().parent.parent.parts[-3:]) for c in checkpoints}
     if len(set(names.values())) < len(names):

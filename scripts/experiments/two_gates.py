@@ -16,7 +16,9 @@ that beats the single gates most, then each checkpoint's pairs; each checkpoint'
 outputs/two_gates/ for another look (--replot: another grid, other checkpoints together); --figure draws the mean
 (docs/two_gates.png; BENCHMARKS.md, session 36); --unsure C counts where the single gate C's wrong
 answers lie: at start views it is sure of, or unsure ones where the policy stopped anyway or looked
-(session 38).
+(session 38); --named N ... adds a third gate, the table's two-object rule: stop once the memory's
+count of other objects named exceeds N (detect_tally; two named besides the query prove it absent in a
+world of two objects at most; session 39).
 """
 from __future__ import annotations
 
@@ -40,6 +42,7 @@ from roep.modules.policies import SEEN
 from roep.scenes.testsets import TEST_SETS, VALIDATION_SETS, seed_of_test_set
 
 OUT = Path("outputs/two_gates")
+NEVER = float("inf")  # a count gate that never fires
 
 
 def play_ungated(checkpoints: list[str], name: str, episodes: int) -> list[dict]:
@@ -54,16 +57,17 @@ def play_ungated(checkpoints: list[str], name: str, episodes: int) -> list[dict]
     players = [Player(agent, agent.policy(), ROEPEnv(level, batch_size=50, seed=seed_of_test_set(name), pairs=pairs or "train",
                                                    renderer=shared, query_pixels=True, **camera))
                for agent, _ in loaded]
-    together = run_together(players, episodes, f"{name} ({len(players)} models, no gate)", keep=("answer_logits",),
-                            shared=shared, seed=seed_of_test_set(name))
+    together = run_together(players, episodes, f"{name} ({len(players)} models, no gate)",
+                            keep=("answer_logits", "memory"), shared=shared, seed=seed_of_test_set(name))
     seen = SEEN.at(profile["resolution"])
     return [reduce_play(played, seen) for played, _ in together]
 
 
 def reduce_play(played, seen) -> dict:
-    """Episodes played with keep=("answer_logits",), as a gate reads them: per step the predictor's
-    confidence and answer and the policy's move; per episode its end, the truth and the table's verdict
-    (whether the start view needs a look, and the best first moves)."""
+    """Episodes played with keep=("answer_logits", "memory"), as a gate reads them: per step the
+    predictor's confidence and answer, the policy's move and the memory's last entry (detect_tally: the
+    highest count so far of other objects named); per episode its end, the truth and the table's
+    verdict (whether the start view needs a look, and the best first moves)."""
     # best_first_moves is None exactly where table_says_move is False: one oracle target per episode
     sides = [best_first_moves(*query_and_scene(played, i), seen) for i in range(len(played))]
     needed = [found is not None for found in sides]
@@ -71,26 +75,33 @@ def reduce_play(played, seen) -> dict:
     probs = played["steps", "answer_logits"].softmax(-1)
     return {"sure": probs.amax(-1), "answer": probs.argmax(-1), "move": played["steps", "move"],
             "mask": played["steps", "mask"], "moves": played["moves"], "final_answer": played["answer"],
-            "label": played["label"].long(), "needed": torch.tensor(needed), "best": best}
+            "label": played["label"].long(), "needed": torch.tensor(needed), "best": best,
+            "count": played["steps", "memory"][..., -1] if "memory" in played["steps"].keys() else None}
 
 
-def cut_by_gate(play: dict, start: float, after: float) -> tuple:
-    """Where the gate (start, after) fires per episode (a bool per step), the episode's moves once cut
-    there, and its answer."""
+def cut_by_gate(play: dict, start: float, after: float, named: float = NEVER) -> tuple:
+    """Where the gate (start, after), and the count gate `named` (NEVER: none), fires per episode (a
+    bool per step), the episode's moves once cut there, and its answer."""
     n, steps = play["sure"].shape
     bar = torch.full((steps,), after)
     bar[0] = start
-    fires = (play["sure"] > bar) & play["mask"]
+    fires = play["sure"] > bar
+    if named < NEVER:
+        if play.get("count") is None:
+            raise SystemExit("error: a count gate needs the memory's count: a detect_tally model's play, kept by this "
+                             "script since session 39 (run without --replot)")
+        fires |= play["count"] > named
+    fires &= play["mask"]
     # the first step where the gate fires, else where the episode itself ended
     cut = torch.where(fires.any(1), fires.float().argmax(1), play["moves"])
     answer = torch.where(fires.any(1), play["answer"][torch.arange(n), cut], play["final_answer"])
     return fires, cut, answer
 
 
-def gated(play: dict, start: float, after: float) -> dict:
-    """Accuracy, moves and the reasoning metrics of the play cut by the gate (start, after)."""
+def gated(play: dict, start: float, after: float, named: float = NEVER) -> dict:
+    """Accuracy, moves and the reasoning metrics of the play cut by the gates (start, after, named)."""
     n = len(play["label"])
-    fires, cut, answer = cut_by_gate(play, start, after)
+    fires, cut, answer = cut_by_gate(play, start, after, named)
     first = torch.where(fires[:, 0], torch.full((n,), STOP), play["move"][:, 0])
     needed = play["needed"]
     moved = first != STOP
@@ -196,6 +207,8 @@ def main() -> None:
     parser.add_argument("--after", type=float, nargs="+", default=[1.0, 0.99, 0.98, 0.97, 0.95, 0.9, 0.8])
     parser.add_argument("--replot", action="store_true", help="read the kept plays instead of playing")
     parser.add_argument("--figure", type=Path, help="also draw the pairs' mean (e.g. docs/two_gates.png)")
+    parser.add_argument("--named", type=float, nargs="*", default=[], metavar="N",
+                        help="also each count gate N: stop once the memory's count of other objects named exceeds N")
     parser.add_argument("--unsure", type=float, metavar="C",
                         help="also say where the single gate C's wrong answers lie (unsure_starts)")
     args = parser.parse_args()
@@ -224,14 +237,16 @@ def main() -> None:
             if line:
                 print(line, flush=True)
     rows = []
-    for start, after in itertools.product(sorted(set(args.start), reverse=True), sorted(set(args.after), reverse=True)):
+    for named, start, after in itertools.product([NEVER, *args.named], sorted(set(args.start), reverse=True),
+                                                 sorted(set(args.after), reverse=True)):
         for k, checkpoint in enumerate(args.checkpoints):
-            row = {"start": start, "after": after, "checkpoint": checkpoint}
+            row = {"named": named, "start": start, "after": after, "checkpoint": checkpoint}
             for name in sets:
-                for key, value in gated(plays[name][k], start, after).items():
+                for key, value in gated(plays[name][k], start, after, named).items():
                     row[f"{name} {key}"] = value
             rows.append(row)
-    frame = pd.DataFrame(rows)
+    every = pd.DataFrame(rows)
+    frame = every[every["named"] == NEVER].drop(columns="named")
     keys = [f"{s} {k}" for s in sets for k in ("accuracy", "moves")]
     keys += [f"{sets[0]} moves_no_move_needed", f"{sets[2]} table_agreement", f"{sets[2]} best_side_share"]
     pd.set_option("display.width", 250)
@@ -242,6 +257,9 @@ def main() -> None:
     print("\n".join(single_gate_margin(mean, sets)))
     print("\nper checkpoint")
     print(frame.set_index(["start", "after", "checkpoint"])[keys].round(3).to_string())
+    for named in args.named:
+        print(f"\nwith the count gate {named} (stop once more than {named} other objects are named), mean over the checkpoints")
+        print(every[every["named"] == named].groupby(["start", "after"], sort=False)[keys].mean().round(3).to_string())
     if args.figure:
         draw(mean, sets, args.figure)
     if args.unsure is not None:
