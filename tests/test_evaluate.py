@@ -510,3 +510,9 @@ def test_two_gates_says_where_a_gate_s_wrong_answers_lie(two_gates):
         "sure": 1, "sure wrong": 0, "unsure, stopped": 1, "unsure, stopped, wrong": 1, "unsure, looked": 2,
         "unsure, looked, wrong": 1, "moves per look": 1.5}
     assert two_gates.gated(play, 0.99, 0.99)["accuracy"] == 50.0  # the same cut as the gate's figures
+    # the count gate (profile.stop_when_named) cuts where the count exceeds it and the answer is no:
+    # episode 2 at its start view and 3 at its second; not episode 0's start view, answered yes
+    play["count"] = torch.tensor([[2.1, 1.0, 1.0], [1.0, 1.0, 1.0], [2.1, 2.1, 2.1], [1.0, 2.1, 2.1]])
+    fires, cut, answer = two_gates.cut_by_gate(play, 1.0, 1.0, named=1.9)
+    assert cut.tolist() == [2, 0, 0, 1] and answer.tolist() == [0, 1, 0, 0]
+    assert two_gates.gated(play, 1.0, 1.0, named=2.1)["moves"] == 1.5  # a count at the gate does not fire

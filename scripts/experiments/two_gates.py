@@ -16,9 +16,8 @@ that beats the single gates most, then each checkpoint's pairs; each checkpoint'
 outputs/two_gates/ for another look (--replot: another grid, other checkpoints together); --figure draws the mean
 (docs/two_gates.png; BENCHMARKS.md, session 36); --unsure C counts where the single gate C's wrong
 answers lie: at start views it is sure of, or unsure ones where the policy stopped anyway or looked
-(session 38); --named N ... adds a third gate, the table's two-object rule: stop once the memory's
-count of other objects named exceeds N (detect_tally; two named besides the query prove it absent in a
-world of two objects at most; session 39).
+(session 38); --named N ... adds profile.stop_when_named's gate: stop once the memory's count of other
+objects named exceeds N and the predictor answers no (detect_tally; session 39).
 """
 from __future__ import annotations
 
@@ -33,21 +32,22 @@ import pandas as pd
 import torch
 
 from roep.checkpoint import load_agent
+from roep.choices import NEVER_NAMED, NEVER_SURE
 from roep.env import ROEPEnv, camera_settings
 from roep.env.roep_env import STOP
 from roep.env.workers import make_renderer
 from roep.evaluation import Player, SharedViews, best_first_moves, eval_path, query_and_scene, run_together
 from roep.io import atomic_path
+from roep.modules.agent import NO
 from roep.modules.policies import SEEN
 from roep.scenes.testsets import TEST_SETS, VALIDATION_SETS, seed_of_test_set
 
 OUT = Path("outputs/two_gates")
-NEVER = float("inf")  # a count gate that never fires
 
 
 def play_ungated(checkpoints: list[str], name: str, episodes: int) -> list[dict]:
     """Each checkpoint's ungated play of test set `name` (as evaluate.py plays it), reduced (reduce_play)."""
-    loaded = [load_agent(c, stop_when_sure=1.0) for c in checkpoints]
+    loaded = [load_agent(c, stop_when_sure=NEVER_SURE, stop_when_named=NEVER_NAMED) for c in checkpoints]
     profile = loaded[0][1]["config"]["profile"]
     camera = camera_settings(profile)
     if any(camera_settings(s["config"]["profile"]) != camera for _, s in loaded):
@@ -79,18 +79,18 @@ def reduce_play(played, seen) -> dict:
             "count": played["steps", "memory"][..., -1] if "memory" in played["steps"].keys() else None}
 
 
-def cut_by_gate(play: dict, start: float, after: float, named: float = NEVER) -> tuple:
-    """Where the gate (start, after), and the count gate `named` (NEVER: none), fires per episode (a
-    bool per step), the episode's moves once cut there, and its answer."""
+def cut_by_gate(play: dict, start: float, after: float, named: float = NEVER_NAMED) -> tuple:
+    """Where the gate (start, after), and the count gate `named` (profile.stop_when_named; NEVER_NAMED:
+    none), fires per episode (a bool per step), the episode's moves once cut there, and its answer."""
     n, steps = play["sure"].shape
     bar = torch.full((steps,), after)
     bar[0] = start
     fires = play["sure"] > bar
-    if named < NEVER:
+    if named < NEVER_NAMED:
         if play.get("count") is None:
             raise SystemExit("error: a count gate needs the memory's count: a detect_tally model's play, kept by this "
                              "script since session 39 (run without --replot)")
-        fires |= play["count"] > named
+        fires |= (play["count"] > named) & (play["answer"] == NO)
     fires &= play["mask"]
     # the first step where the gate fires, else where the episode itself ended
     cut = torch.where(fires.any(1), fires.float().argmax(1), play["moves"])
@@ -98,7 +98,7 @@ def cut_by_gate(play: dict, start: float, after: float, named: float = NEVER) ->
     return fires, cut, answer
 
 
-def gated(play: dict, start: float, after: float, named: float = NEVER) -> dict:
+def gated(play: dict, start: float, after: float, named: float = NEVER_NAMED) -> dict:
     """Accuracy, moves and the reasoning metrics of the play cut by the gates (start, after, named)."""
     n = len(play["label"])
     fires, cut, answer = cut_by_gate(play, start, after, named)
@@ -160,11 +160,15 @@ def check_against_eval(checkpoint: str, name: str, play: dict) -> str:
     report = json.loads(path.read_text())
     if name not in report["test_sets"] or report["test_episodes"] != len(play["label"]):
         return ""
-    c = report["stop_when_sure"]
-    mine, theirs = gated(play, c, c), report["test_sets"][name]
+    c, named = report["stop_when_sure"], report.get("stop_when_named", NEVER_NAMED)
+    if report.get("stop_when_sure_from", 0) > 1 or (named < NEVER_NAMED and play.get("count") is None):
+        return ""
+    start = NEVER_SURE if report.get("stop_when_sure_from", 0) else c
+    mine, theirs = gated(play, start, c, named), report["test_sets"][name]
     same = all(abs(mine[key] / (100 if key == "accuracy" else 1) - theirs[key]) < 1e-6  # eval.json's are float32 means
                for key in ("accuracy", "moves", "table_agreement", "moves_no_move_needed", "best_side_share"))
-    return f"{checkpoint} {name} at C={c}: {'same as' if same else 'DIFFERS FROM'} eval.json"
+    return (f"{checkpoint} {name} at its own gates ({start}, {c}, named {named:g}): {'same as' if same else 'DIFFERS FROM'} "
+            "eval.json")
 
 
 def draw(mean: pd.DataFrame, sets: list[str], path: Path) -> None:
@@ -237,7 +241,7 @@ def main() -> None:
             if line:
                 print(line, flush=True)
     rows = []
-    for named, start, after in itertools.product([NEVER, *args.named], sorted(set(args.start), reverse=True),
+    for named, start, after in itertools.product([NEVER_NAMED, *args.named], sorted(set(args.start), reverse=True),
                                                  sorted(set(args.after), reverse=True)):
         for k, checkpoint in enumerate(args.checkpoints):
             row = {"named": named, "start": start, "after": after, "checkpoint": checkpoint}
@@ -246,7 +250,7 @@ def main() -> None:
                     row[f"{name} {key}"] = value
             rows.append(row)
     every = pd.DataFrame(rows)
-    frame = every[every["named"] == NEVER].drop(columns="named")
+    frame = every[every["named"] == NEVER_NAMED].drop(columns="named")
     keys = [f"{s} {k}" for s in sets for k in ("accuracy", "moves")]
     keys += [f"{sets[0]} moves_no_move_needed", f"{sets[2]} table_agreement", f"{sets[2]} best_side_share"]
     pd.set_option("display.width", 250)
@@ -258,8 +262,12 @@ def main() -> None:
     print("\nper checkpoint")
     print(frame.set_index(["start", "after", "checkpoint"])[keys].round(3).to_string())
     for named in args.named:
-        print(f"\nwith the count gate {named} (stop once more than {named} other objects are named), mean over the checkpoints")
-        print(every[every["named"] == named].groupby(["start", "after"], sort=False)[keys].mean().round(3).to_string())
+        print(f"\nwith the count gate {named} (stop once more than {named} other objects are named and the answer is no), "
+              "mean over the checkpoints")
+        rows = every[every["named"] == named]
+        print(rows.groupby(["start", "after"], sort=False)[keys].mean().round(3).to_string())
+        print("per checkpoint")
+        print(rows.set_index(["start", "after", "checkpoint"])[keys].round(3).to_string())
     if args.figure:
         draw(mean, sets, args.figure)
     if args.unsure is not None:
