@@ -516,3 +516,7 @@ def test_two_gates_says_where_a_gate_s_wrong_answers_lie(two_gates):
     fires, cut, answer = two_gates.cut_by_gate(play, 1.0, 1.0, named=1.9)
     assert cut.tolist() == [2, 0, 0, 1] and answer.tolist() == [0, 1, 0, 0]
     assert two_gates.gated(play, 1.0, 1.0, named=2.1)["moves"] == 1.5  # a count at the gate does not fire
+    # on any answer it would fire in episodes 0, 2 and 3 (each with its query there): 0 answers yes
+    # there (right), 2 and 3 answer no (wrong, as their ungated ends are)
+    assert two_gates.count_fires(play, 1.9) == {"fires": 3, "query there": 3, "wrong": 2, "wrong, answered no": 2,
+                                                "wrong, answered yes": 0, "wrong, ungated right": 0}

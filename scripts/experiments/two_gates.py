@@ -17,7 +17,8 @@ outputs/two_gates/ for another look (--replot: another grid, other checkpoints t
 (docs/two_gates.png; BENCHMARKS.md, session 36); --unsure C counts where the single gate C's wrong
 answers lie: at start views it is sure of, or unsure ones where the policy stopped anyway or looked
 (session 38); --named N ... adds profile.stop_when_named's gate: stop once the memory's count of other
-objects named exceeds N and the predictor answers no (detect_tally; session 39).
+objects named exceeds N and the predictor answers no (detect_tally; session 39); --fires N says where such a gate on any answer fires, and
+its wrong answers there.
 """
 from __future__ import annotations
 
@@ -127,6 +128,22 @@ def unsure_starts(play: dict, gate: float) -> dict:
             "moves per look": cut[looked].double().mean().item() if looked.any() else 0.0}
 
 
+def count_fires(play: dict, named: float) -> dict:
+    """Where a count gate on any answer would first fire (the count above `named`): how often, with the
+    query there, and its wrong answers there, by the answer given and whether the ungated play ended
+    right; the gate on the answer no alone keeps the episodes answered yes (session 39)."""
+    fires = (play["count"] > named) & play["mask"]
+    n = len(play["label"])
+    at = fires.float().argmax(1)
+    fired = fires.any(1)
+    answer = play["answer"][torch.arange(n), at]
+    wrong = fired & (answer != play["label"])
+    return {"fires": int(fired.sum()), "query there": int((fired & (play["label"] == 1)).sum()),
+            "wrong": int(wrong.sum()), "wrong, answered no": int((wrong & (answer == NO)).sum()),
+            "wrong, answered yes": int((wrong & (answer != NO)).sum()),
+            "wrong, ungated right": int((wrong & (play["final_answer"] == play["label"])).sum())}
+
+
 def kept_play(checkpoint: str, name: str, episodes: int) -> Path:
     """Where a checkpoint's ungated play of a set is kept, so that --replot can join any checkpoints."""
     return OUT / f"{name}-e{episodes}" / f"{hashlib.sha256(str(Path(checkpoint).resolve()).encode()).hexdigest()[:12]}.pt"
@@ -213,6 +230,8 @@ def main() -> None:
     parser.add_argument("--figure", type=Path, help="also draw the pairs' mean (e.g. docs/two_gates.png)")
     parser.add_argument("--named", type=float, nargs="*", default=[], metavar="N",
                         help="also each count gate N: stop once the memory's count of other objects named exceeds N")
+    parser.add_argument("--fires", type=float, metavar="N",
+                        help="also say where a count gate N on any answer would fire, and its wrong answers there")
     parser.add_argument("--unsure", type=float, metavar="C",
                         help="also say where the single gate C's wrong answers lie (unsure_starts)")
     args = parser.parse_args()
@@ -270,6 +289,11 @@ def main() -> None:
         print(rows.set_index(["start", "after", "checkpoint"])[keys].round(3).to_string())
     if args.figure:
         draw(mean, sets, args.figure)
+    if args.fires is not None:
+        fired = pd.DataFrame([{"set": name, "checkpoint": c, **count_fires(play, args.fires)}
+                              for name in sets for c, play in zip(args.checkpoints, plays[name])])
+        print(f"\nwhere a count gate {args.fires} on any answer fires first, per checkpoint")
+        print(fired.set_index(["set", "checkpoint"]).to_string())
     if args.unsure is not None:
         where = pd.DataFrame([{"set": name, "checkpoint": c, **unsure_starts(play, args.unsure)}
                               for name in sets for c, play in zip(args.checkpoints, plays[name])])
