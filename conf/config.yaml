@@ -23,28 +23,27 @@ experiment: ${policy.name}-holdout_${holdout}-seed${seed}
 outputs: outputs  # where runs go (reproduce.sh: $ROEP_OUTPUTS)
 run_dir: null  # null: Hydra's output directory below (hydra.run.dir=X or, with -m, hydra.sweep.dir/subdir); run_dir=X sets both
 
+# the method: perception, learner and acting groups, each paper | ours, picked by the profile
+# (python train.py learner=paper acting=paper; -m learner=paper,ours)
 perception:
-  weights: ${profile.perception_weights}  # auto | imagenet | random | PATH
+  weights: ${profile.backbone}  # the frozen backbone: auto | imagenet | random | PATH
   input_size: ${profile.input_size}
-  dropout: 0.18
-  fusion: ${profile.fusion}  # concat (the paper) | film | detect | detect_where | detect_named | detect_inventory | detect_count | detect_tally (ours: query-conditioned features)
-  tally_excess: ${profile.tally_excess}  # with detect_tally: the predictor also reads the count beyond one other object, times this (ours; 0: not)
-  move_input: ${profile.move_input}  # what the move policy reads: memory (the paper) | memory_visual (ours: m_t and v_t) | memory_visual_belief (and the answer logits)
   autocast: false  # true: the frozen backbone in float16 on a GPU (bfloat16 on the CPU)
 
 device: auto  # where the agent, loss and replay run: auto (CUDA when present) | cpu | cuda | cuda:N
 env:
   workers: 1  # renderer processes, each with its own SAPIEN scene: N | auto (from the core count)
 
-optim:
-  lr: ${profile.lr}
-  actor_lr: ${profile.actor_lr}  # the move policy's and its baseline's (null: lr)
-
 hydra:
   run:
     dir: ${roep.either:${run_dir},'${outputs}/${profile.name}/${experiment}'}
   sweep:
     dir: ${outputs}/${profile.name}
-    subdir: ${experiment}
+    # -m learner=paper,ours: each setting swept apart from seed, holdout and policy gets a folder of its own
+    subdir: ${roep.under:${hydra.job.override_dirname},${experiment}}
   job:
     chdir: false
+    config:
+      override_dirname:
+        exclude_keys: [seed, holdout, policy, profile, outputs, run_dir, resume, evaluate, prune_checkpoints,
+                       device, env.workers, logger, test_sets, deterministic]

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from roep.choices import ACTING_DEFAULTS, profile_acting
+from roep.choices import ACTING_DEFAULTS, FUSIONS, profile_acting
 from roep.errors import CheckpointError, ConfigError, first_line
 from roep.io import atomic_path
 from roep.scenes import LEVELS
@@ -33,16 +33,35 @@ REQUIRED = ("version", "model", "config", "meta", "episodes")
 # (a model that saw held-out pairs must not be tested on them); resuming also needs the rest of the run.
 MODEL_KEYS = ("perception.input_size", "perception.fusion", "perception.move_input", "holdout_draw")
 # of those, the move policy's and its baseline's input: a stage whose move policy starts afresh
-# (profile.fresh_actor_stages) may start from a model with another one
+# (learner.fresh_actor_stages) may start from a model with another one
 MOVE_POLICY_KEYS = ("perception.move_input",)
 MOVE_POLICY_PARTS = ("actor.", "baseline.")  # their parameters in the agent's state_dict
 RESUME_KEYS = MODEL_KEYS + ("seed", "holdout", "policy.name", "profile.name", "profile.resolution", "profile.framing")
 # what checkpoints written before the setting used
-SETTING_DEFAULTS = {"profile.framing": "square", "profile.move_input": "memory", "perception.move_input": "memory",
-                    "profile.tally_excess": 0.0, "perception.tally_excess": 0.0,
-                    # every stage of roep.config.STAGE_ORDER, spelt out: roep.config imports this module
-                    "profile.reinforce_weight": {"L1": 1.0, "L2": 1.0, "L3": 1.0, "L4": 1.0},
-                    **{f"profile.{key}": default for key, default in ACTING_DEFAULTS.items()}}
+SETTING_DEFAULTS = {"profile.framing": "square", "perception.move_input": "memory"}
+# the settings that the perception, learner and acting groups now hold, which older runs kept under profile
+GROUPED = {"learner": {"learner": "name", "actor_lr": "actor_lr", "entropy": "entropy", "reward": "reward",
+                       "prediction_loss": "prediction_loss", "replay_updates": "replay_updates",
+                       "replay_capacity": "replay_capacity", "fresh_actor_stages": "fresh_actor_stages",
+                       "explore": "explore", "imitation": "imitation"},
+           "acting": {key: key for key in ACTING_DEFAULTS}}
+
+
+def grouped_config(config: dict) -> dict:
+    """A run's settings in the layout of conf/ now: a run from before the perception, learner and acting
+    groups kept their keys under profile (and the backbone as profile.perception_weights). Its acting
+    is what it was evaluated by (checkpoint_acting); its learner keeps the keys it had (its episode
+    counts, teacher and warm-up, stay in its stages' meta)."""
+    if "acting" in config:
+        return config
+    profile = dict(config.get("profile", {}))
+    grouped = {group: {new: profile[old] for old, new in keys.items() if old in profile} for group, keys in GROUPED.items()}
+    predates = {**ACTING_DEFAULTS, "greedy_moves": profile_acting(profile.get("name", ""))["greedy_moves"]}
+    grouped["acting"] = {key: grouped["acting"].get(key, predates[key]) for key in ACTING_DEFAULTS}
+    if "perception_weights" in profile:
+        profile["backbone"] = profile.pop("perception_weights")
+    profile = {k: v for k, v in profile.items() if k not in GROUPED["learner"] and k not in ACTING_DEFAULTS}
+    return {**config, "profile": profile, **grouped}
 
 
 def plain_numpy_state(state: tuple) -> dict:
@@ -112,6 +131,7 @@ def read_checkpoint(path: str | Path) -> dict:
     if state["version"] != CHECKPOINT_VERSION:
         raise CheckpointError(f"checkpoint {path} has version {state['version']!r}; this code reads version "
                               f"{CHECKPOINT_VERSION}")
+    state["config"] = grouped_config(state["config"])
     return state
 
 
@@ -154,16 +174,6 @@ def check_compatible(saved: dict, current: dict, keys, what: str) -> None:
             raise CheckpointError(f"{what} differs from this run in {key}: it has {a}, this run {b}")
 
 
-def check_tally_excess(saved: dict, current: dict, what: str) -> None:
-    """CheckpointError where the saved predictor reads the tally's excess at another scale than this
-    run's: its excess weight was learnt for its own scale. A model without it may start any scale
-    (widen_predictor: the weight starts at zero)."""
-    have, want = (float(_setting(c, "perception.tally_excess")) for c in (saved, current))
-    if have and have != want:
-        raise CheckpointError(f"{what}: its predictor reads the tally's excess times {have:g}, this run's times "
-                              f"{want:g}; give perception.tally_excess={have:g}")
-
-
 def _is_off(value) -> bool:
     return value in (0, False, None) or (isinstance(value, dict) and all(map(_is_off, value.values())))
 
@@ -183,23 +193,6 @@ def first_difference(saved, current, prefix: str = "") -> str | None:
     return None
 
 
-PREDICTOR_WEIGHT = "predictor.module.0.module.weight"
-
-
-def widen_predictor(model: dict, agent, source: str) -> dict:
-    """`model` (a state_dict) for `agent`, where only the agent's predictor reads the tally's excess
-    (perception.tally_excess): the excess column's weight starts at zero, so the agent answers as the
-    model did. CheckpointError where the model's predictor reads it and the agent's does not."""
-    have, want = model[PREDICTOR_WEIGHT].shape[-1], agent.state_dict()[PREDICTOR_WEIGHT].shape[-1]
-    if have == want:
-        return model
-    if have + 1 != want:
-        raise CheckpointError(f"{source}: its predictor reads the tally's excess (perception.tally_excess > 0) "
-                              "and this run's does not; give its perception.tally_excess")
-    weight = model[PREDICTOR_WEIGHT]
-    return {**model, PREDICTOR_WEIGHT: torch.cat([weight, weight.new_zeros(weight.shape[0], 1)], dim=-1)}
-
-
 def load_agent(checkpoint: str | Path, device="cpu", autocast: bool | None = None, **acting):
     """The agent saved in `checkpoint` (built with the perception settings of its run) on `device`,
     and the file's contents; autocast None: the backbone's precision as trained; `acting`: any of
@@ -217,25 +210,22 @@ def load_agent(checkpoint: str | Path, device="cpu", autocast: bool | None = Non
     acting = {key: own[key] if acting.get(key) is None else acting[key] for key in ACTING_DEFAULTS}
     model = state["model"]
     named = ({"weight": model["head.module.named_weight"], "bias": model["head.module.named_bias"]}
-             if "head.module.named_weight" in model else None)  # fusion=detect_named's classifier
+             if "head.module.named_weight" in model else None)  # our heads' classifier
+    if p["fusion"] not in FUSIONS:
+        raise CheckpointError(f"checkpoint {checkpoint} has perception.fusion={p['fusion']}, which this code no longer "
+                              f"builds (valid: {', '.join(FUSIONS)}; BENCHMARKS.md, \"Pruned\", names its last commit)")
     agent = Agent(weights="random", input_size=p["input_size"], dropout=p["dropout"], fusion=p["fusion"],
                   autocast=autocast, move_input=p.get("move_input", SETTING_DEFAULTS["perception.move_input"]),
-                  classifier=named, tally_excess=float(p.get("tally_excess", SETTING_DEFAULTS["perception.tally_excess"])),
-                  **acting)
+                  classifier=named, **acting)
     agent.load_state_dict(state["model"])  # the backbone's weights come with the checkpoint
     agent.backbone.module.weights_used = state["meta"]["backbone_weights"]
     return agent.to(device), state
 
 
 def checkpoint_acting(state: dict) -> dict:
-    """How a checkpoint's run acts greedily (ACTING_DEFAULTS' keys). None changes training. A run that
-    predates greedy_moves acts by its profile's as it is now (session 15 evaluated session 14's runs
-    so); one that predates a gate (stop_when_sure and the ones after it) acts without it, as such runs
-    were evaluated, so that their recorded figures stay their own (evaluate.py stop_when_sure=C tries
-    the gate)."""
-    profile = state["config"]["profile"]
-    predates = {**ACTING_DEFAULTS, "greedy_moves": profile_acting(profile["name"])["greedy_moves"]}
-    return {key: profile[key] if key in profile else predates[key] for key in ACTING_DEFAULTS}
+    """How a checkpoint's run acts greedily (ACTING_DEFAULTS' keys; grouped_config says it for runs
+    from before the acting group). None of it changes training; evaluate.py stop_when_sure=C tries another."""
+    return {key: state["config"]["acting"][key] for key in ACTING_DEFAULTS}
 
 
 def checkpoints_newest_first(stage_dir: Path) -> list[Path]:

@@ -13,47 +13,50 @@ import zipfile
 from pathlib import Path
 
 POLICIES = ("learned", "passive", "random", "exhaustive", "oracle")  # roep.modules.policies
-FUSIONS = ("concat", "film", "detect", "detect_where", "detect_named", "detect_inventory", "detect_count",
-           "detect_tally")  # roep.modules.perception
-CLASSIFIER_FUSIONS = ("detect_named", "detect_inventory", "detect_count", "detect_tally")  # the heads that read the backbone file's pretraining classifier
-# the heads that add how many objects other than the queried one the inventory names; detect_tally's
-# number reaches the predictor alone, as the highest so far (roep.modules.agent.MemoryCell)
-COUNTING_FUSIONS = ("detect_count", "detect_tally")
+# roep.modules.perception: the paper's head; ours without the count of other objects named; ours
+FUSIONS = ("concat", "detect_inventory", "detect_tally")
+CLASSIFIER_FUSIONS = ("detect_inventory", "detect_tally")  # the heads that read the backbone file's pretraining classifier
 # roep.modules.agent: what the move policy and its baseline read: the memory m_t (the paper's), or m_t and v_t
-MOVE_INPUTS = ("memory", "memory_visual", "memory_visual_belief")
+MOVE_INPUTS = ("memory", "memory_visual")
 # how the learned move policy acts greedily (roep.modules.agent.GREEDY): the likeliest of its three
-# actions (the paper's, and what runs before the setting used), or stop unless moving (either side)
-# is likelier than stopping, then the likelier side
+# actions (the paper's), or stop unless moving (either side) is likelier than stopping, then the likelier side
 GREEDY_MOVES = ("argmax", "move_or_stop")
-# profile.stop_when_sure: acting greedily, stop wherever the predictor's probability of its own answer
-# exceeds this; 1.0 never does (the paper's, and what runs before the setting used)
+# acting.stop_when_sure: stop wherever the predictor's probability of its own answer exceeds this; 1.0 never does
 NEVER_SURE = 1.0
-# profile.stop_when_named (detect_tally): acting greedily, stop wherever the memory's count of other
-# objects named exceeds this and the predictor answers no; the catalogue's 21 objects leave at most 20
-# others, so 20 never does (what runs before the setting used)
+# acting.stop_when_named (detect_tally): stop wherever the memory's count of other objects named exceeds
+# this and the predictor answers no; the catalogue's 21 objects leave at most 20 others, so 20 never does
 NEVER_NAMED = 20.0
 WEIGHT_CHOICES = ("auto", "imagenet", "random")  # roep.modules.perception.Backbone, or a file
-ADVANTAGES = ("baseline", "stop")  # roep.losses: R - b(m_t), the paper's; R - r_stop(t), ours
 REWARDS = ("paper", "probability", "clipped_linear")  # roep.losses.internal_reward
-MOVE_STATES = ("training", "acting")  # roep.losses: what the move policy learns on: the prediction's states (dropout) or as acted
-IMITATION_TIES = ("right", "split")  # roep.modules.policies.oracle_targets: where both sides are best, the oracle's circle_right, or half each
 PREDICTION_LOSSES = ("final", "every_step")  # roep.losses: after the last view (the paper's), or after each
 FRAMINGS = ("square", "table")  # roep.scenes.geometry: the whole view, or the band that holds the table
 BUILTIN_LEARNERS = ("reinforce",)  # roep.learner.LEARNERS, which a user may extend
+CONF = Path(__file__).resolve().parents[1] / "conf"
 
-
-# how the learned move policy acts greedily, and what runs before each setting used
+# how the learned move policy acts greedily (conf/acting/paper.yaml), and what runs before each setting used
 ACTING_DEFAULTS = {"greedy_moves": GREEDY_MOVES[0], "stop_when_sure": NEVER_SURE, "stop_when_sure_from": 0,
                    "stop_when_named": NEVER_NAMED}
 
 
-def profile_acting(name: str) -> dict:
-    """How the profile `name`'s learned policies act greedily (ACTING_DEFAULTS' keys) as conf/profile/
-    says now (ACTING_DEFAULTS where it says nothing, or for another name)."""
+def profile_group(profile: str, group: str) -> str | None:
+    """The option of `group` (perception, learner, acting) that conf/profile/`profile`.yaml picks, or None."""
     from omegaconf import OmegaConf
 
-    path = Path(__file__).resolve().parents[1] / "conf" / "profile" / f"{name}.yaml"
-    found = OmegaConf.load(path) if path.is_file() else {}
+    path = CONF / "profile" / f"{profile}.yaml"
+    for entry in (OmegaConf.load(path).get("defaults", []) if path.is_file() else []):
+        for key, option in (entry.items() if hasattr(entry, "items") else ()):
+            if key.lstrip("/").split("@")[0] == group:
+                return str(option)
+    return None
+
+
+def profile_acting(name: str, acting: str | None = None) -> dict:
+    """How the profile `name`'s learned policies act greedily (ACTING_DEFAULTS' keys): conf/acting/ as
+    its defaults pick it, or the option `acting` (ACTING_DEFAULTS for an unknown profile)."""
+    from omegaconf import OmegaConf
+
+    option = acting or profile_group(name, "acting")
+    found = OmegaConf.load(CONF / "acting" / f"{option}.yaml") if option else {}
     return {key: found.get(key, default) for key, default in ACTING_DEFAULTS.items()}
 
 

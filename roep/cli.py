@@ -18,7 +18,7 @@ from roep.config import HOLDOUT_CHOICES, check_seed
 from roep.errors import ConfigError, UsageError, first_line
 
 CONF = Path(__file__).resolve().parents[1] / "conf"
-GROUPS = ("profile", "policy", "logger", "stage")
+GROUPS = ("profile", "perception", "learner", "acting", "policy", "logger", "stage")
 MULTIRUN = ("-m", "--multirun")
 # these choose another config or only print: composing ours would check the wrong thing
 OTHER_CONFIG = ("-cn", "--config-name", "-cp", "--config-path", "-cd", "--config-dir", "--help", "-h", "--hydra-help",

@@ -3,19 +3,19 @@
 The stage loop (`roep.experiment.Experiment.train_stage`) owns the counters, logging, checkpoints
 and resume; a learner owns its losses, optimiser and replay, and saves them through `state_dict`.
 A new learning rule (another reward, a per-step loss, a schedule) is a `Learner` subclass registered
-in `LEARNERS` and chosen with `profile.learner=NAME`; resume, logging and checkpointing stay as they are.
+in `LEARNERS` and chosen with `learner.name=NAME`; resume, logging and checkpointing stay as they are.
 """
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import torch
 from tensordict import TensorDictBase
 
 from roep.losses import ROEPLoss
 from roep.modules import Agent, mover
-from roep.modules.policies import SEEN, Seen, oracle_targets
+from roep.modules.policies import SEEN, oracle_moves
 from roep.rollout import collect_episodes
 
 
@@ -26,7 +26,7 @@ class Collected:
     episodes: TensorDictBase
     on_policy: bool  # acted by the stage's policy, so it counts in the logged metrics
     updated: bool  # an update of the model followed it
-    taught: bool = False  # acted by the oracle as a teacher (profile.teacher)
+    taught: bool = False  # acted by the oracle as a teacher (learner.teacher)
 
 
 class PredictionReplay:
@@ -34,7 +34,7 @@ class PredictionReplay:
 
     The existence prediction is supervised, so replaying stored frames with their labels is exact;
     the REINFORCE loss is on-policy and is only applied to fresh episodes. Features are kept in
-    bfloat16 to halve the memory. `profile.replay_updates=0` (the paper profile) switches it off.
+    bfloat16 to halve the memory. `learner.replay_updates=0` (learner=paper) switches it off.
     """
 
     def __init__(self, loss_fn: ROEPLoss, capacity: int, batch_size: int, updates: int, device="cpu"):
@@ -87,54 +87,45 @@ class Learner(ABC):
         """Restore what state_dict returned (the checkpoint's dict)."""
 
 
-def teacher_seen(profile) -> Seen:
-    """What the teacher and the imitation targets count as seeing an object, in the profile's frames:
-    evaluate.py's default rule, with profile.teacher_seen_pixels as its pixel floor where it is set."""
-    pixels = profile.teacher_seen_pixels
-    return (SEEN if pixels is None else replace(SEEN, pixels=int(pixels))).at(profile.resolution)
-
-
 class ReinforceLearner(Learner):
     """The paper's rule, L = L_p + alpha L_a + beta L_b on fresh on-policy episodes, every
     `episodes_per_update` episodes, with our options: prediction-only replay updates after each
     fresh one, exploration episodes (random moves, for the prediction only), an actor warm-up, and
     teacher episodes at a stage's start (the oracle's moves, which the move policy imitates).
 
-    stage: the StageConfig; profile, optim: the run's settings; meta: the stage's meta (roep.experiment),
-    which states the exploration share and warm-up in force.
+    stage: the StageConfig; profile, learner: the run's budget and learning settings; meta: the stage's
+    meta (roep.bookkeeping.stage_meta), which states the exploration share, teacher and warm-up in force.
     """
 
-    def __init__(self, agent: Agent, stage, profile, optim, policy_name: str, meta: dict):
+    def __init__(self, agent: Agent, stage, profile, learner, policy_name: str, meta: dict):
         self.agent = agent
         self.acting = agent.policy(mover(policy_name, agent))
         self.explore, self.warmup, self.teacher = meta["explore"], meta["actor_warmup"], meta["teacher"]
-        self.imitation, self.imitation_steps = meta["imitation"], meta["imitation_steps"]
-        self.reinforce_weight = meta.get("reinforce_weight", 1.0)
-        self.ties = meta.get("imitation_ties", "right")
+        self.imitation = meta["imitation"]
         self.exploring = agent.policy(mover("random", agent)) if self.explore > 0 else None
-        self.seen = teacher_seen(profile)
+        # the teacher and the imitation targets see objects as the oracle row and the reasoning metrics do
+        self.seen = SEEN.at(profile.resolution)
         self.teaching = agent.policy(mover("oracle", agent, self.seen)) if self.teacher > 0 else None
         self.loss_fn = ROEPLoss(agent, alpha=stage.alpha, beta=stage.beta, train_actor=policy_name == "learned",
-                                entropy=stage.entropy, advantage=profile.advantage, reward=profile.reward,
-                                prediction=profile.prediction_loss, move_states=profile.move_states)
-        self.replay = (PredictionReplay(ROEPLoss(agent, train_actor=False, prediction=profile.prediction_loss),
-                                        profile.replay_capacity,
-                                        profile.episodes_per_update, profile.replay_updates, agent.device)
-                       if profile.replay_updates > 0 else None)
-        self.optimizer = self.build_optimizer(agent, optim)
+                                entropy=learner.entropy, reward=learner.reward, prediction=learner.prediction_loss)
+        self.replay = (PredictionReplay(ROEPLoss(agent, train_actor=False, prediction=learner.prediction_loss),
+                                        learner.replay_capacity, profile.episodes_per_update, learner.replay_updates,
+                                        agent.device)
+                       if learner.replay_updates > 0 else None)
+        self.optimizer = self.build_optimizer(agent, profile.lr, learner.actor_lr)
         self.episodes_per_update = int(profile.episodes_per_update)
         self.pending: list[TensorDictBase] = []
         self.losses = {}
 
     @staticmethod
-    def build_optimizer(agent: Agent, optim) -> torch.optim.Optimizer:
-        """Adam; the move policy and its baseline may get their own learning rate (optim.actor_lr).
+    def build_optimizer(agent: Agent, lr: float, actor_lr: float | None = None) -> torch.optim.Optimizer:
+        """Adam; the move policy and its baseline may get their own learning rate (learner.actor_lr).
         Under Adam, alpha barely scales their steps (they see no other loss), so this is the knob."""
         acting = {id(p) for m in (agent.actor, agent.baseline) for p in m.parameters()}
         trainable = [p for p in agent.parameters() if p.requires_grad]
         groups = [{"params": [p for p in trainable if id(p) not in acting]},
-                  {"params": [p for p in trainable if id(p) in acting], "lr": optim.actor_lr or optim.lr}]
-        return torch.optim.Adam(groups, lr=optim.lr)
+                  {"params": [p for p in trainable if id(p) in acting], "lr": actor_lr or lr}]
+        return torch.optim.Adam(groups, lr=lr)
 
     def collect(self, env, progress: dict, total: int) -> Collected:
         agent = self.agent
@@ -161,20 +152,14 @@ class ReinforceLearner(Learner):
 
     def update(self, fresh: TensorDictBase, episodes: int) -> None:
         self.agent.train()
-        losses, labels = self.loss_fn(fresh), None
+        losses = self.loss_fn(fresh)
         warm = episodes <= self.warmup  # the move policy stays as initialised
-        if warm or self.reinforce_weight == 0:  # no REINFORCE term, not even a zero gradient
+        if warm:  # no REINFORCE term, not even a zero gradient
             zero = torch.zeros((), device=self.agent.device)
             losses.update(loss_actor=zero, loss_entropy=zero)
-        elif self.reinforce_weight != 1.0:
-            losses.update(loss_actor=self.reinforce_weight * losses["loss_actor"],
-                          loss_entropy=self.reinforce_weight * losses["loss_entropy"])
-        if not warm and self.imitation > 0:  # and towards the oracle's move wherever it went
-            labels = oracle_targets(fresh, self.seen, self.ties)
-            losses["loss_imitation"] = self.imitation * self.loss_fn.imitation(fresh, labels)
+        elif self.imitation > 0:  # and towards the oracle's move wherever it went
+            losses["loss_imitation"] = self.imitation * self.loss_fn.imitation(fresh, oracle_moves(fresh, self.seen))
         self.step(losses, fresh)
-        if labels is not None:
-            self.imitate_more(fresh, labels)
 
     def imitate(self, taught: TensorDictBase) -> None:
         """One update on the teacher's episodes: the prediction as usual, the move policy towards the
@@ -182,24 +167,9 @@ class ReinforceLearner(Learner):
         self.agent.train()
         losses = self.loss_fn(taught)
         zero = torch.zeros((), device=self.agent.device)
-        # the moves it made are the oracle's, circle_right on a tie; split ties are relabelled
-        targets = None if self.ties == "right" else oracle_targets(taught, self.seen, self.ties)
         losses.update(loss_actor=zero, loss_baseline=zero, loss_entropy=zero,
-                      loss_imitation=self.loss_fn.imitation(taught, targets))
+                      loss_imitation=self.loss_fn.imitation(taught))
         self.step(losses, taught)
-        self.imitate_more(taught, targets)
-
-    def imitate_more(self, episodes: TensorDictBase, targets: torch.Tensor | None = None) -> None:
-        """profile.imitation_steps more steps of the imitation loss alone (None targets: the moves made).
-        The move policy reads detached states, so they are computed once and only its head learns."""
-        if self.imitation_steps == 0:
-            return
-        with torch.no_grad():
-            states = self.loss_fn.policy_states(episodes["steps"])
-        for _ in range(self.imitation_steps):
-            self.optimizer.zero_grad()
-            self.loss_fn.imitation(episodes, targets, states).backward()
-            self.optimizer.step()
 
     def step(self, losses, episodes: TensorDictBase) -> None:
         """One optimiser step on the sum of `losses` (kept for the log), then the replay's updates."""

@@ -11,7 +11,7 @@ cells without an object, from random viewpoints, on single objects (`--scenes on
 same-category pairs and objects behind non-catalogue props (`--scenes mixed`); never on a
 cross-category pair, so no holdout pair is ever seen. The best epoch's backbone and its classifier
 are saved with their provenance beside them (FILE.json) and used by `perception.weights=FILE`; the
-classifier is read only by `perception.fusion=detect_named`.
+classifier is read by our perception heads (`perception=ours`: fusion detect_tally).
 
     python -m roep.pretrain --classifier-for BACKBONE.pt --frames 4000 --epochs 4 ... --out FILE.pt
 

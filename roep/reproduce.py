@@ -345,7 +345,7 @@ def report(layout: Layout, started: float, report_only: bool = False) -> dict:
         "profile": profile,
         "backbone_weights": any_eval["backbone_weights"] if any_eval else None,
         "test_episodes": any_eval["test_episodes"] if any_eval else None,
-        # how the learned move policies acted (profile.greedy_moves and the gates, ACTING_DEFAULTS; the
+        # how the learned move policies acted (acting.greedy_moves and the gates, ACTING_DEFAULTS; the
         # defaults in evaluations that predate them)
         **{key: any_eval.get(key, default) if any_eval else None for key, default in ACTING_DEFAULTS.items()},
         "runs": per_run,
@@ -366,14 +366,14 @@ def report(layout: Layout, started: float, report_only: bool = False) -> dict:
         if kept is not None:
             meta["this_invocation_seconds"] = kept
     header = [f"profile `{profile}`; backbone weights `{meta['backbone_weights']}`; learned move policies act by "
-              f"`{meta['greedy_moves']}` (profile.greedy_moves)"
+              f"`{meta['greedy_moves']}` (acting.greedy_moves)"
               + ("" if meta["stop_when_sure"] in (None, NEVER_SURE) else
-                 f" and stop where the predictor is surer than {meta['stop_when_sure']} (profile.stop_when_sure)"
+                 f" and stop where the predictor is surer than {meta['stop_when_sure']} (acting.stop_when_sure)"
                  + ("" if not meta["stop_when_sure_from"] else
-                    f" after {meta['stop_when_sure_from']} move(s) or more (profile.stop_when_sure_from)"))
+                    f" after {meta['stop_when_sure_from']} move(s) or more (acting.stop_when_sure_from)"))
               + ("" if meta["stop_when_named"] in (None, NEVER_NAMED) else
                  f", and where more than {meta['stop_when_named']} other objects are named and the predictor answers "
-                 "no (profile.stop_when_named)"),
+                 "no (acting.stop_when_named)"),
               f"test episodes per test set: {meta['test_episodes']} (fixed test seeds, the same for every model)",
               "accuracy in %, 95% CI is the Wilson interval; moves: mean moves per episode; "
               "paper: the published figure"]

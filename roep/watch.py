@@ -143,10 +143,10 @@ def main(argv=None) -> int:
     parser.add_argument("--out", type=Path, default=Path("watch.png"))
     parser.add_argument("--gif", type=Path, help="also write the episode as an animated GIF")
     parser.add_argument("--greedy-moves", help=f"how the move policy acts: {' | '.join(GREEDY_MOVES)} "
-                                               "(default: the checkpoint's profile.greedy_moves)")
+                                               "(default: the checkpoint's acting.greedy_moves)")
     parser.add_argument("--stop-when-sure", type=float, help="stop where the predictor is surer of its answer than "
                                                              "this, in [0.5, 1.0] (1.0: never; default: the "
-                                                             "checkpoint's profile.stop_when_sure)")
+                                                             "checkpoint's acting.stop_when_sure)")
     args = parser.parse_args(argv)
     try:  # every check before the model is loaded or a frame rendered
         if args.greedy_moves is not None and args.greedy_moves not in GREEDY_MOVES:

@@ -8,13 +8,13 @@ import torch
 from tensordict.nn import InteractionType, set_interaction_type
 
 from roep.env import MAX_MOVES, ROEPEnv
-from roep.env.roep_env import CIRCLE_LEFT, STOP, episode_reward
-from roep.checkpoint import CheckpointError, check_tally_excess, load_agent, widen_predictor
+from roep.env.roep_env import CIRCLE_LEFT, STOP
+from roep.checkpoint import load_agent
 from roep.choices import CLASSIFIER_FUSIONS, NEVER_NAMED, NEVER_SURE
 from roep.losses import ROEPLoss
 from roep.modules import Agent, Backbone, MemoryCell, mover
 from roep.modules import perception
-from roep.modules.agent import EXCESS_FROM, MEMORY_DIM, ExistencePredictor
+from roep.modules.agent import MEMORY_DIM
 from roep.modules.perception import FeatureMemo
 from roep.modules.policies import SEEN, RandomMoves, oracle_target
 from roep.objects import NAMES
@@ -97,11 +97,11 @@ def test_action_mask_and_greedy_moves(agent, env):
 
 
 def test_stop_when_sure_stops_greedy_episodes_only_where_the_predictor_is_sure(env):
-    """profile.stop_when_sure: acting greedily, a step whose answer is likelier than the value stops;
+    """acting.stop_when_sure: acting greedily, a step whose answer is likelier than the value stops;
     one below it acts by the greedy rule; sampled moves (training) are never changed; 1.0 adds nothing."""
     from roep.modules.agent import StopWhenSure
 
-    assert len(Agent("random", input_size=RES, fusion="detect").actor.module) == 2  # no gate at 1.0
+    assert len(Agent("random", input_size=RES).actor.module) == 2  # no gate at 1.0
     gate = StopWhenSure(0.9)
     moves = torch.tensor([[2.0, 1.0, 0.0], [2.0, 1.0, 0.0]])
     answers = torch.tensor([[3.0, 0.0], [0.5, 0.0]])  # p = 0.95 and 0.62 of the likelier answer
@@ -114,18 +114,17 @@ def test_stop_when_sure_stops_greedy_episodes_only_where_the_predictor_is_sure(e
     with set_interaction_type(InteractionType.RANDOM):
         assert torch.equal(gate(moves, answers, made, memory), moves)
     torch.manual_seed(0)
-    agent = Agent("random", input_size=RES, fusion="detect", greedy_moves="move_or_stop", stop_when_sure=0.5).eval()
+    agent = Agent("random", input_size=RES, greedy_moves="move_or_stop", stop_when_sure=0.5).eval()
     td = env.reset().set("memory", agent.initial_memory(6))
     with set_interaction_type(InteractionType.DETERMINISTIC):
         assert (agent.policy()(td.clone())["move"] == STOP).all()  # every answer is likelier than 0.5
     with pytest.raises(ValueError, match=r"stop_when_sure=0.3 is not valid; it must be in \[0.5, 1.0\]"):
-        Agent("random", input_size=RES, fusion="detect", stop_when_sure=0.3)
+        Agent("random", input_size=RES, stop_when_sure=0.3)
 
 
-@pytest.mark.parametrize("fusion,advantage,move_input", [(f, "baseline", "memory") for f in perception.FUSIONS]
-                         + [("detect", "stop", "memory"), ("detect_where", "baseline", "memory_visual"),
-                            ("detect", "stop", "memory_visual"), ("detect_where", "baseline", "memory_visual_belief")])
-def test_gradient_routing(fusion, advantage, move_input, env, named_weights):
+@pytest.mark.parametrize("fusion", perception.FUSIONS)
+@pytest.mark.parametrize("move_input", ["memory", "memory_visual"])
+def test_gradient_routing(fusion, move_input, env, named_weights):
     """Each loss alone reaches exactly the parameters the paper says it trains, whatever the head and
     whatever the move policy reads (the visual vector too is detached for it)."""
     torch.manual_seed(0)
@@ -137,26 +136,23 @@ def test_gradient_routing(fusion, advantage, move_input, env, named_weights):
                "loss_actor": {"actor"}, "loss_baseline": {"baseline"}}
     for key, expected in reaches.items():
         agent.zero_grad(set_to_none=True)
-        ROEPLoss(agent, alpha=1.0, beta=1.0, advantage=advantage)(episodes)[key].backward()
+        ROEPLoss(agent, alpha=1.0, beta=1.0)(episodes)[key].backward()
         touched = {name for name, module in groups(agent).items()
                    if any(p.grad is not None and p.grad.abs().sum() > 0 for p in module.parameters())}
         assert touched == expected, key
         assert all(p.grad is None for p in agent.backbone.parameters())
 
 
-@pytest.mark.parametrize("move_input", ["memory_visual", "memory_visual_belief"])
-def test_move_policy_reading_the_visual_vector(env, move_input):
-    """move_input=memory_visual: the move policy and its baseline read [m_t, v_t] (memory_visual_belief:
-    and the predictor's answer logits); the loss recomputes the very move probabilities the agent acted
-    with, and they change with v_t alone (and with the predictor alone)."""
+def test_move_policy_reading_the_visual_vector(env, named_weights):
+    """move_input=memory_visual: the move policy and its baseline read [m_t, v_t]; the loss recomputes
+    the very move probabilities the agent acted with, and they change with v_t alone."""
     torch.manual_seed(0)
-    agent = Agent("random", input_size=RES, fusion="detect_where", move_input=move_input).eval()
-    reads = ["memory", "visual"] + (["answer_logits"] if move_input == "memory_visual_belief" else [])
-    assert agent.actor[0].in_keys == reads and agent.baseline.in_keys == reads
+    agent = Agent(named_weights, input_size=RES, fusion="detect_inventory", move_input="memory_visual").eval()
+    assert agent.actor[0].in_keys == ["memory", "visual"] and agent.baseline.in_keys == ["memory", "visual"]
     episodes = collect_episodes(env, agent.policy(), agent.initial_memory(6), keep=("move_log_prob",))
     steps, loss_fn = episodes["steps"], ROEPLoss(agent)
     states = loss_fn.states(steps)
-    assert states["visual"].shape == (6, MAX_MOVES + 1, 192)
+    assert states["visual"].shape == (6, MAX_MOVES + 1, 3 * (16 + 48 + 1) + len(NAMES))
     log_probs = torch.log_softmax(loss_fn.move_logits(states).masked_fill(~steps["action_mask"], float("-inf")), -1)
     acted = log_probs.gather(-1, steps["move"].unsqueeze(-1)).squeeze(-1)
     mask = steps["mask"]
@@ -164,11 +160,7 @@ def test_move_policy_reading_the_visual_vector(env, move_input):
     blind = states.clone().set("visual", torch.zeros_like(states["visual"]))
     assert not torch.allclose(loss_fn.move_logits(blind)[mask], loss_fn.move_logits(states)[mask])
     assert not torch.allclose(loss_fn.values(blind)[mask], loss_fn.values(states)[mask])
-    before = loss_fn.move_logits(states)[mask]
-    with torch.no_grad():
-        agent.predictor[0].module.weight.mul_(3.0)  # surer answers, the same memory
-    assert torch.allclose(loss_fn.move_logits(states)[mask], before) == (move_input == "memory_visual")
-    with pytest.raises(ValueError, match="move_input='view' is not valid; valid choices: memory, memory_visual, memory_visual_belief"):
+    with pytest.raises(ValueError, match="move_input='view' is not valid; valid choices: memory, memory_visual"):
         Agent("random", input_size=RES, move_input="view")
 
 
@@ -192,31 +184,6 @@ def test_loss_values(agent, env):
     fixed = ROEPLoss(agent, train_actor=False)(episodes)
     assert fixed["loss_actor"].item() == 0 and fixed["loss_baseline"].item() == 0
     assert torch.allclose(fixed["loss_prediction"], losses["loss_prediction"])
-
-
-def test_stop_advantage(agent, env):
-    """advantage=stop: a move is scored against the reward that stopping there would have earned,
-    from the very answers the agent gave while acting; stops are not scored."""
-    torch.manual_seed(1)
-    agent.eval()
-    episodes = collect_episodes(env, agent.policy(mover("random", agent)), agent.initial_memory(6), keep=("answer",))
-    steps, last = episodes["steps"], episodes["moves"]
-    assert (episodes["moves"] > 0).any()
-    agent.train()  # the loss runs in train mode (dropout): the stop rewards must not depend on it
-    loss_fn = ROEPLoss(agent, alpha=1.0, advantage="stop")
-    stop = loss_fn.stop_rewards(episodes)
-    acted = episode_reward(steps["answer"] == episodes["label"].unsqueeze(-1), torch.arange(MAX_MOVES + 1).expand(6, -1))
-    assert torch.equal(stop[steps["mask"]], acted[steps["mask"]])
-    assert torch.equal(stop[torch.arange(6), last], episodes["reward"])  # stopping where it stopped: its reward
-    torch.manual_seed(2)  # the same dropout as in the loss below
-    log_probs = torch.log_softmax(agent.actor[0].module(loss_fn.memories(steps)).masked_fill(
-        ~steps["action_mask"], float("-inf")), -1).gather(-1, steps["move"].unsqueeze(-1)).squeeze(-1)
-    moved = steps["mask"] & (steps["move"] != STOP)
-    expected = -(torch.where(moved, log_probs * (episodes["reward"].unsqueeze(-1) - stop), 0.0)).sum(1).mean()
-    torch.manual_seed(2)
-    assert torch.allclose(loss_fn(episodes)["loss_actor"], expected, atol=1e-5)
-    with pytest.raises(ValueError, match="advantage='td' is not valid; valid choices: baseline, stop"):
-        ROEPLoss(agent, advantage="td")
 
 
 def test_rollout_records_whole_episodes(agent, env):
@@ -297,94 +264,51 @@ def test_weights_choices(tmp_path, monkeypatch, caplog):
     assert loaded.weights_used.startswith("file:") and torch.equal(loaded.body[0].weight, net.conv1.weight)
 
 
-def test_film_fusion_conditions_the_visual_vector_on_the_query(env):
-    torch.manual_seed(0)
-    agent = Agent("random", input_size=RES, fusion="film")
-    with torch.no_grad():
-        agent.head.module.film.weight.normal_()
-    agent.eval()
-    td = env.reset().set("memory", agent.initial_memory(6))
-    first = agent.policy()(td.clone())["visual"]
-    td["query"] = (td["query"] + 1) % 21
-    second = agent.policy()(td.clone())["visual"]
-    assert not torch.allclose(first, second)
+def test_the_paper_s_head_reads_the_features_alone_and_other_heads_are_named():
     plain = Agent("random", input_size=RES)
-    assert plain.head.in_keys == ["features"] and agent.head.in_keys == ["features", "word"]
-    with pytest.raises(ValueError, match="unknown fusion 'sum'; valid: concat, film, detect, detect_where, detect_named, detect_inventory, detect_count, detect_tally"):
+    assert plain.head.in_keys == ["features"] and plain.visual_dim == 256
+    with pytest.raises(ValueError, match="unknown fusion 'sum'; valid: concat, detect_inventory, detect_tally"):
         Agent("random", input_size=RES, fusion="sum")
 
 
-def test_detector_head_reads_each_cell_and_max_pools():
-    """fusion=detect: the queried maps are the word's linear detectors applied to every cell, then
-    max-pooled, so a pattern in one cell counts as much as anywhere (no dilution of small objects)."""
+def test_detector_head_max_pools_each_cell_and_says_where_each_map_peaks(named_weights):
+    """Our head: the word's linear detectors applied to every cell, max-pooled, so a pattern in one
+    cell counts as much as anywhere (no dilution of small objects); then each map's soft-argmax (x, y)
+    in [-1, 1]: a pattern moved across the view keeps what is seen and moves where it is seen."""
     torch.manual_seed(0)
-    head = perception.DetectorHead(queried=4, generic=6).eval()
-    word = torch.randn(2, 10)
-    features = torch.zeros(2, 128, 8, 8)
-    features[:, :, 2, 5] = torch.randn(128)
-    visual = head(features, word)
-    assert visual.shape == (2, 10) and head.out_dim == 10
-    detectors = head.detectors(word).view(2, 4, 129)
-    cells = torch.einsum("bkc,bchw->bkhw", detectors[..., :128], features) + detectors[..., 128, None, None]
-    assert torch.allclose(visual[:, :4], cells.amax(dim=(-2, -1)), atol=1e-6)
-    shifted = torch.roll(features, shifts=(3, -2), dims=(-2, -1))
-    assert torch.allclose(head(shifted, word), visual, atol=1e-6)
-    other_word = head(features, torch.randn(2, 10))
-    assert not torch.allclose(other_word[:, :4], visual[:, :4]) and torch.allclose(other_word[:, 4:], visual[:, 4:])
-
-
-def test_detector_head_with_where_says_where_each_map_peaks():
-    """fusion=detect_where: the same pooled maps, then each map's soft-argmax (x, y) in [-1, 1]; a
-    pattern moved across the view keeps what is seen and moves where it is seen."""
-    torch.manual_seed(0)
-    plain = perception.DetectorHead(queried=4, generic=6).eval()
-    head = perception.DetectorHead(queried=4, generic=6, where=True).eval()
-    head.load_state_dict(plain.state_dict())  # the same parameters: where adds none
-    word = torch.randn(2, 10)
+    classifier = torch.load(named_weights, weights_only=True)["classifier"]
+    head = perception.DetectorHead(classifier, queried=4, generic=6).eval()
+    maps = 4 + 6 + 1
+    word, query = torch.randn(2, 10), torch.tensor([3, 11])
     features = torch.zeros(2, 128, 8, 10)
     features[:, :, 1, 8] = 20 * torch.randn(128)  # one strong cell, row 1 of 8, column 8 of 10
-    visual = head(features, word)
-    assert visual.shape == (2, 30) and head.out_dim == 30
-    assert torch.allclose(visual[:, :10], plain(features, word))
-    xs, ys = visual[:, 10:20], visual[:, 20:]
+    visual = head(features, word, query)
+    assert visual.shape == (2, 3 * maps + len(NAMES)) and head.out_dim == visual.shape[1]
+    detectors = head.detectors(word).view(2, 4, 129)
+    cells = torch.einsum("bkc,bchw->bkhw", detectors[..., :128], features) + detectors[..., 128, None, None]
+    assert torch.allclose(visual[:, :4], cells.amax(dim=(-2, -1)), atol=1e-5)
+    xs, ys = visual[:, maps:2 * maps], visual[:, 2 * maps:3 * maps]
     assert ((xs >= -1) & (xs <= 1) & (ys >= -1) & (ys <= 1)).all()
-    strong = visual[:, :10].abs() > 5  # the maps that respond to the cell point at it
+    strong = visual[:, :4].abs() > 5  # the maps that respond to the cell point at it
     assert strong.any()
-    assert torch.allclose(xs[strong], torch.tensor(-1 + 2 * 8 / 9), atol=0.05)
-    assert torch.allclose(ys[strong], torch.tensor(-1 + 2 * 1 / 7), atol=0.05)
-    moved = head(torch.roll(features, shifts=-6, dims=-1), word)  # now column 2
-    assert torch.allclose(moved[:, :10], visual[:, :10], atol=1e-5)
-    assert (moved[:, 10:20][strong] < xs[strong] - 1).all()
-
-
-def test_move_policy_learns_on_the_states_it_acted_on(env):
-    """move_states=acting: in training (dropout on) the loss scores the very move probabilities the
-    agent acted with (eval mode); move_states=training, the paper's, scores those of the dropout pass."""
-    torch.manual_seed(0)
-    agent = Agent("random", input_size=RES, fusion="detect_where", move_input="memory_visual").eval()
-    episodes = collect_episodes(env, agent.policy(), agent.initial_memory(6), keep=("move_log_prob",))
-    steps, mask = episodes["steps"], episodes["steps", "mask"]
-    agent.train()
-    for move_states, same in (("acting", True), ("training", False)):
-        loss_fn = ROEPLoss(agent, move_states=move_states)
-        logits = loss_fn.move_logits(loss_fn.policy_states(steps)).masked_fill(~steps["action_mask"], float("-inf"))
-        acted = torch.log_softmax(logits, -1).gather(-1, steps["move"].unsqueeze(-1)).squeeze(-1)
-        assert torch.allclose(acted[mask], steps["move_log_prob"][mask], atol=1e-5) == same, move_states
-        assert agent.training and agent.head.module.training  # the mode is restored
-        losses = loss_fn(episodes)
-        assert torch.isfinite(losses["loss_actor"]) and torch.isfinite(losses["loss_baseline"])
-    with pytest.raises(ValueError, match="move_states='clean' is not valid; valid choices: training, acting"):
-        ROEPLoss(agent, move_states="clean")
+    assert torch.allclose(xs[:, :4][strong], torch.tensor(-1 + 2 * 8 / 9), atol=0.05)
+    assert torch.allclose(ys[:, :4][strong], torch.tensor(-1 + 2 * 1 / 7), atol=0.05)
+    moved = head(torch.roll(features, shifts=-6, dims=-1), word, query)  # now column 2
+    assert torch.allclose(moved[:, :maps], visual[:, :maps], atol=1e-5)
+    assert (moved[:, maps:maps + 4][strong] < xs[:, :4][strong] - 1).all()
+    other_word = head(features, torch.randn(2, 10), query)
+    assert not torch.allclose(other_word[:, :4], visual[:, :4])
+    assert torch.allclose(other_word[:, 4:maps], visual[:, 4:maps])  # the generic and named maps ignore the word
 
 
 def test_named_head_adds_the_pretrained_classifier_s_score_of_the_queried_object(named_weights, env):
-    """fusion=detect_named: detect_where's maps plus one, the frozen pretraining classifier's
-    log-probability that each cell shows the queried object (peak and where). It depends on the
-    query's index, not on the learnt word; it is saved with the model and never trained."""
+    """Our head's last map: the frozen pretraining classifier's log-probability that each cell shows
+    the queried object (peak and where). It depends on the query's index, not on the learnt word; it
+    is saved with the model and never trained."""
     torch.manual_seed(0)
-    agent = Agent(named_weights, input_size=RES, fusion="detect_named").eval()
+    agent = Agent(named_weights, input_size=RES, fusion="detect_inventory").eval()
     head = agent.head.module
-    assert agent.head.in_keys == ["features", "word", "query"] and head.out_dim == 3 * (16 + 48 + 1)
+    assert agent.head.in_keys == ["features", "word", "query"] and head.out_dim == 3 * (16 + 48 + 1) + len(NAMES)
     assert {"named_weight", "named_bias"} <= set(head.state_dict()) and not any("named" in n for n, _ in head.named_parameters())
     saved = torch.load(named_weights, weights_only=True)["classifier"]
     features = torch.randn(2, 128, 5, 7)
@@ -399,39 +323,36 @@ def test_named_head_adds_the_pretrained_classifier_s_score_of_the_queried_object
     assert not torch.allclose(head(features, word, query + 1)[:, named], visual[:, named])
     td = env.reset().set("memory", agent.initial_memory(6))
     assert agent.policy()(td)["visual"].shape == (6, head.out_dim)
-    with pytest.raises(ValueError, match="fusion=detect_named needs a backbone file that keeps its pretraining classifier"):
-        Agent("random", input_size=RES, fusion="detect_named")
+    with pytest.raises(ValueError, match="fusion=detect_tally needs a backbone file that keeps its pretraining classifier"):
+        Agent("random", input_size=RES, fusion="detect_tally")
 
 
 def test_inventory_head_adds_what_the_classifier_names_anywhere_in_view(named_weights):
-    """fusion=detect_inventory: detect_named's vector, then for each catalogue object the frozen
+    """fusion=detect_inventory: the maps' vector, then for each catalogue object the frozen
     classifier's highest probability in any cell, whatever is asked: it tells one object in view from
     two, which max-pooled maps cannot."""
     torch.manual_seed(0)
-    named = Agent(named_weights, input_size=RES, fusion="detect_named").eval().head.module
-    torch.manual_seed(0)
     head = Agent(named_weights, input_size=RES, fusion="detect_inventory").eval().head.module
-    assert head.out_dim == named.out_dim + len(NAMES)
+    maps = 3 * (16 + 48 + 1)
     saved = torch.load(named_weights, weights_only=True)["classifier"]
     features = torch.randn(2, 128, 5, 7)
     query, word = torch.tensor([3, 11]), torch.randn(2, 10)
     visual = head(features, word, query)
-    assert torch.allclose(visual[:, :named.out_dim], named(features, word, query), atol=1e-6)
     probs = (torch.einsum("nc,bchw->bnhw", saved["weight"].flatten(1), features)
              + saved["bias"][:, None, None]).softmax(1)
-    assert torch.allclose(visual[:, named.out_dim:], probs[:, 1:].flatten(2).amax(-1), atol=1e-5)
-    assert torch.equal(head(features, torch.randn(2, 10), query + 1)[:, named.out_dim:], visual[:, named.out_dim:])
+    assert torch.allclose(visual[:, maps:], probs[:, 1:].flatten(2).amax(-1), atol=1e-5)
+    assert torch.equal(head(features, torch.randn(2, 10), query + 1)[:, maps:], visual[:, maps:])
     with pytest.raises(ValueError, match="fusion=detect_inventory needs a backbone file that keeps its pretraining classifier"):
         Agent("random", input_size=RES, fusion="detect_inventory")
 
 
 def test_count_head_adds_how_many_other_objects_the_inventory_names(named_weights):
-    """fusion=detect_count: detect_inventory's vector, then the sum of its entries but the queried
-    object's: two other objects named means the queried one is not on the table."""
+    """fusion=detect_tally's head: detect_inventory's vector, then the sum of its entries but the
+    queried object's: two other objects named means the queried one is not on the table."""
     torch.manual_seed(0)
     inventory = Agent(named_weights, input_size=RES, fusion="detect_inventory").eval().head.module
     torch.manual_seed(0)
-    head = Agent(named_weights, input_size=RES, fusion="detect_count").eval().head.module
+    head = Agent(named_weights, input_size=RES, fusion="detect_tally").eval().head.module
     assert head.out_dim == inventory.out_dim + 1
     features = torch.randn(2, 128, 5, 7)
     query, word = torch.tensor([3, 11]), torch.randn(2, 10)
@@ -441,20 +362,18 @@ def test_count_head_adds_how_many_other_objects_the_inventory_names(named_weight
     others = named.sum(-1) - named[torch.arange(2), query]
     assert torch.allclose(visual[:, -1], others, atol=1e-6) and not torch.allclose(visual[:, -1], named.sum(-1))
     assert not torch.allclose(head(features, word, query + 1)[:, -1], visual[:, -1])
-    with pytest.raises(ValueError, match="the count sums the inventory"):
-        perception.DetectorHead(named=torch.load(named_weights, weights_only=True)["classifier"], count=True)
 
 
 def test_tally_reaches_the_predictor_alone_as_the_highest_count_so_far(named_weights, env):
-    """fusion=detect_tally: detect_count's vector, whose last number skips the memory cell; the memory
+    """fusion=detect_tally: the count's vector, whose last number skips the memory cell; the memory
     ends with its highest value so far, which the predictor reads and the move policy and the
     baseline do not."""
     torch.manual_seed(0)
     agent = Agent(named_weights, input_size=RES, fusion="detect_tally", move_input="memory_visual").eval()
     torch.manual_seed(0)
-    count = Agent(named_weights, input_size=RES, fusion="detect_count").eval()
+    inventory = Agent(named_weights, input_size=RES, fusion="detect_inventory").eval()
     features, word, query = torch.randn(2, 128, 5, 7), torch.randn(2, 10), torch.tensor([3, 11])
-    assert torch.equal(agent.visual(features, word, query), count.visual(features, word, query))
+    assert torch.equal(agent.visual(features, word, query)[:, :-1], inventory.visual(features, word, query))
     cell = agent.memory.module
     visual, memory = torch.randn(2, agent.visual_dim), torch.randn(2, MEMORY_DIM + 1)
     out = cell(visual, word, memory)
@@ -482,7 +401,7 @@ def test_tally_reaches_the_predictor_alone_as_the_highest_count_so_far(named_wei
 
 
 def test_the_count_gate_stops_where_two_others_are_named_and_the_predictor_answers_no(named_weights, env):
-    """profile.stop_when_named=N (detect_tally): acting greedily, a step stops where the memory's count
+    """acting.stop_when_named=N (detect_tally): acting greedily, a step stops where the memory's count
     of other objects named exceeds N and the predictor answers no; a count at N, or a yes, is left to
     the other rules; sampled moves never; an agent whose policy plays it stops where the gate says."""
     from roep.modules.agent import NO, StopWhenSure
@@ -514,53 +433,12 @@ def test_the_count_gate_stops_where_two_others_are_named_and_the_predictor_answe
     counted = played[0.0]["memory"][:, -1] > 0
     assert counted.any() and (played[NEVER_NAMED]["move"] != STOP).all()
     assert torch.equal(played[0.0]["move"] == STOP, counted)
-    with pytest.raises(ValueError, match="stop_when_named=1.9 reads detect_tally's count; fusion='detect_count' has none"):
-        Agent(named_weights, input_size=RES, fusion="detect_count", stop_when_named=1.9)
+    with pytest.raises(ValueError, match="stop_when_named=1.9 reads detect_tally's count; fusion='detect_inventory' has none"):
+        Agent(named_weights, input_size=RES, fusion="detect_inventory", stop_when_named=1.9)
     with pytest.raises(ValueError, match=r"stop_when_named=-1.0 is not valid; it must be in \[0, 20\] \(20: never\)"):
         Agent(named_weights, input_size=RES, fusion="detect_tally", stop_when_named=-1.0)
     with pytest.raises(ValueError, match=r"stop_when_sure_from=-1 is not valid; it must be >= 0"):
-        Agent("random", input_size=RES, fusion="detect", stop_when_sure_from=-1)
-
-
-def test_tally_excess_lets_the_predictor_read_two_other_objects_named_on_their_own(named_weights):
-    """tally_excess=k: the predictor also reads k * relu(c - 1.5) of the memory's highest count c; a
-    model without it loads with that weight at zero and answers as before, and learns it only from
-    memories that name two other objects. The other way round is refused, and so is k < 0."""
-    torch.manual_seed(0)
-    plain = Agent(named_weights, input_size=RES, fusion="detect_tally").eval()
-    excess = Agent(named_weights, input_size=RES, fusion="detect_tally", tally_excess=2.0).eval()
-    excess.load_state_dict(widen_predictor(plain.state_dict(), excess, "init_from=plain.pt"))
-    memory = torch.rand(5, MEMORY_DIM + 1)
-    memory[:, -1] = torch.tensor([0.0, 1.0, EXCESS_FROM, 2.0, 2.2])
-    before, predictor = plain.predictor[0].module(memory), excess.predictor[0].module
-    assert torch.allclose(predictor(memory), before, atol=1e-5)
-    predictor(memory[:3]).logsumexp(-1).sum().backward()  # at most one other object named
-    assert torch.all(predictor.weight.grad[:, -1] == 0) and torch.any(predictor.weight.grad[:, :-1] != 0)
-    with torch.no_grad():
-        predictor.weight[:, -1] = torch.tensor([1.0, -1.0])
-    shift = predictor(memory) - before
-    assert torch.allclose(shift[:3], torch.zeros(3, 2), atol=1e-5)
-    assert torch.allclose(shift[3:, 0], torch.tensor([1.0, 1.4]), atol=1e-5)  # 2 * (c - 1.5)
-    with pytest.raises(CheckpointError, match="its predictor reads the tally's excess"):
-        widen_predictor(excess.state_dict(), plain, "init_from=excess.pt")
-    torch.manual_seed(1)
-    plain_start, after_plain = ExistencePredictor(MEMORY_DIM + 1, 2), torch.rand(2)
-    torch.manual_seed(1)
-    excess_start, after_excess = ExistencePredictor(MEMORY_DIM + 1, 2, excess=2.0), torch.rand(2)
-    # from the same random state it starts as the plain one, the column at zero, and draws no more
-    assert torch.equal(excess_start.weight, torch.cat([plain_start.weight, torch.zeros(2, 1)], dim=-1))
-    assert torch.equal(excess_start.bias, plain_start.bias) and torch.equal(after_excess, after_plain)
-    # init_from: a model without it starts any scale, one with it only its own
-    for have, want in ((None, 8.0), (0.0, 8.0), (8.0, 8.0)):
-        saved = {"perception": {} if have is None else {"tally_excess": have}}
-        check_tally_excess(saved, {"perception": {"tally_excess": want}}, "init_from=a.pt")
-    with pytest.raises(CheckpointError, match=r"init_from=a.pt: its predictor reads the tally's excess times 1, this "
-                                              r"run's times 8; give perception.tally_excess=1"):
-        check_tally_excess({"perception": {"tally_excess": True}}, {"perception": {"tally_excess": 8.0}}, "init_from=a.pt")
-    with pytest.raises(ValueError, match="tally_excess=1.0 reads detect_tally's count"):
-        Agent(named_weights, input_size=RES, fusion="detect_count", tally_excess=1.0)
-    with pytest.raises(ValueError, match="tally_excess=-1.0 is not valid"):
-        Agent(named_weights, input_size=RES, fusion="detect_tally", tally_excess=-1.0)
+        Agent("random", input_size=RES, stop_when_sure_from=-1)
 
 
 @pytest.mark.parametrize("fusion", CLASSIFIER_FUSIONS)

@@ -1,41 +1,21 @@
 # The paper's protocol: 256 px frames resized to 224, ImageNet backbone, Adam 1e-4,
 # 900k / 900k / 400k / 400k training episodes and 10k test episodes per test set.
+defaults:
+  - /perception@_global_.perception: paper
+  - /learner@_global_.learner: paper
+  - /acting@_global_.acting: paper
+
 name: paper
-resolution: 256
+resolution: 256  # frame width in pixels
 framing: square  # the whole 58-degree view (the paper does not record its camera)
-input_size: 224
-perception_weights: auto
-fusion: concat  # the paper's head: two 3x3 convs, average pool, query joined in the memory
-move_input: memory  # what the move policy and its baseline read: memory (m_t, the paper's) | memory_visual (ours: m_t beside this view's v_t) | memory_visual_belief (ours: and the predictor's answer logits)
-tally_excess: 0.0  # ours, with detect_tally only (0: none)
-lr: 1.0e-4
-episodes: {L1: 900000, L2: 900000, L3: 400000, L4: 400000}
-baseline_episodes: null  # the baselines' L4: episodes.L4
-parallel_episodes: 32
-episodes_per_update: 32
-log_every: 10000
-checkpoint_every: 50000
-keep_checkpoints: 3
-test_episodes: 10000
-replay_capacity: 1024
-replay_updates: 0  # the paper trains on fresh episodes only
-entropy: 0.0  # entropy bonus of the move policy, relative to REINFORCE (the paper: none)
-advantage: baseline  # what REINFORCE scores a move against: baseline (the paper's b(m_t)) | stop (ours: the reward stopping there would have earned)
-reward: paper  # the move policy's return: paper (+-1 for a right / wrong answer) | probability | clipped_linear (the predictor's probability of the right answer, above chance: IRRL, Li et al. 2023); each + 1/(T+2)
-prediction_loss: final  # where the existence prediction is supervised: final (after the last view, the paper's) | every_step (after each view)
-move_states: training  # what the move policy and its baseline learn on: training (the prediction's states, with the head's dropout: the paper's) | acting (ours: the states they acted on, no dropout)
-learner: reinforce  # the learning rule (roep.learner.LEARNERS): reinforce = the paper's REINFORCE + cross-entropy, with the options above
-actor_lr: null  # the move policy's learning rate (null: lr, as in the paper)
-fresh_actor_stages: []  # stages whose move policy is re-initialised first (the paper: none)
-actor_warmup: 0  # episodes of such a stage before its move policy learns (the paper: none)
-explore: {L1: 0.0, L2: 0.0, L3: 0.0, L4: 0.0}  # stage -> share of episodes acted with random moves, for the prediction only (the paper: none)
-teacher: {L1: 0, L2: 0, L3: 0, L4: 0}  # stage -> episodes at its start acted by the oracle, which the move policy imitates (ground truth in training; the paper: none)
-teacher_seen_pixels: null  # pixels of a partly hidden object that the teacher and the imitation targets count as seeing it (null: evaluate.py's seen_pixels)
-imitation: {L1: 0.0, L2: 0.0, L3: 0.0, L4: 0.0}  # stage -> weight of imitating the oracle's move at every state the policy's own episodes reach (the paper: none)
-imitation_steps: 0  # extra steps of the imitation loss alone on each imitated batch (the move policy only; 0: none)
-imitation_ties: right  # where both sides show the hiding place as soon, the imitation targets say: right (the oracle's circle_right) | split (half each)
-reinforce_weight: {L1: 1.0, L2: 1.0, L3: 1.0, L4: 1.0}  # stage -> weight of the move policy's REINFORCE term after its warm-up (the paper: 1; 0 with imitation: it imitates the oracle alone, DAgger)
-greedy_moves: argmax  # how the learned move policy acts in evaluation: argmax (the paper's) | move_or_stop (ours: stop unless both moves together are likelier)
-stop_when_sure: 1.0  # acting greedily, stop where the predictor is surer of its answer than this: 1.0 never (the paper's)
-stop_when_sure_from: 0  # that gate from the view after this many moves on (0: every view)
-stop_when_named: 20.0  # with detect_tally, stop where more other objects than this are named and the predictor answers no: 20.0 never (the paper's)
+input_size: 224  # the width the backbone reads
+backbone: auto  # auto (ImageNet when it can be had, else a fixed random backbone) | imagenet | random | PATH
+lr: 1.0e-4  # Adam's learning rate
+episodes: {L1: 900000, L2: 900000, L3: 400000, L4: 400000}  # training episodes per stage
+baseline_episodes: null  # the fixed-move baselines' L4; null: episodes.L4
+parallel_episodes: 32  # episodes rendered side by side
+episodes_per_update: 32  # fresh episodes per update
+log_every: 10000  # episodes between logged scalars
+checkpoint_every: 50000  # episodes between checkpoints
+keep_checkpoints: 3  # checkpoints kept per stage
+test_episodes: 10000  # episodes per test set

@@ -3,4 +3,3 @@ level: L2
 episodes: ${profile.episodes.L2}
 alpha: 1.0e-2  # weight of the REINFORCE loss
 beta: 1.0  # weight of the baseline loss
-entropy: ${profile.entropy}  # entropy bonus of the move policy (0 in the paper profile)

@@ -3,4 +3,3 @@ level: L4
 episodes: ${roep.either:${policy.l4_episodes},${profile.episodes.L4}}  # the baselines': profile.baseline_episodes
 alpha: 1.0e-4  # smaller for a stabler last stage (paper IV-C)
 beta: 1.0
-entropy: ${profile.entropy}  # entropy bonus of the move policy (0 in the paper profile)

@@ -1,4 +1,3 @@
-"""Losses: REINFORCE with a learned baseline plus the existence-prediction cross-entropy."""
-from .roep_loss import ADVANTAGES, ROEPLoss
+from .roep_loss import ROEPLoss
 
-__all__ = ["ADVANTAGES", "ROEPLoss"]
+__all__ = ["ROEPLoss"]

@@ -2,16 +2,9 @@
 
 L_p, cross-entropy of the existence prediction after the last step, trains the predictor, memory,
 word embedding and perception head. L_a, REINFORCE with the learned baseline, and L_b, the
-baseline's squared error to the return, read a detached memory (and v_t with move_input=memory_visual,
-and the predictor's answer logits with memory_visual_belief),
+baseline's squared error to the return, read a detached memory (and v_t with move_input=memory_visual),
 so they train only the action head and the baseline. The forward pass is recomputed from the stored
 backbone features of the episodes (the frozen backbone is not run again).
-
-advantage="stop" (not in the paper) scores each move against what stopping at that step would have
-earned, which the predictor's answer there tells exactly in training: R - r_stop(t). With r_stop(t)
-as a baseline for the moves, the estimator stays unbiased (for the stop-or-move choice the gradient
-is sum over moves of grad pi(a) (Q(a) - r_stop)), and the +-1 of a correct or wrong answer cancels
-wherever moving did not change it, leaving the latency cost: the signal to stop once the answer is right.
 
 reward= (not in the paper; Li et al., "Internally Rewarded Reinforcement Learning", ICML 2023) sets the
 return the move policy and its baseline learn from, each with the paper's latency term 1/(T+2):
@@ -19,10 +12,6 @@ paper, +1 / -1 for a right / wrong answer; probability, the predictor's probabil
 answer; clipped_linear, that probability above chance (max(p - 1/2, 0)). The predictor's reward is
 internal: early in a stage it is noisy, and the hard +-1 passes all of that noise to the policy.
 
-move_states= (not in the paper) sets what the move policy and its baseline learn on: training, the
-states of the prediction's forward pass (the head's dropout on), or acting, the states they acted on
-(eval mode: no dropout), so that REINFORCE scores the very probabilities that chose the moves and the
-imitation fits the policy to the inputs it acts on.
 """
 from __future__ import annotations
 
@@ -31,8 +20,8 @@ import torch.nn.functional as F
 from tensordict import TensorDict, TensorDictBase
 from torchrl.objectives import LossModule
 
-from roep.choices import ADVANTAGES, MOVE_STATES, PREDICTION_LOSSES, REWARDS
-from roep.env.roep_env import STOP, episode_reward
+from roep.choices import PREDICTION_LOSSES, REWARDS
+from roep.env.roep_env import episode_reward
 from roep.modules.agent import Agent
 
 CHANCE = 0.5  # a yes / no answer
@@ -56,17 +45,14 @@ class ROEPLoss(LossModule):
     """
 
     def __init__(self, agent: Agent, alpha: float = 1e-2, beta: float = 1.0, train_actor: bool = True,
-                 entropy: float = 0.0, advantage: str = "baseline", reward: str = "paper",
-                 prediction: str = "final", move_states: str = "training"):
+                 entropy: float = 0.0, reward: str = "paper", prediction: str = "final"):
         super().__init__()
-        for name, value, choices in (("advantage", advantage, ADVANTAGES), ("reward", reward, REWARDS),
-                                     ("prediction", prediction, PREDICTION_LOSSES), ("move_states", move_states, MOVE_STATES)):
+        for name, value, choices in (("reward", reward, REWARDS), ("prediction", prediction, PREDICTION_LOSSES)):
             if value not in choices:
                 raise ValueError(f"{name}={value!r} is not valid; valid choices: {', '.join(choices)}")
         self.agent = agent
         self.alpha, self.beta, self.train_actor = float(alpha), float(beta), bool(train_actor)
-        self.entropy, self.advantage, self.reward, self.prediction = float(entropy), advantage, reward, prediction
-        self.move_states = move_states
+        self.entropy, self.reward, self.prediction = float(entropy), reward, prediction
 
     def states(self, steps: TensorDictBase) -> TensorDict:
         """Every step's visual vector v_t [B, T, V] (0 on padding) and memory m_t [B, T, 256] (padding
@@ -85,19 +71,6 @@ class ROEPLoss(LossModule):
             memory = torch.where(mask[:, i, None], new, memory)  # finished episodes keep their memory
             memories.append(memory)
         return TensorDict(visual=visual, memory=torch.stack(memories, dim=1), batch_size=[b, t])
-
-    def policy_states(self, steps: TensorDictBase, states: TensorDictBase | None = None) -> TensorDictBase:
-        """What the move policy and its baseline read: the prediction's `states` (computed here where
-        None) under move_states=training; under acting, the states as acted (eval mode, no gradient)."""
-        if self.move_states == "training":
-            return self.states(steps) if states is None else states
-        agent, training = self.agent, self.agent.training
-        agent.eval()
-        try:
-            with torch.no_grad():
-                return self.states(steps)
-        finally:
-            agent.train(training)
 
     def memories(self, steps: TensorDictBase) -> torch.Tensor:
         """m_t of every step [B, T, 256], recomputed from the stored features; padding keeps the last."""
@@ -143,37 +116,24 @@ class ROEPLoss(LossModule):
         step's move by (0 on padding). The stop rewards, one more pass of the memory, are computed once."""
         steps = episodes["steps"]
         mask = steps["mask"]
-        needs_stop = self.reward != "paper" or self.advantage == "stop"
-        stop = self.stop_rewards(episodes) if needs_stop else None
+        stop = self.stop_rewards(episodes) if self.reward != "paper" else None
         ret = self.returns(episodes, stop).unsqueeze(-1).expand(mask.shape)  # R_t = R: the only reward is the last
-        if self.advantage == "stop":  # stop steps get none: r_stop(t) is their return
-            advantage = torch.where(steps["move"] != STOP, ret - stop, 0.0)
-        else:
-            if value is None:
-                value = self.values(self.policy_states(steps))
-            advantage = ret - value
+        advantage = ret - (self.values(self.states(steps)) if value is None else value)
         return ret, torch.where(mask, advantage, 0.0).detach()
 
     def advantages(self, episodes: TensorDictBase) -> torch.Tensor:
         """[B, T]: what REINFORCE scores each step's move by (0 on padding)."""
         return self.scores(episodes)[1]
 
-    def imitation(self, episodes: TensorDictBase, targets: torch.Tensor | None = None,
-                  states: TensorDictBase | None = None) -> torch.Tensor:
-        """Cross-entropy of the move policy against `targets`, moves [B, T] or probabilities [B, T, 3]
-        (None: the moves the episodes made, a teacher's), over their real steps; like REINFORCE it
-        reads a detached memory, so it trains the action head only. `states`: the episodes'
-        policy_states where they are computed already."""
+    def imitation(self, episodes: TensorDictBase, targets: torch.Tensor | None = None) -> torch.Tensor:
+        """Cross-entropy of the move policy against the moves `targets` [B, T] (None: the moves the
+        episodes made, a teacher's), over their real steps; like REINFORCE it reads a detached memory,
+        so it trains the action head only."""
         steps = episodes["steps"]
         mask = steps["mask"]
-        logits = self.move_logits(self.policy_states(steps) if states is None else states)[mask]
+        logits = self.move_logits(self.states(steps))[mask]
         logits = logits.masked_fill(~steps["action_mask"][mask], float("-inf"))
-        targets = (steps["move"] if targets is None else targets)[mask]
-        if not targets.is_floating_point():
-            return F.cross_entropy(logits, targets)
-        # a disallowed move has no probability and a log-probability of -inf: leave it out of the product
-        log_probs = torch.log_softmax(logits, -1)
-        return -torch.where(targets > 0, targets * log_probs, 0.0).sum(-1).mean()
+        return F.cross_entropy(logits, (steps["move"] if targets is None else targets)[mask])
 
     def forward(self, episodes: TensorDictBase) -> TensorDict:
         agent, steps = self.agent, episodes["steps"]
@@ -193,8 +153,7 @@ class ROEPLoss(LossModule):
         zero = torch.zeros((), dtype=loss_prediction.dtype, device=loss_prediction.device)  # fixed move rules and replayed episodes
         if not self.train_actor:
             return out.update(loss_actor=zero, loss_baseline=zero, loss_entropy=zero)
-        acted = self.policy_states(steps, states)
-        logits = self.move_logits(acted)
+        logits = self.move_logits(states)
         logits = logits.masked_fill(~steps["action_mask"], float("-inf"))
         log_probs = torch.log_softmax(logits, -1)
         log_prob = log_probs.gather(-1, steps["move"].unsqueeze(-1)).squeeze(-1)
@@ -203,7 +162,7 @@ class ROEPLoss(LossModule):
         # zero it before the product, or the gradient turns NaN
         real, allowed = log_probs[mask], steps["action_mask"][mask]
         entropy = -(real.exp() * torch.where(allowed, real, 0.0)).sum(-1).mean()
-        value = self.values(acted)
+        value = self.values(states)
         ret, advantage = self.scores(episodes, value)
         loss_actor = -(log_prob * advantage * mask).sum(1).mean()
         loss_baseline = (((ret - value) ** 2) * mask).sum() / mask.sum()

@@ -6,14 +6,12 @@
     memory -> predictor -> answer_logits -> answer
     memory.detach() -> actor -> move_logits -> move (masked by action_mask)
     memory.detach() -> baseline -> value
-    (move_input=memory_visual, ours: the actor and the baseline read [memory, visual], both detached;
-     memory_visual_belief: also the predictor's answer_logits, how sure it is of its answer now)
+    (move_input=memory_visual, ours: the actor and the baseline read [memory, visual], both detached)
 
 The memory is carried from step to step in the tensordict under "memory" and starts at zero.
 (fusion=detect_tally, ours: v_t's last number, how many objects other than the queried one the view
 names, skips the memory cell; the memory carries its highest value so far as one more entry, which
-the predictor reads and the move policy and the baseline do not; with tally_excess, ours, the
-predictor also reads how far that count goes beyond one other object.)
+the predictor reads and the move policy and the baseline do not.)
 """
 from __future__ import annotations
 
@@ -96,23 +94,22 @@ class MoveOrStop(MaskedCategorical):
         return torch.where(moving.sum(-1) > probs[..., STOP], moving.argmax(-1), STOP)
 
 
-GREEDY = {"argmax": MaskedCategorical, "move_or_stop": MoveOrStop}  # profile.greedy_moves -> the distribution
+GREEDY = {"argmax": MaskedCategorical, "move_or_stop": MoveOrStop}  # acting.greedy_moves -> the distribution
 assert tuple(GREEDY) == GREEDY_MOVES
 RULED_OUT = -1e4  # the logit of a move that StopWhenSure rules out
-EXCESS_FROM = 1.5  # a count above this names two objects besides the queried one (ExistencePredictor)
 NO = ANSWERS.index("no")
 assert NEVER_NAMED == len(NAMES) - 1  # no view names more other objects than the catalogue holds
 
 
 class StopWhenSure(nn.Module):
     """Acting greedily (evaluation), stop wherever the predictor's probability of its own answer exceeds
-    `sure` (profile.stop_when_sure), from the view after `sure_from` moves on (profile.stop_when_sure_from;
+    `sure` (acting.stop_when_sure), from the view after `sure_from` moves on (acting.stop_when_sure_from;
     0: every view): a look cannot change an answer it is that sure of. And, with `named` below
-    NEVER_NAMED (profile.stop_when_named, fusion=detect_tally), wherever the memory's count of other
+    NEVER_NAMED (acting.stop_when_named, fusion=detect_tally), wherever the memory's count of other
     objects named (its last entry) exceeds `named` and the predictor answers no: the reasoning table's
     rule that two objects in view leave nothing hidden, as a world of two objects at most proves the
     query absent once two others are named. The answer must agree, since a query in view that the
-    classifier also names as another object adds to the count (BENCHMARKS.md, session 39). Sampled moves
+    classifier also names as another object adds to the count (BENCHMARKS.md, "Acting"). Sampled moves
     (training) are left as they are."""
 
     def __init__(self, sure: float, sure_from: int = 0, named: float = NEVER_NAMED):
@@ -132,37 +129,7 @@ class StopWhenSure(nn.Module):
         return torch.where(stop.unsqueeze(-1), stop_only, move_logits)
 
 
-class ExistencePredictor(nn.Linear):
-    """The existence predictor, linear in the memory. excess > 0 (tally_excess, with detect_tally): it
-    also reads excess * relu(c - EXCESS_FROM) of the memory's last entry c, the highest count so far of
-    other objects named. That is zero unless a view has named two objects besides the queried one,
-    which in a world of two objects at most proves it absent; so its weight learns that rule alone,
-    where the count's own weight must also fit one other object and a half-hidden second. Adam's steps
-    do not grow with a gradient's scale, so the scale multiplies how far each step moves that rule's
-    logit (BENCHMARKS.md, sessions 31-32). Its parameters keep nn.Linear's names, one input column
-    more, and start as the plain predictor's would from the same random state, that column at zero:
-    a run with it is one without it until a view names two others."""
-
-    def __init__(self, in_features: int, out_features: int, excess: float = 0.0):
-        self.excess = excess  # read by reset_parameters, which nn.Linear's __init__ calls
-        super().__init__(in_features + (excess > 0), out_features)
-
-    def reset_parameters(self) -> None:
-        if self.excess <= 0:
-            return super().reset_parameters()
-        plain = nn.Linear(self.in_features - 1, self.out_features)  # draws what the plain predictor draws
-        with torch.no_grad():
-            self.weight.copy_(torch.cat([plain.weight, plain.weight.new_zeros(self.out_features, 1)], dim=-1))
-            self.bias.copy_(plain.bias)
-
-    def forward(self, memory: torch.Tensor) -> torch.Tensor:
-        if self.excess > 0:
-            memory = torch.cat([memory, self.excess * torch.relu(memory[..., -1:] - EXCESS_FROM)], dim=-1)
-        return super().forward(memory)
-
-
-MOVE_KEYS = {"memory": ["memory"], "memory_visual": ["memory", "visual"],
-             "memory_visual_belief": ["memory", "visual", "answer_logits"]}
+MOVE_KEYS = {"memory": ["memory"], "memory_visual": ["memory", "visual"]}
 assert tuple(MOVE_KEYS) == MOVE_INPUTS
 
 
@@ -182,13 +149,9 @@ class Agent(nn.Module):
 
     def __init__(self, weights: str = "auto", input_size: int = 224, dropout: float = 0.18, fusion: str = "concat",
                  autocast: bool = False, move_input: str = "memory", greedy_moves: str = "argmax",
-                 stop_when_sure: float = NEVER_SURE, classifier: dict | None = None, tally_excess: float = 0.0,
+                 stop_when_sure: float = NEVER_SURE, classifier: dict | None = None,
                  stop_when_sure_from: int = 0, stop_when_named: float = NEVER_NAMED):
         super().__init__()
-        if tally_excess < 0:
-            raise ValueError(f"tally_excess={tally_excess!r} is not valid; it must be >= 0 (0: none)")
-        if tally_excess and fusion != "detect_tally":
-            raise ValueError(f"tally_excess={tally_excess!r} reads detect_tally's count; fusion={fusion!r} has none")
         if greedy_moves not in GREEDY:
             raise ValueError(f"greedy_moves={greedy_moves!r} is not valid; valid choices: {', '.join(GREEDY)}")
         if not 0.5 <= stop_when_sure <= NEVER_SURE:
@@ -205,7 +168,7 @@ class Agent(nn.Module):
         self.stop_when_sure_from, self.stop_when_named = stop_when_sure_from, stop_when_named
         self.backbone = TensorDictModule(Backbone(weights, input_size, autocast), in_keys=["pixels"],
                                          out_keys=["features"])
-        # fusion=detect_named's frozen classifier: the weights file's (a checkpoint passes its own)
+        # our heads' frozen classifier: the weights file's (a checkpoint passes its own)
         classifier = self.backbone.module.pretrained_classifier if classifier is None else classifier
         head = perception_head(fusion, dropout, WORD_DIM, classifier)
         self.head = TensorDictModule(head, in_keys=head_inputs(fusion), out_keys=["visual"])
@@ -216,13 +179,12 @@ class Agent(nn.Module):
         self.memory = TensorDictModule(MemoryCell(head.out_dim, tally=tally), in_keys=["visual", "word", "memory"],
                                        out_keys=["memory"])
         self.predictor = TensorDictSequential(
-            TensorDictModule(ExistencePredictor(self.memory_dim, len(ANSWERS), tally_excess), in_keys=["memory"],
-                             out_keys=["answer_logits"]),
+            TensorDictModule(nn.Linear(self.memory_dim, len(ANSWERS)), in_keys=["memory"], out_keys=["answer_logits"]),
             TensorDictModule(Argmax(), in_keys=["answer_logits"], out_keys=["answer"]),
         )
         self.move_keys = move_keys(move_input)
         # what the move policy and the baseline read of each: detect_tally's count stays out of both
-        widths = {"memory": MEMORY_DIM, "visual": head.out_dim - tally, "answer_logits": len(ANSWERS)}
+        widths = {"memory": MEMORY_DIM, "visual": head.out_dim - tally}
         move_widths = [widths[key] for key in self.move_keys]
         gate = ([TensorDictModule(StopWhenSure(stop_when_sure, stop_when_sure_from, stop_when_named),
                                   in_keys=["move_logits", "answer_logits", "moves", "memory"], out_keys=["move_logits"])]
@@ -252,16 +214,15 @@ class Agent(nn.Module):
         return TensorDictSequential(self.perceive(), self.predictor, self.baseline, mover or self.actor)
 
     def visual(self, features: torch.Tensor, word: torch.Tensor, query: torch.Tensor) -> torch.Tensor:
-        """The perception head on stored backbone features (the word matters unless fusion=concat, the
-        query's index where fusion=detect_named)."""
+        """The perception head on stored backbone features (the word and the query's index matter
+        unless fusion=concat)."""
         inputs = {"features": features, "word": word, "query": query}
         return self.head.module(*(inputs[key] for key in self.head.in_keys))
 
     def move_inputs(self, states) -> list[torch.Tensor]:
         """What the move policy and its baseline read (move_keys) of recomputed `states` (the loss's:
-        memory and visual), the predictor's answer_logits computed from the memory where they read them."""
-        return [self.predictor[0].module(states["memory"]) if key == "answer_logits" and key not in states.keys()
-                else states[key] for key in self.move_keys]
+        memory and visual)."""
+        return [states[key] for key in self.move_keys]
 
     def reset_move_policy(self) -> None:
         """Re-initialise the action head and the baseline: a policy that earlier stages taught never

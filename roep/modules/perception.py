@@ -18,7 +18,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from roep.choices import CLASSIFIER_FUSIONS, COUNTING_FUSIONS, FUSIONS, check_weights
+from roep.choices import FUSIONS, check_weights
 
 log = logging.getLogger(__name__)
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
@@ -182,109 +182,69 @@ class FeatureMemo:
 
 
 class PerceptionHead(nn.Module):
-    """Dropout, conv 3x3 128->256, ELU, dropout, conv 3x3 256->256, ELU, global average pool.
-
-    fusion="concat" is the paper's: the query joins only in the memory cell. fusion="film" (ours, a
-    model option) also scales and shifts the second conv's channels by the query word before the ELU
-    and the pooling (FiLM), so that the pooled vector can say whether the queried object is in view.
-    """
+    """fusion="concat", the paper's: dropout, conv 3x3 128->256, ELU, dropout, conv 3x3 256->256, ELU,
+    global average pool; the query joins only in the memory cell."""
 
     out_dim = VISUAL_DIM
 
-    def __init__(self, dropout: float = 0.18, fusion: str = "concat", word_dim: int = 10):
+    def __init__(self, dropout: float = 0.18):
         super().__init__()
-        if fusion not in ("concat", "film"):
-            raise ValueError(f"PerceptionHead has no fusion {fusion!r}; valid: concat, film")
-        self.fusion = fusion
         self.conv1 = nn.Sequential(nn.Dropout(dropout), nn.Conv2d(FEATURE_CHANNELS, VISUAL_DIM, 3, padding=1), nn.ELU())
         self.conv2 = nn.Sequential(nn.Dropout(dropout), nn.Conv2d(VISUAL_DIM, VISUAL_DIM, 3, padding=1))
-        if fusion == "film":
-            self.film = nn.Linear(word_dim, 2 * VISUAL_DIM)
-            nn.init.zeros_(self.film.weight)  # starts as the identity modulation
-            nn.init.zeros_(self.film.bias)
 
-    def forward(self, features: torch.Tensor, word: torch.Tensor | None = None) -> torch.Tensor:
-        x = self.conv2(self.conv1(features))
-        if self.fusion == "film":
-            gamma, beta = self.film(word).unsqueeze(-1).unsqueeze(-1).chunk(2, dim=1)
-            x = (1 + gamma) * x + beta
-        return F.elu(x).mean(dim=(-2, -1))
+    def forward(self, features: torch.Tensor) -> torch.Tensor:
+        return F.elu(self.conv2(self.conv1(features))).mean(dim=(-2, -1))
 
 
 class DetectorHead(nn.Module):
-    """fusion="detect" (ours, a model option): the query word picks `queried` linear detectors that
-    score every cell of the backbone's feature grid, plus `generic` query-independent 1x1 maps (what
-    else is in view, e.g. a large object something could hide behind); each map is max-pooled.
+    """Ours (fusion="detect_inventory" and "detect_tally"): the query word picks `queried` linear
+    detectors that score every cell of the backbone's feature grid, plus `generic` query-independent
+    1x1 maps (what else is in view, e.g. a large object something could hide behind), plus one map of
+    the backbone file's frozen pretraining classifier: its log-probability that each cell shows the
+    queried object. Each map is max-pooled and gives where it peaks (a soft-argmax, an (x, y) in
+    [-1, 1] across the view); then, for each catalogue object, the classifier's highest probability in
+    any cell (the inventory: what the view shows by name).
 
-    Max pooling keeps an object of a few pixels as strong as a large one (the paper's average pool
-    dilutes it 1:256), and a linear read-out of the features learns from far fewer episodes than
-    the paper's two 3x3 convolutions (BENCHMARKS.md), at a tenth of their cost.
+    Why each part (BENCHMARKS.md, "Perception"): max pooling keeps an object of a few pixels as strong
+    as a large one (the paper's average pool dilutes it 1:256), and a linear read-out learns from far
+    fewer episodes than two 3x3 convolutions; which way to circle depends on where the occluder
+    stands; the classifier learnt from every pixel's label, where the detectors learn only from the
+    existence answer; max-pooled maps say that something is in view, not how many things, which the
+    inventory does.
 
-    fusion="detect_where" (where=True) adds where each map peaks: its soft-argmax, an (x, y) in
-    [-1, 1] across the view. Pooling alone says what is in view but not where, and which way to
-    circle the table depends on where the occluder stands (BENCHMARKS.md, "Which side to look from").
-
-    fusion="detect_named" (named=the backbone's pretraining classifier) adds one more map, with its
-    peak and where: the frozen classifier's log-probability that each cell shows the queried object.
-    The classifier learnt from every pixel's segmentation label; the query detectors learn only from
-    the existence answer, and confuse small objects with one another (BENCHMARKS.md, session 16).
-
-    fusion="detect_inventory" (inventory=True) adds, beside detect_named's maps, what the view shows by
-    name: for each catalogue object the classifier's highest probability in any cell. Max-pooled maps
-    say that something is in view, not how many things: with two objects in view nothing can hide
-    behind either (a scene holds two at most), with one large one the queried object may (BENCHMARKS.md,
-    session 19).
-
-    fusion="detect_count" (count=True) adds, after the inventory, one number: how many objects other
-    than the queried one it names (the sum of their entries). With two others named, the queried
-    object is not on the table; one weight can learn that for every pair, where the inventory's
-    entries each need their own (BENCHMARKS.md, session 25). fusion="detect_tally" computes the same
-    vector; the agent routes its last number to the predictor alone (roep.modules.agent.MemoryCell).
+    count=True (detect_tally) adds one number: how many objects other than the queried one the
+    inventory names (the sum of their entries). The agent routes it to the predictor alone
+    (roep.modules.agent.MemoryCell): with two others named, the query is not on the table.
     """
 
-    def __init__(self, dropout: float = 0.18, word_dim: int = 10, queried: int = 16, generic: int = 48,
-                 where: bool = False, named: dict | None = None, inventory: bool = False, count: bool = False):
+    def __init__(self, classifier: dict, dropout: float = 0.18, word_dim: int = 10, queried: int = 16,
+                 generic: int = 48, count: bool = False):
         super().__init__()
-        if inventory and named is None:
-            raise ValueError("the inventory reads the pretraining classifier: pass named")
-        if count and not inventory:
-            raise ValueError("the count sums the inventory: pass inventory=True")
-        self.queried, self.where, self.named, self.inventory = queried, where, named is not None, inventory
-        self.count = count
-        self.out_dim = (queried + generic + self.named) * (3 if where else 1)
-        if inventory:
-            self.out_dim += named["bias"].numel() - 1 + count  # one per catalogue object (class 0: none)
+        self.queried, self.count = queried, count
+        self.out_dim = (queried + generic + 1) * 3 + classifier["bias"].numel() - 1 + count  # class 0: none
         self.dropout = nn.Dropout(dropout)
         self.detectors = nn.Linear(word_dim, queried * (FEATURE_CHANNELS + 1))  # weights and bias per map
         self.generic = nn.Conv2d(FEATURE_CHANNELS, generic, 1)
-        if self.named:  # buffers: saved with the model, never trained
-            self.register_buffer("named_weight", named["weight"].detach().flatten(1).clone())  # classes x channels
-            self.register_buffer("named_bias", named["bias"].detach().clone())
+        # buffers: saved with the model, never trained
+        self.register_buffer("named_weight", classifier["weight"].detach().flatten(1).clone())  # classes x channels
+        self.register_buffer("named_bias", classifier["bias"].detach().clone())
 
-    def forward(self, features: torch.Tensor, word: torch.Tensor, query: torch.Tensor | None = None) -> torch.Tensor:
+    def forward(self, features: torch.Tensor, word: torch.Tensor, query: torch.Tensor) -> torch.Tensor:
         x = self.dropout(features)
         detectors = self.detectors(word).view(*word.shape[:-1], self.queried, FEATURE_CHANNELS + 1)
         scores = torch.einsum("...kc,...chw->...khw", detectors[..., :-1], x) + detectors[..., -1:, None]
-        maps = [scores, F.elu(self.generic(x))]
-        if self.named:
-            logp = self.named_logp(features)
-            maps.append(self.named_map(logp, query))
-        maps = torch.cat(maps, dim=-3).flatten(-2)
-        pooled = maps.amax(-1)
-        if self.where:
-            h, w = x.shape[-2:]
-            weights = maps.softmax(-1)
-            ys, xs = torch.meshgrid(torch.linspace(-1, 1, h, device=x.device),
-                                    torch.linspace(-1, 1, w, device=x.device), indexing="ij")
-            pooled = torch.cat([pooled, weights @ xs.flatten().to(weights.dtype),
-                                weights @ ys.flatten().to(weights.dtype)], dim=-1)
-        if self.inventory:
-            inventory = self.named_inventory(logp)
-            pooled = torch.cat([pooled, inventory], dim=-1)
-            if self.count:
-                queried = inventory.gather(-1, query.long().unsqueeze(-1))
-                pooled = torch.cat([pooled, inventory.sum(-1, keepdim=True) - queried], dim=-1)
-        return pooled
+        logp = self.named_logp(features)
+        maps = torch.cat([scores, F.elu(self.generic(x)), self.named_map(logp, query)], dim=-3).flatten(-2)
+        h, w = x.shape[-2:]
+        weights = maps.softmax(-1)
+        ys, xs = torch.meshgrid(torch.linspace(-1, 1, h, device=x.device),
+                                torch.linspace(-1, 1, w, device=x.device), indexing="ij")
+        inventory = self.named_inventory(logp)
+        pooled = [maps.amax(-1), weights @ xs.flatten().to(weights.dtype), weights @ ys.flatten().to(weights.dtype),
+                  inventory]
+        if self.count:
+            pooled.append(inventory.sum(-1, keepdim=True) - inventory.gather(-1, query.long().unsqueeze(-1)))
+        return torch.cat(pooled, dim=-1)
 
     def named_logp(self, features: torch.Tensor) -> torch.Tensor:
         """[..., classes, h, w]: the frozen classifier's log-probabilities per cell (class 0: none)."""
@@ -293,15 +253,12 @@ class DetectorHead(nn.Module):
 
     @staticmethod
     def named_inventory(logp: torch.Tensor) -> torch.Tensor:
-        """[..., objects]: each catalogue object's highest probability in any cell (fusion=detect_inventory)."""
+        """[..., objects]: each catalogue object's highest probability in any cell."""
         return logp[..., 1:, :, :].flatten(-2).amax(-1).exp()
 
     @staticmethod
     def named_map(logp: torch.Tensor, query: torch.Tensor) -> torch.Tensor:
         """[..., 1, h, w]: log p(the queried object | cell) by the frozen classifier."""
-        if query is None:
-            raise ValueError("the classifier's heads (fusion=detect_named, detect_inventory, detect_count, detect_tally) read the "
-                             "query word's index: pass query")
         index = (query.long() + 1).reshape(*query.shape, 1, 1, 1).expand(*query.shape, 1, *logp.shape[-2:])
         return logp.gather(-3, index)
 
@@ -310,27 +267,22 @@ NAMED_FLOOR = 20.0  # log-probabilities below -20 read as -20: the map's scale s
 
 
 def head_inputs(fusion: str) -> list[str]:
-    """The keys the head for `fusion` reads, in order (the word unless concat, the query's index where the
-    head reads the pretraining classifier)."""
-    if fusion in CLASSIFIER_FUSIONS:
-        return ["features", "word", "query"]
-    return ["features"] if fusion == "concat" else ["features", "word"]
+    """The keys the head for `fusion` reads, in order."""
+    return ["features"] if fusion == "concat" else ["features", "word", "query"]
 
 
 def perception_head(fusion: str = "concat", dropout: float = 0.18, word_dim: int = 10,
                     classifier: dict | None = None) -> nn.Module:
-    """The trainable head for `fusion` (one of FUSIONS); its `out_dim` is the visual vector's size.
-    detect_named, detect_inventory, detect_count and detect_tally need `classifier`, the backbone file's pretraining classifier
-    (Backbone.pretrained_classifier)."""
+    """The trainable head for `fusion` (one of FUSIONS); its `out_dim` is the visual vector's size. Ours
+    need `classifier`, the backbone file's pretraining classifier (Backbone.pretrained_classifier).
+
+    A head of one's own: an nn.Module with `out_dim` whose forward reads head_inputs' keys, added here
+    and to roep.choices.FUSIONS."""
     if fusion not in FUSIONS:
         raise ValueError(f"unknown fusion {fusion!r}; valid: {', '.join(FUSIONS)}")
-    if fusion in CLASSIFIER_FUSIONS:
-        if classifier is None:
-            raise ValueError(f"perception.fusion={fusion} needs a backbone file that keeps its pretraining "
-                             "classifier (python -m roep.pretrain saves it; --classifier-for adds one to an older file)")
-        return DetectorHead(dropout, word_dim, where=True, named=classifier,
-                            inventory=fusion == "detect_inventory" or fusion in COUNTING_FUSIONS,
-                            count=fusion in COUNTING_FUSIONS)
-    if fusion in ("detect", "detect_where"):
-        return DetectorHead(dropout, word_dim, where=fusion == "detect_where")
-    return PerceptionHead(dropout, fusion, word_dim)
+    if fusion == "concat":
+        return PerceptionHead(dropout)
+    if classifier is None:
+        raise ValueError(f"perception.fusion={fusion} needs a backbone file that keeps its pretraining "
+                         "classifier (python -m roep.pretrain saves it; --classifier-for adds one to an older file)")
+    return DetectorHead(classifier, dropout, word_dim, count=fusion == "detect_tally")

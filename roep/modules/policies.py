@@ -14,7 +14,7 @@ import torch
 from torch import nn
 from tensordict.nn import TensorDictModule
 
-from roep.choices import IMITATION_TIES, POLICIES
+from roep.choices import POLICIES
 from roep.env.roep_env import CIRCLE_LEFT, CIRCLE_RIGHT, MAX_MOVES, STOP, VIEW_DELTA
 from roep.objects import CATALOG, NAMES, size_rank
 from roep.scenes.geometry import NUM_VIEWS, Silhouette, camera_pose, visible_fraction
@@ -211,24 +211,6 @@ def oracle_moves(episodes, seen: Seen = SEEN) -> torch.Tensor:
     labels = torch.full(mask.shape, STOP, dtype=torch.int64, device=mask.device)
     labels[i, k] = torch.tensor([first for first, *_ in best], dtype=torch.int64, device=mask.device)
     return labels
-
-
-def oracle_targets(episodes, seen: Seen = SEEN, ties: str = "right") -> torch.Tensor:
-    """What the move policy imitates at every real step of `episodes`: `ties`="right", the oracle's
-    moves [B, T] (oracle_moves); "split", [B, T, 3] probabilities shared equally by its best moves, so
-    that where both sides show the hiding place as soon, neither is taught over the other."""
-    if ties == "right":
-        return oracle_moves(episodes, seen)
-    if ties not in IMITATION_TIES:
-        raise ValueError(f"unknown ties {ties!r}; valid: {', '.join(IMITATION_TIES)}")
-    mask = episodes["steps", "mask"]
-    targets = torch.zeros((*mask.shape, 3), device=mask.device)
-    targets[..., STOP] = 1.0  # padding, never scored
-    i, k, best = best_moves_at_real_steps(episodes, seen)
-    targets[i, k] = 0.0
-    for row, (ii, kk) in enumerate(zip(i.tolist(), k.tolist())):
-        targets[ii, kk, list(best[row])] = 1.0 / len(best[row])
-    return targets
 
 
 def mover(policy: str, agent, seen: Seen = SEEN) -> TensorDictModule:

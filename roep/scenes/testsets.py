@@ -3,7 +3,7 @@
 Every test set is drawn from its own fixed seed, far from the training seeds, so every model (and
 every baseline) meets the very same episodes: comparisons between models are paired. The validation
 sets ("L4-validation") are drawn like the plain ones from seeds of their own: a setting that only
-changes evaluation (profile.stop_when_sure) is chosen on them, and the test sets then report it.
+changes evaluation (acting.stop_when_sure) is chosen on them, and the test sets then report it.
 """
 from __future__ import annotations
 
