@@ -63,6 +63,21 @@ def check_overrides(argv, schema, groups=GROUPS, choices=None) -> None:
                 check_seed(value)
 
 
+def moved(key: str) -> str:
+    """Where a method setting that profiles once held lives now: its group (conf/perception, learner, acting)."""
+    from roep.config import ActingConfig, LearnerConfig, PerceptionConfig
+
+    parent, _, name = key.partition(".")
+    name = name.split(".")[0]
+    if parent != "profile":
+        return ""
+    name = {"learner": "name", "perception_weights": "backbone"}.get(name, name)
+    for group, schema in (("perception", PerceptionConfig), ("learner", LearnerConfig), ("acting", ActingConfig)):
+        if name in schema.__dataclass_fields__:
+            return f" ({name} is a setting of the {group} group now: {group}.{name})"
+    return " (it is profile.backbone now)" if name == "backbone" else ""
+
+
 def composition_error(exc: Exception, base=None) -> ConfigError:
     """Hydra's and OmegaConf's many-line composition errors as one line naming the value; `base`, the
     config without overrides, names the valid keys where a key is unknown."""
@@ -81,7 +96,7 @@ def composition_error(exc: Exception, base=None) -> ConfigError:
         node = OmegaConf.select(base, parent) if base is not None and parent else None
         if isinstance(node, DictConfig):
             valid = ", ".join(map(str, node))
-            return ConfigError(f"unknown setting {omega.full_key!r}; valid keys of {parent}: {valid}")
+            return ConfigError(f"unknown setting {omega.full_key!r}; valid keys of {parent}: {valid}{moved(omega.full_key)}")
         if is_dataclass(getattr(omega, "object_type", None)):
             valid = ", ".join(f.name for f in fields(omega.object_type))
             return ConfigError(f"unknown setting {omega.full_key!r}; valid keys there: {valid}")

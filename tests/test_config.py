@@ -7,8 +7,8 @@ from omegaconf import OmegaConf
 
 from conftest import ROOT
 from roep.choices import CLASSIFIER_FUSIONS
-from roep.config import (ConfigError, LoggerConfig, PolicyConfig, ProfileConfig, StageConfig, TrainConfig, register,
-                         validate)
+from roep.config import (ActingConfig, ConfigError, LearnerConfig, LoggerConfig, PerceptionConfig, PolicyConfig,
+                         ProfileConfig, StageConfig, TrainConfig, register, validate)
 
 register()
 CONF = ROOT / "conf"
@@ -20,19 +20,57 @@ def make(*overrides):
 
 
 @pytest.mark.parametrize("group,schema", [("profile", ProfileConfig), ("stage", StageConfig),
-                                          ("policy", PolicyConfig), ("logger", LoggerConfig)])
+                                          ("policy", PolicyConfig), ("logger", LoggerConfig),
+                                          ("learner", LearnerConfig), ("acting", ActingConfig)])
 def test_yaml_matches_dataclass(group, schema):
     files = sorted((CONF / group).glob("*.yaml"))
     assert files
     for path in files:
-        keys = set(yaml.safe_load(path.read_text()))
+        keys = set(yaml.safe_load(path.read_text())) - {"defaults"}
         assert keys == set(schema.__dataclass_fields__), path.name
+
+
+def test_perception_is_its_group_and_the_backbone_the_profiles():
+    """conf/perception/ holds the head's keys, config.yaml the backbone's (which the profile names)."""
+    top = yaml.safe_load((CONF / "config.yaml").read_text())["perception"]
+    for path in sorted((CONF / "perception").glob("*.yaml")):
+        assert set(yaml.safe_load(path.read_text())) | set(top) == set(PerceptionConfig.__dataclass_fields__), path.name
+
+
+@pytest.mark.parametrize("group,schema", [("perception", PerceptionConfig), ("learner", LearnerConfig),
+                                          ("acting", ActingConfig)])
+def test_each_groups_paper_option_is_the_paper(group, schema):
+    """The dataclasses' defaults are the paper's method (roep.config), and each group's paper option
+    sets exactly them: a head on concat features, REINFORCE + cross-entropy alone, argmax acting."""
+    paper = yaml.safe_load((CONF / group / "paper.yaml").read_text())
+    assert paper == {key: value for key, value in OmegaConf.to_container(OmegaConf.structured(schema)).items()
+                     if key in paper}
+    ours = yaml.safe_load((CONF / group / "ours.yaml").read_text())
+    assert ours != paper  # the quick reproduction departs in every group
+
+
+def test_paper_groups_are_the_papers_method():
+    cfg = make("profile=quick", "perception=paper", "learner=paper", "acting=paper", "perception.weights=random")
+    assert cfg.perception.fusion == "concat" and cfg.perception.move_input == "memory"  # the actor reads the memory only
+    assert cfg.learner.actor_lr is None and cfg.learner.reward == "paper" and cfg.learner.entropy == 0.0
+    assert cfg.learner.replay_updates == 0 and cfg.learner.fresh_actor_stages == []
+    assert not cfg.learner.teacher and not cfg.learner.imitation and not cfg.learner.explore  # no oracle, no random moves
+    assert cfg.acting.greedy_moves == "argmax" and cfg.acting.stop_when_sure == 1.0 and cfg.acting.stop_when_named == 20
+    assert cfg.profile.episodes.L4 == make("profile=quick").profile.episodes.L4  # the budget stays the profile's
+    validate(cfg)
+
+
+def test_a_profile_picks_its_groups():
+    quick, paper = make("profile=quick"), make("profile=paper")
+    assert quick.perception.fusion == "detect_tally" and quick.learner.teacher.L3 > 0 and quick.acting.stop_when_sure < 1
+    assert paper.perception.fusion == "concat" and not paper.learner.teacher and paper.acting.greedy_moves == "argmax"
+    assert make("profile=quick", "learner=paper").learner.replay_updates == 0  # the command line picks over the profile
 
 
 @pytest.mark.parametrize("profile", ["smoke", "quick", "paper"])
 @pytest.mark.parametrize("policy", ["learned", "passive", "random", "exhaustive"])
 def test_every_combination_composes_and_validates(profile, policy):
-    # a random backbone where the profile's head can take one (detect_named reads its file's classifier)
+    # a random backbone where the profile's head can take one (detect_tally reads its file's classifier)
     own = make(f"profile={profile}").perception.fusion in CLASSIFIER_FUSIONS
     cfg = make(f"profile={profile}", f"policy={policy}", *([] if own else ["perception.weights=random"]))
     obj = OmegaConf.to_object(cfg)
@@ -45,15 +83,11 @@ def test_paper_profile_is_the_paper_protocol():
     cfg = make("profile=paper")
     assert [cfg.stages[s].episodes for s in ("L1", "L2", "L3", "L4")] == [900_000, 900_000, 400_000, 400_000]
     assert [cfg.stages[s].alpha for s in ("L1", "L2", "L3", "L4")] == [1e-2, 1e-2, 1e-2, 1e-4]
-    assert cfg.optim.lr == 1e-4 and cfg.profile.test_episodes == 10_000
+    assert cfg.profile.lr == 1e-4 and cfg.profile.test_episodes == 10_000
     assert cfg.profile.resolution == 256 and cfg.perception.input_size == 224 and cfg.perception.weights == "auto"
     assert cfg.perception.dropout == 0.18
-    assert cfg.optim.actor_lr is None and cfg.profile.fresh_actor_stages == [] and cfg.profile.replay_updates == 0
-    assert all(cfg.stages[s].entropy == 0.0 for s in ("L1", "L2", "L3", "L4"))
-    assert cfg.perception.fusion == "concat" and set(cfg.profile.explore.values()) == {0.0}
-    assert cfg.perception.move_input == "memory"  # the actor reads the memory only
-    assert set(cfg.profile.teacher.values()) == {0} and set(cfg.profile.imitation.values()) == {0.0}  # no teacher
-    assert cfg.profile.advantage == "baseline"
+    for group in ("perception", "learner", "acting"):  # the paper's method in every group
+        assert cfg[group] == OmegaConf.merge(cfg[group], yaml.safe_load((CONF / group / "paper.yaml").read_text()))
 
 
 def test_stage_overrides():
@@ -83,7 +117,7 @@ def _hydra_run_dir(*overrides):
 
 
 def test_run_dir_names_the_experiment():
-    from roep.experiment import default_run_dir
+    from roep.bookkeeping import default_run_dir
 
     cfg = make("profile=smoke", "policy=random", "holdout=21", "seed=2")
     assert cfg.run_dir is None  # Hydra's output directory, named after the experiment
@@ -108,43 +142,35 @@ def test_evaluate_config_matches_dataclass():
     (["perception.weights=/no/such.pt"], "perception.weights='/no/such.pt' is not valid"),
     (["init_from=/no/such.pt"], "init_from='/no/such.pt': no such checkpoint file"),
     (["profile.resolution=8"], "profile.resolution=8 is not valid"),
-    (["profile.tally_excess=4"], "perception.tally_excess=4.0 reads detect_tally's count; perception.fusion="
-                                 "detect has none"),
-    (["profile.tally_excess=-1"], "perception.tally_excess=-1.0 is not valid; it must be >= 0"),
-    (["perception.fusion=sum"], "perception.fusion='sum' is not valid; valid choices: concat, film, detect"),
-    (["perception.fusion=detect_named"], "perception.fusion=detect_named needs a backbone file that keeps its "
-                                         "pretraining classifier; perception.weights="),
-    (["perception.fusion=detect_inventory"], "perception.fusion=detect_inventory needs a backbone file that keeps "
+    (["perception.fusion=sum"], "perception.fusion='sum' is not valid; valid choices: concat, detect_inventory, "
+                                "detect_tally"),
+    (["perception.fusion=detect_inventory", "perception.weights=random", "acting=paper"], "perception.fusion=detect_inventory needs a backbone file that keeps "
                                              "its pretraining classifier; perception.weights="),
-    (["profile.move_states=clean"], "profile.move_states='clean' is not valid; valid choices: training, acting"),
-    (["profile.move_input=view"], "perception.move_input='view' is not valid; valid choices: memory, memory_visual, memory_visual_belief"),
+    (["perception.move_input=view"], "perception.move_input='view' is not valid; valid choices: memory, memory_visual"),
     (["seed=1000000"], "seed=1000000 is not valid; it must be an integer in [0, 1000000)"),
-    (["optim.actor_lr=0"], "optim.actor_lr=0.0 is not valid"),
-    (["profile.fresh_actor_stages=[L5]"], "profile.fresh_actor_stages='L5' is not valid; valid choices: L1"),
-    (["profile.entropy=-1"], "entropy=-1.0 must be >= 0"),
-    (["profile.advantage=td"], "profile.advantage='td' is not valid; valid choices: baseline, stop"),
-    (["profile.actor_warmup=-1"], "profile.actor_warmup=-1 is not valid; it must be an integer >= 0"),
-    (["+profile.explore.L5=0.5"], "profile.explore='L5' is not valid; valid choices: L1"),
-    (["profile.explore={L3: 1.0}"], "profile.explore.L3=1.0 is not valid; it must be in [0, 1)"),
-    (["profile.teacher={L3: -1}"], "profile.teacher.L3=-1 is not valid; it must be an integer >= 0"),
-    (["+profile.teacher.L5=8"], "profile.teacher='L5' is not valid; valid choices: L1"),
-    (["profile.imitation={L4: -0.5}"], "profile.imitation.L4=-0.5 is not valid; it must be >= 0"),
-    (["profile.reinforce_weight={L3: -1.0}"], "profile.reinforce_weight.L3=-1.0 is not valid; it must be >= 0"),
+    (["learner.actor_lr=0"], "learner.actor_lr=0.0 is not valid"),
+    (["learner.fresh_actor_stages=[L5]"], "learner.fresh_actor_stages='L5' is not valid; valid choices: L1"),
+    (["learner.entropy=-1"], "learner.entropy=-1.0 is not valid; it must be >= 0"),
+    (["learner.reward=bonus"], "learner.reward='bonus' is not valid; valid choices: paper, probability"),
+    (["learner.prediction_loss=all"], "learner.prediction_loss='all' is not valid; valid choices: final, every_step"),
+    (["learner.actor_warmup=2"], "learner.actor_warmup=2.0 is not valid; it must be a share in [0, 1]"),
+    (["+learner.explore.L5=0.5"], "learner.explore='L5' is not valid; valid choices: L1"),
+    (["learner.explore={L3: 1.0}"], "learner.explore.L3=1.0 is not valid; it must be a share in [0, 1)"),
+    (["learner.teacher={L3: -1}"], "learner.teacher.L3=-1.0 is not valid; it must be a share in [0, 1]"),
+    (["+learner.teacher.L5=0.5"], "learner.teacher='L5' is not valid; valid choices: L1"),
+    (["learner.imitation={L4: -0.5}"], "learner.imitation.L4=-0.5 is not valid; it must be >= 0"),
+    (["learner.explore={L3: 0.5}", "learner.replay_updates=0"], "learner.explore.L3=0.5 needs learner.replay_updates >= 1"),
+    (["learner.name=ppo"], "learner.name='ppo' is not valid; valid choices: reinforce"),
     (["profile.baseline_episodes=0"], "profile.baseline_episodes=0 is not valid; it must be an integer >= 1"),
-    (["profile.teacher_seen_pixels=-1"], "profile.teacher_seen_pixels=-1 is not valid; it must be an integer >= 0"),
-    (["profile.imitation_steps=-2"], "profile.imitation_steps=-2 is not valid; it must be an integer >= 0"),
-    (["profile.greedy_moves=sample"], "profile.greedy_moves='sample' is not valid; valid choices: argmax, move_or_stop"),
-    (["profile.stop_when_sure=1.5"], "profile.stop_when_sure=1.5 is not valid; it must be a probability in [0.5, 1.0] "
-                                     "(1.0: never)"),
-    (["profile.stop_when_sure_from=-1"], "profile.stop_when_sure_from=-1 is not valid; it must be an integer >= 0 "
-                                         "(0: every view)"),
-    (["profile.stop_when_named=25"], "profile.stop_when_named=25.0 is not valid; it must be a count in [0, 20] (20: never)"),
-    (["profile.stop_when_named=1.9"], "profile.stop_when_named=1.9 reads detect_tally's count; perception.fusion=detect "
-                                      "has none"),
-    (["profile.explore={L3: 0.5}", "profile.replay_updates=0"], "profile.explore.L3=0.5 needs profile.replay_updates >= 1"),
+    (["acting.greedy_moves=sample"], "acting.greedy_moves='sample' is not valid; valid choices: argmax, move_or_stop"),
+    (["acting.stop_when_sure=1.5"], "acting.stop_when_sure=1.5 is not valid; it must be a probability in [0.5, 1.0] "
+                                    "(1.0: never)"),
+    (["acting.stop_when_sure_from=-1"], "acting.stop_when_sure_from=-1 is not valid; it must be an integer >= 0 "
+                                        "(0: every view)"),
+    (["acting.stop_when_named=25"], "acting.stop_when_named=25.0 is not valid; it must be a count in [0, 20] (20: never)"),
+    (["perception=paper"], "acting.stop_when_named=1.9 reads detect_tally's count; perception.fusion=concat has none"),
     (["test_sets=[L2-holdout]"], "unknown test set 'L2-holdout'"),
     (["test_sets=[L4,L4-validation]"], "L4-validation is a validation set, played by evaluate.py"),
-    (["profile.learner=ppo"], "profile.learner='ppo' is not valid; valid choices: reinforce"),
     (["run_dir=' '"], "run_dir=' ' is not valid; give a directory"),
 ])
 def test_validate_refuses_bad_values(overrides, message):
