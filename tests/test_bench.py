@@ -6,6 +6,7 @@ import pytest
 import torch
 
 from conftest import run_cli
+from roep.choices import FUSIONS
 from roep import CPU_KERNELS
 
 KEYS = ("render_fps", "render_segmentation_fps", "env_fps", "env_over_render", "backbone_ms",
@@ -23,7 +24,7 @@ def test_bench_json_has_every_key():
     # measured in alternating rounds: the total's ratio lies within the rounds' own
     rounds = result["env_over_render_by_round"]
     assert len(rounds) > 1 and min(rounds) - 2e-3 <= result["env_over_render"] <= max(rounds) + 2e-3, result
-    assert set(result["head_ms_by_fusion"]) == {"concat", "film", "detect", "detect_where", "detect_named", "detect_inventory", "detect_count", "detect_tally"}
+    assert set(result["head_ms_by_fusion"]) == set(FUSIONS)
     assert result["head_ms"] == result["head_ms_by_fusion"][result["fusion"]] and result["profile"] == "smoke"
     # the scale-up keys: renderer processes, every device present, and their names
     assert set(result["env_fps_by_workers"]) >= {"1", "2"} and all(v > 0 for v in result["env_fps_by_workers"].values())

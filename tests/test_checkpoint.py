@@ -93,14 +93,12 @@ def test_every_file_the_run_wrote_loads_safely(smoke_run):
 def test_first_difference_counts_a_setting_a_run_predates_as_what_it_did_then():
     """A setting the saved config lacks is the same where the current value is off or what runs
     before the setting did (perception.move_input=memory); any other value is a difference."""
-    saved = {"seed": 0, "perception": {"fusion": "detect"}, "profile": {"teacher": {}}}
-    assert first_difference(saved, {**saved, "perception": {"fusion": "detect", "move_input": "memory"}}) is None
-    assert first_difference(saved, {**saved, "profile": {"teacher": {"L3": 0}}}) is None
-    assert first_difference(saved, {**saved, "perception": {"fusion": "detect", "move_input": "memory_visual"}}) \
+    saved = {"seed": 0, "perception": {"fusion": "concat"}, "learner": {"teacher": {}}}
+    assert first_difference(saved, {**saved, "perception": {"fusion": "concat", "move_input": "memory"}}) is None
+    assert first_difference(saved, {**saved, "learner": {"teacher": {"L3": 0}}}) is None
+    assert first_difference(saved, {**saved, "perception": {"fusion": "concat", "move_input": "memory_visual"}}) \
         == "perception.move_input"
-    assert first_difference(saved, {**saved, "profile": {"teacher": {"L3": 2048}}}) == "profile.teacher.L3"
+    assert first_difference(saved, {**saved, "learner": {"teacher": {"L3": 0.5}}}) == "learner.teacher.L3"
     assert first_difference(saved, {**saved, "seed": 1}) == "seed"
-    every_stage = {"L1": 1.0, "L2": 1.0, "L3": 1.0, "L4": 1.0}  # the paper's REINFORCE everywhere
-    assert first_difference(saved, {**saved, "profile": {"teacher": {}, "reinforce_weight": every_stage}}) is None
-    assert first_difference(saved, {**saved, "profile": {"teacher": {}, "reinforce_weight": {**every_stage, "L3": 0.0}}}) \
-        == "profile.reinforce_weight"
+    assert first_difference(saved, {**saved, "learner": {"teacher": {}, "entropy": 0.0}}) is None  # off
+    assert first_difference(saved, {**saved, "learner": {"teacher": {}, "entropy": 0.01}}) == "learner.entropy"

@@ -7,6 +7,7 @@ import torch
 
 from conftest import run_cli
 from roep.choices import NEVER_NAMED
+from roep.modules.agent import NO
 from roep.config import MAX_SEED, STAGE_ORDER
 from roep.env import ROEPEnv
 from roep.env.roep_env import CIRCLE_LEFT, CIRCLE_RIGHT, STOP
@@ -20,7 +21,7 @@ from roep.evaluation import (
     split_validation,
     wilson_interval,
 )
-from roep.experiment import stage_seed
+from roep.bookkeeping import stage_seed
 from roep.modules.policies import SEEN, Seen
 from roep.scenes import SceneSampler
 
@@ -127,7 +128,7 @@ def test_evaluation_is_deterministic_and_paired(smoke_run, tmp_path):
 
 
 def test_validation_sets_are_written_apart_from_the_test_figures(smoke_run, tmp_path):
-    """A setting chosen on the validation sets (sure_stop.py --validation) never replaces eval.json."""
+    """A setting chosen on the validation sets (python -m roep.sweep) never replaces eval.json."""
     copy = tmp_path / "L4" / "final.pt"
     copy.parent.mkdir()
     copy.write_bytes((smoke_run / "L4" / "final.pt").read_bytes())
@@ -146,7 +147,7 @@ def test_models_played_together_share_frames_and_keep_their_own_episodes(small_r
     from roep.evaluation import Player, SharedViews, run_together
     from roep.modules import Agent, mover
 
-    agents = [Agent(weights="random", input_size=32, fusion="detect") for _ in range(2)]
+    agents = [Agent(weights="random", input_size=32) for _ in range(2)]
     movers = ["exhaustive", "random"]
 
     def players(renderer):
@@ -264,7 +265,7 @@ def test_seen_pixels_is_a_floor_counted_in_the_models_frames():
     assert sizes[far] < max(sizes)
     assert seen_from(alone, [], near, never) and not seen_from(alone, [], far, never)
     assert seen_from(alone, [], far, Seen(1.0, never.pixels, sizes[far] / max(sizes) - 1e-6, 160))
-    # clear_of_largest (scripts/experiments/seen_rules.py): the share for an object nothing hides, alone here
+    # clear_of_largest: the share for an object nothing hides, alone here
     assert seen_from(alone, [], far, replace(never, clear_of_largest=sizes[far] / max(sizes) - 1e-6))
     fraction = showing / max(silhouette(tuple(hidden), v).pixels(160) for v in range(NUM_VIEWS))
     strict = Seen(0.05, int(showing) + 1, of_largest=fraction + 1e-6, resolution=160)
@@ -365,7 +366,7 @@ def test_an_interrupted_evaluation_goes_on_from_the_next_test_set(smoke_run, tmp
 
 
 def test_move_or_stop_moves_where_the_wish_to_move_is_split_between_the_sides():
-    """profile.greedy_moves=move_or_stop: stop unless both moves together are likelier, then the likelier
+    """acting.greedy_moves=move_or_stop: stop unless both moves together are likelier, then the likelier
     side. It moves wherever argmax moves, to the same side, and also where argmax stops only because
     the moves' probability is split (0.3 / 0.3 / 0.4)."""
     from torchrl.modules import MaskedCategorical
@@ -388,114 +389,94 @@ def test_move_or_stop_moves_where_the_wish_to_move_is_split_between_the_sides():
 
 def test_the_greedy_move_rule_is_recorded_and_another_one_evaluates_again(smoke_run, tmp_path):
     """eval.json records the greedy move rule; an evaluation by another rule is not fresh (the
-    reproduction and train.py play it again), the checkpoint's own profile's rule is the default."""
+    reproduction and train.py play it again), the checkpoint's own acting group is the default."""
     import roep.evaluation as evaluation
     from roep.checkpoint import load_agent
 
     copy = tmp_path / "final.pt"
     copy.write_bytes((smoke_run / "L4" / "final.pt").read_bytes())
-    assert load_agent(copy)[0].greedy_moves == "argmax"  # the smoke profile's
-    report, out = evaluation.evaluate_checkpoint(copy, ["L3"], progress=False, greedy_moves="move_or_stop")
-    assert report["greedy_moves"] == "move_or_stop" == json.loads(out.read_text())["greedy_moves"]
-    assert evaluation.is_fresh(out, copy, {"greedy_moves": "move_or_stop"}) and evaluation.is_fresh(out, copy)
-    assert not evaluation.is_fresh(out, copy, {"greedy_moves": "argmax"})
-    argmax, _ = evaluation.evaluate_checkpoint(copy, ["L3"], progress=False)
-    assert argmax["greedy_moves"] == "argmax" and evaluation.is_fresh(out, copy, {"greedy_moves": "argmax"})
-    assert argmax["test_sets"]["L3"]["moves"] <= report["test_sets"]["L3"]["moves"]
+    agent = load_agent(copy)[0]
+    assert agent.greedy_moves == "move_or_stop" and agent.stop_when_sure == 0.99  # smoke acts by acting=ours
+    report, out = evaluation.evaluate_checkpoint(copy, ["L3"], progress=False, greedy_moves="argmax",
+                                                 stop_when_sure=1.0, stop_when_sure_from=0, stop_when_named=NEVER_NAMED)
+    assert report["greedy_moves"] == "argmax" == json.loads(out.read_text())["greedy_moves"]
+    assert evaluation.is_fresh(out, copy, {"greedy_moves": "argmax"})
+    assert not evaluation.is_fresh(out, copy, {"greedy_moves": "move_or_stop"})
+    ours, _ = evaluation.evaluate_checkpoint(copy, ["L3"], progress=False, stop_when_sure=1.0, stop_when_sure_from=0,
+                                             stop_when_named=NEVER_NAMED)
+    assert ours["greedy_moves"] == "move_or_stop" and evaluation.is_fresh(out, copy, {"greedy_moves": "move_or_stop"})
+    assert report["test_sets"]["L3"]["moves"] <= ours["test_sets"]["L3"]["moves"]
     # stop_when_sure: recorded the same way; a sure predictor stops episodes the rule alone goes on with
-    assert argmax["stop_when_sure"] == 1.0 and evaluation.is_fresh(out, copy, {"stop_when_sure": 1.0})
-    sure, _ = evaluation.evaluate_checkpoint(copy, ["L3"], progress=False, stop_when_sure=0.5)
+    assert ours["stop_when_sure"] == 1.0 and evaluation.is_fresh(out, copy, {"stop_when_sure": 1.0})
+    sure, _ = evaluation.evaluate_checkpoint(copy, ["L3"], progress=False, stop_when_sure=0.5, stop_when_sure_from=0,
+                                             stop_when_named=NEVER_NAMED)
     assert sure["stop_when_sure"] == 0.5 and not evaluation.is_fresh(out, copy, {"stop_when_sure": 1.0})
     assert sure["test_sets"]["L3"]["moves"] == 0  # at 0.5 the predictor is always sure enough, so it never looks
-    # the gate's later settings are recorded too (what they do: tests/test_agent.py; this smoke model
-    # never moves, so its episodes cannot show it)
     late, _ = evaluation.evaluate_checkpoint(copy, ["L3"], progress=False, stop_when_sure=0.5, stop_when_sure_from=1)
-    assert late["stop_when_sure_from"] == 1 and late["stop_when_named"] == NEVER_NAMED
+    assert late["stop_when_sure_from"] == 1 and late["stop_when_named"] == 1.9
+    assert late["test_sets"]["L3"]["moves"] <= 1  # after one move it is sure enough
     assert evaluation.is_fresh(out, copy, {"stop_when_sure": 0.5, "stop_when_sure_from": 1})
     assert not evaluation.is_fresh(out, copy, {"stop_when_sure": 0.5, "stop_when_sure_from": 0})
 
 
-def test_a_run_that_predates_the_greedy_settings_acts_as_it_was_evaluated():
-    """A checkpoint without profile.greedy_moves acts by its profile's rule as conf/profile/ says now
-    (the defaults for a profile of one's own); one without stop_when_sure never stops early, as such
-    runs were evaluated (quick says 0.99 now), and so for the gates after it."""
+def test_a_checkpoint_acts_by_its_runs_acting_group():
+    """checkpoint_acting reads the run's acting group; a run from before the groups had its settings in
+    the profile (roep.checkpoint.grouped_config), where an absent one was the ungated default of then."""
     from omegaconf import OmegaConf
 
     from conftest import ROOT
-    from roep.checkpoint import checkpoint_acting, load_agent
+    from roep.checkpoint import checkpoint_acting, grouped_config, load_agent
 
-    assert OmegaConf.load(ROOT / "conf" / "profile" / "quick.yaml").stop_when_sure < 1.0
+    ours = dict(OmegaConf.load(ROOT / "conf" / "acting" / "ours.yaml"))
+    assert checkpoint_acting({"config": {"acting": ours}}) == ours
     ungated = {"stop_when_sure": 1.0, "stop_when_sure_from": 0, "stop_when_named": NEVER_NAMED}
-    for name in ("quick", "smoke", "paper"):
-        now = OmegaConf.load(ROOT / "conf" / "profile" / f"{name}.yaml")
-        assert checkpoint_acting({"config": {"profile": {"name": name}}}) == {"greedy_moves": now.greedy_moves, **ungated}
-    assert checkpoint_acting({"config": {"profile": {"name": "mine"}}}) == {"greedy_moves": "argmax", **ungated}
-    kept = {"name": "quick", "greedy_moves": "argmax", "stop_when_sure": 0.9}
-    assert checkpoint_acting({"config": {"profile": kept}}) == {**ungated, "greedy_moves": "argmax", "stop_when_sure": 0.9}
+    old = {"profile": {"name": "mine", "greedy_moves": "move_or_stop", "stop_when_sure": 0.9}}
+    assert checkpoint_acting({"config": grouped_config(old)}) == {**ungated, "greedy_moves": "move_or_stop",
+                                                                  "stop_when_sure": 0.9}
     with pytest.raises(TypeError, match="load_agent: no acting setting 'stop_when'; valid: greedy_moves, stop_when_sure"):
         load_agent("unread.pt", stop_when=0.9)
 
 
-@pytest.fixture
-def two_gates():
-    """scripts/experiments/two_gates.py as a module."""
-    import importlib.util
-
-    from conftest import ROOT
-
-    spec = importlib.util.spec_from_file_location("two_gates", ROOT / "scripts" / "experiments" / "two_gates.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-def test_two_gates_reads_a_gated_play_off_the_ungated_one(small_renderer, two_gates):
-    """scripts/experiments/two_gates.py: a gate only turns a move into a stop, so the episodes played
-    with stop_when_sure=C are the ungated ones cut where the predictor is first surer than C; and a
-    start gate of its own cuts only the first step."""
-    import pandas as pd
-
+def test_a_sweep_reads_each_rules_play_off_the_play_without_rules(small_renderer):
+    """roep.sweep: a stopping rule only turns a move into a stop, so the episodes played with
+    stop_when_sure=C (from view K on) are the unruled ones cut where the predictor is first surer than
+    C from step K on, with the same answers, moves and reasoning metrics."""
+    from roep import sweep
     from roep.evaluation import Player, query_and_scene, run_together
     from roep.modules import Agent
 
-    def play(sure: float):
+    def play(sure: float, sure_from: int = 0):
         torch.manual_seed(4)
-        agent = Agent("random", input_size=32, fusion="detect", greedy_moves="move_or_stop", stop_when_sure=sure)
+        agent = Agent("random", input_size=32, greedy_moves="move_or_stop", stop_when_sure=sure,
+                      stop_when_sure_from=sure_from)
         with torch.no_grad():
             agent.actor[0].module.net[-1].bias.copy_(torch.tensor([3.0, 3.0, -3.0]))  # a policy that keeps moving
         env = ROEPEnv("L3", batch_size=8, resolution=32, seed=9, renderer=small_renderer, query_pixels=False)
-        (played, _), = run_together([Player(agent, agent.policy(), env)], 16, keep=("answer_logits",), seed=1)
+        (played, _), = run_together([Player(agent, agent.policy(), env)], 16, keep=("answer_logits", "memory"), seed=1)
         return played
 
     played = play(1.0)
-    ungated = two_gates.reduce_play(played, SEEN.at(32))
-    assert ungated["moves"].float().mean() > 3  # the ungated policy moves, so a gate has steps to cut
-    assert ungated["needed"].tolist() == [table_says_move(*query_and_scene(played, i), SEEN.at(32)) for i in range(len(played))]
-    c = ungated["sure"][ungated["mask"]].median().item()
-    real = play(c)
-    cut = two_gates.gated(ungated, c, c)
-    assert 0 < real["moves"].float().mean() < ungated["moves"].float().mean()
-    assert cut["moves"] == pytest.approx(real["moves"].double().mean().item())
-    assert cut["accuracy"] == pytest.approx(100 * (real["answer"] == real["label"].long()).double().mean().item())
-    assert cut["table_agreement"] == pytest.approx(
-        (two_gates.reduce_play(real, SEEN.at(32))["needed"] == (real["steps", "move"][:, 0] != STOP)).double().mean().item())
-    # a start gate that never fires: the first action is the policy's, later steps are cut as before
-    late = two_gates.gated(ungated, 1.0, c)
-    fires = (ungated["sure"] > c) & ungated["mask"]
-    assert late["table_agreement"] == pytest.approx((ungated["needed"] == (ungated["move"][:, 0] != STOP)).double().mean().item())
-    after_start = torch.where(fires[:, 1:].any(1), fires[:, 1:].float().argmax(1) + 1, ungated["moves"])
-    assert late["moves"] == pytest.approx(after_start.double().mean().item())
-    # the summary: the fewest L2 moves at L3 >= 95, and the most saved against the single gates (C, C < 1)
-    index = pd.MultiIndex.from_tuples([(1.0, 1.0), (0.99, 0.99), (0.9, 0.9), (0.99, 0.9), (0.9, 0.99)], names=["start", "after"])
-    mean = pd.DataFrame({"L2 moves": [0.9, 0.5, 0.1, 0.2, 0.45], "L3 accuracy": [97.0, 96.0, 94.0, 95.0, 95.0]}, index=index)
-    fewest, saved = two_gates.single_gate_margin(mean, ["L2", "L3", "L4"])
-    assert "(0.99, 0.9), 0.200 moves at 95.00" in fewest
-    assert saved.endswith("(0.99, 0.9), 0.100")  # the single gates give 0.3 moves at 95.0
+    unruled = sweep.reduce_play(played, SEEN.at(32))
+    assert unruled["moves"].float().mean() > 3  # the unruled policy moves, so a rule has steps to cut
+    assert unruled["needed"].tolist() == [table_says_move(*query_and_scene(played, i), SEEN.at(32))
+                                          for i in range(len(played))]
+    c = unruled["sure"][unruled["mask"]].median().item()
+    for sure_from in (0, 1):
+        real = play(c, sure_from)
+        cut = sweep.figures(unruled, c, sure_from)
+        assert 0 < real["moves"].float().mean() < unruled["moves"].float().mean()
+        assert cut["moves"] == pytest.approx(real["moves"].double().mean().item())
+        assert cut["accuracy"] == pytest.approx(100 * (real["answer"] == real["label"].long()).double().mean().item())
+        assert cut["table_agreement"] == pytest.approx(
+            (sweep.reduce_play(real, SEEN.at(32))["needed"] == (real["steps", "move"][:, 0] != STOP)).double().mean().item())
+    assert sweep.figures(unruled)["moves"] == pytest.approx(unruled["moves"].double().mean().item())
 
 
-def test_two_gates_says_where_a_gate_s_wrong_answers_lie(two_gates):
-    """--unsure C: the episodes sure at the start view, and the unsure ones split by the policy's own
-    first action, each with its wrong answers at the gate; the looked ones' moves as the gate cuts them."""
+def test_a_sweeps_count_rule_cuts_where_two_others_are_named_and_the_answer_is_no():
+    """stop_when_named N: the play is cut at the first step whose count exceeds N and whose answer is
+    no; a play without the memory's count cannot be swept for it (one line, no traceback)."""
+    from roep import sweep
+
     left = CIRCLE_LEFT
     play = {"sure": torch.tensor([[0.995, 0.6, 0.6], [0.8, 0.6, 0.6], [0.8, 0.995, 0.6], [0.8, 0.9, 0.7]]),
             "answer": torch.tensor([[1, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 0]]),
@@ -503,20 +484,36 @@ def test_two_gates_says_where_a_gate_s_wrong_answers_lie(two_gates):
             "mask": torch.tensor([[True, True, True], [True, False, False], [True, True, True], [True, True, True]]),
             "moves": torch.tensor([2, 0, 2, 2]), "final_answer": torch.tensor([0, 1, 0, 0]),
             "label": torch.tensor([1, 0, 1, 1]), "needed": torch.tensor([False, True, True, True]),
-            "best": [[], [CIRCLE_LEFT], [CIRCLE_LEFT], [CIRCLE_RIGHT]]}
-    # episode 0: sure and right at the start; 1: unsure, stops, wrong; 2: looks once, then sure and
-    # right; 3: looks twice, never sure, wrong
-    assert two_gates.unsure_starts(play, 0.99) == {
-        "sure": 1, "sure wrong": 0, "unsure, stopped": 1, "unsure, stopped, wrong": 1, "unsure, looked": 2,
-        "unsure, looked, wrong": 1, "moves per look": 1.5}
-    assert two_gates.gated(play, 0.99, 0.99)["accuracy"] == 50.0  # the same cut as the gate's figures
-    # the count gate (profile.stop_when_named) cuts where the count exceeds it and the answer is no:
-    # episode 2 at its start view and 3 at its second; not episode 0's start view, answered yes
-    play["count"] = torch.tensor([[2.1, 1.0, 1.0], [1.0, 1.0, 1.0], [2.1, 2.1, 2.1], [1.0, 2.1, 2.1]])
-    fires, cut, answer = two_gates.cut_by_gate(play, 1.0, 1.0, named=1.9)
-    assert cut.tolist() == [2, 0, 0, 1] and answer.tolist() == [0, 1, 0, 0]
-    assert two_gates.gated(play, 1.0, 1.0, named=2.1)["moves"] == 1.5  # a count at the gate does not fire
-    # on any answer it would fire in episodes 0, 2 and 3 (each with its query there): 0 answers yes
-    # there (right), 2 and 3 answer no (wrong, as their ungated ends are)
-    assert two_gates.count_fires(play, 1.9) == {"fires": 3, "query there": 3, "wrong": 2, "wrong, answered no": 2,
-                                                "wrong, answered yes": 0, "wrong, ungated right": 0}
+            "best": [[], [CIRCLE_LEFT], [CIRCLE_LEFT], [CIRCLE_RIGHT]],
+            "count": torch.tensor([[2.1, 1.0, 1.0], [1.0, 1.0, 1.0], [2.1, 2.1, 2.1], [1.0, 2.1, 2.1]])}
+    # answer 1 is "yes": episode 0's start view is named-out but answered yes, so it is not cut there
+    assert NO == 0
+    _, ends, answer = sweep.cut(play, named=1.9)
+    assert ends.tolist() == [2, 0, 0, 1] and answer.tolist() == [0, 1, 0, 0]
+    assert sweep.figures(play, named=2.1)["moves"] == 1.5  # a count at the rule's value does not fire
+    assert sweep.figures(play, 0.99)["accuracy"] == 50.0  # episode 0 cut at once, right; 2 after one move, right
+    with pytest.raises(ValueError, match="perception.fusion=detect_tally"):
+        sweep.cut({**play, "count": None}, named=1.9)
+
+
+def test_the_sweep_command_agrees_with_the_evaluation(smoke_run, tmp_path):
+    """python -m roep.sweep on the smoke model: each setting's row, and its own setting's row equals
+    the evaluation of the same episodes by evaluate_checkpoint."""
+    import pandas as pd
+
+    import roep.evaluation as evaluation
+
+    copy = tmp_path / "L4" / "final.pt"
+    copy.parent.mkdir()
+    copy.write_bytes((smoke_run / "L4" / "final.pt").read_bytes())
+    report, _ = evaluation.evaluate_checkpoint(copy, ["L3-validation"], progress=False, episodes=16)
+    proc = run_cli("-m", "roep.sweep", str(copy), "--sets", "L3-validation", "--episodes", "16", "--sure", "1.0", "0.99",
+                   "--sure-from", "0", "1", "--named", "20", "1.9", "--out", str(tmp_path / "sweep.csv"), timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "the same figures as" in proc.stdout and "DIFFERENT" not in proc.stdout
+    table = pd.read_csv(tmp_path / "sweep.csv")
+    assert len(table) == 8
+    own = table[(table.stop_when_sure == 0.99) & (table.stop_when_sure_from == 1) & (table.stop_when_named == 1.9)]
+    assert own["L3-validation accuracy"].item() == pytest.approx(100 * report["test_sets"]["L3-validation"]["accuracy"])
+    bad = run_cli("-m", "roep.sweep", str(copy), "--sets", "L9")
+    assert bad.returncode == 2 and "unknown set 'L9'; valid sets: L1, L2" in bad.stderr and "Traceback" not in bad.stderr

@@ -1,4 +1,4 @@
-"""A learning rule is one replaceable object: a new one slots in through profile.learner, and the stage
+"""A learning rule is one replaceable object: a new one slots in through learner.name, and the stage
 loop still logs, checkpoints and resumes it (with the learner's own state) without a change."""
 import json
 
@@ -34,7 +34,7 @@ class CountingLearner(ReinforceLearner):
 def _config(run_dir, *overrides):
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
         return compose("config", overrides=["profile=smoke", "+stage=L1", "stage.episodes=32", "evaluate=false",
-                                            "profile.learner=counting", f"run_dir={run_dir}", *overrides])
+                                            "learner=paper", "learner.name=counting", f"run_dir={run_dir}", *overrides])
 
 
 def test_a_new_learning_rule_slots_in_and_resumes(monkeypatch, tmp_path):

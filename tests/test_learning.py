@@ -7,7 +7,7 @@ from roep.checkpoint import load_agent
 
 from conftest import ROOT, run_cli
 
-# quick's L1 is acted by the oracle (profile.teacher): one view per episode; 1024 of them train here in
+# quick's L1 is acted by the oracle (learner.teacher): one view per episode; 1024 of them train here in
 # about 170 s beside other work and reach 0.94 on the episodes below (session 18)
 EPISODES = 1024
 TEST_SEED = 987_654  # far from the training seeds (1000 * seed + stage)

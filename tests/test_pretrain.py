@@ -80,7 +80,7 @@ def test_the_command_records_its_scenes_and_recall(tmp_path):
     assert set(last["object_recall_by_category"]) == {"large", "medium", "small"}
     assert all(0.0 <= v <= 1.0 for v in [last["object_recall"], last["phantom_frames"], *last["object_recall_by_category"].values()])
     saved = torch.load(out, weights_only=True)
-    assert saved["classifier"]["weight"].shape == (len(CATALOG) + 1, 128, 1, 1)  # kept for fusion=detect_named
+    assert saved["classifier"]["weight"].shape == (len(CATALOG) + 1, 128, 1, 1)  # kept for fusion=detect_tally
     # --classifier-for: only a classifier is fitted, on other frames, and the backbone is saved as it was
     refit = tmp_path / "refit.pt"
     proc = run_cli("-m", "roep.pretrain", "--classifier-for", str(out), "--frames", "16", "--val-frames", "8",
@@ -123,7 +123,7 @@ def test_an_unknown_choice_is_refused_in_one_line(tmp_path, option, value, choic
 
 
 def test_whether_a_file_keeps_its_classifier_is_read_without_torch(tmp_path):
-    """roep.choices.keeps_classifier (what validating fusion=detect_named asks before torch is imported)
+    """roep.choices.keeps_classifier (what validating fusion=detect_tally asks before torch is imported)
     agrees with torch.load on every shipped weights file, and says no to anything that is not one."""
     from conftest import ROOT
     from roep.choices import keeps_classifier

@@ -12,7 +12,8 @@ import torch
 
 from conftest import ROOT, run_cli
 
-STAGE = ["train.py", "profile=smoke", "+stage=L1", "stage.episodes=192", "evaluate=false", "deterministic=true"]
+# the paper's learner: smoke's own L1 is wholly the oracle teacher's, which logs no accuracy to compare
+STAGE = ["train.py", "profile=smoke", "learner=paper", "+stage=L1", "stage.episodes=192", "evaluate=false", "deterministic=true"]
 
 
 def _rows(run_dir, key="accuracy"):
@@ -94,9 +95,9 @@ def test_finished_stage_is_kept_on_resume(uninterrupted, tmp_path):
 
 
 @pytest.mark.parametrize("override, message", [
-    ("perception.fusion=film", "differs from this run in perception.fusion: it has detect, this run film"),
-    ("profile.move_input=memory_visual",
-     "differs from this run in perception.move_input: it has memory, this run memory_visual"),
+    ("perception.fusion=concat", "differs from this run in perception.fusion: it has detect_tally, this run concat"),
+    ("perception.move_input=memory",
+     "differs from this run in perception.move_input: it has memory_visual, this run memory"),
     ("holdout=21", "differs from this run in the holdout draw: it has holdout=none seed=0, this run holdout=21 seed=0"),
 ])
 def test_resume_refuses_another_configuration(uninterrupted, tmp_path, override, message):
@@ -116,18 +117,18 @@ def test_init_from_refuses_another_holdout_draw(uninterrupted, tmp_path):
 def test_a_fresh_move_policy_may_read_another_input_than_the_model_it_starts_from(uninterrupted, tmp_path):
     """perception.move_input changes the move policy's shape: a stage whose move policy starts afresh
     takes everything else from init_from; any other stage refuses it in one line."""
-    start = ["train.py", "profile=smoke", "+stage=L2", "stage.episodes=16", "evaluate=false",
-             f"init_from={uninterrupted / 'L1' / 'final.pt'}", "profile.move_input=memory_visual"]
+    start = ["train.py", "profile=smoke", "learner=paper", "+stage=L2", "stage.episodes=16", "evaluate=false",
+             f"init_from={uninterrupted / 'L1' / 'final.pt'}", "perception.move_input=memory"]
     proc = run_cli(*start, f"run_dir={tmp_path / 'refused'}")
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
-    assert "differs from this run in perception.move_input: it has memory, this run memory_visual" in proc.stderr
-    proc = run_cli(*start, "profile.fresh_actor_stages=[L2]", f"run_dir={tmp_path / 'fresh'}")
+    assert "differs from this run in perception.move_input: it has memory_visual, this run memory" in proc.stderr
+    proc = run_cli(*start, "learner.fresh_actor_stages=[L2]", f"run_dir={tmp_path / 'fresh'}")
     assert proc.returncode == 0, proc.stderr[-2000:]
     trained = torch.load(tmp_path / "fresh" / "L2" / "final.pt", weights_only=True)
     source = torch.load(uninterrupted / "L1" / "final.pt", weights_only=True)
-    assert trained["config"]["perception"]["move_input"] == "memory_visual"
-    assert trained["meta"]["move_input"] == "memory_visual"
-    assert trained["model"]["baseline.module.net.weight"].shape[1] > source["model"]["baseline.module.net.weight"].shape[1]
+    assert trained["config"]["perception"]["move_input"] == "memory"
+    assert trained["meta"]["move_input"] == "memory"
+    assert trained["model"]["baseline.module.net.weight"].shape[1] < source["model"]["baseline.module.net.weight"].shape[1]
 
 
 def test_read_checkpoint_names_a_missing_or_foreign_file(tmp_path):

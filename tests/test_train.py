@@ -18,14 +18,22 @@ def curriculum(smoke_run, reproduced):
 
 
 def test_smoke_curriculum_writes_every_stage(curriculum):
+    """smoke acts by quick's groups: L1 and L2 wholly by the oracle teacher (nothing of the policy's
+    own to log), L3 a third taught and half the rest explored, L4 a quarter explored."""
     run_dir, _ = curriculum
+    logged_at = {"L1": [], "L2": [], "L3": [24], "L4": [16, 32]}
     for i, stage in enumerate(["L1", "L2", "L3", "L4"]):
         out = run_dir / stage
         result = json.loads((out / "results.json").read_text())
         assert result["stage"] == stage and result["episodes"] == 32 and result["policy"] == "learned"
-        assert result["backbone_weights"] == "random" and result["holdout"] == "none" and result["seed"] == 0
-        assert result["replay_updates"] == 1 and result["lr"] == 1e-3 and result["resolution"] == 32
-        assert 0.0 <= result["train_accuracy"] <= 1.0 and result["wall_clock_seconds"] > 0
+        assert "backbone_mixed_table160_long_cls.pt (sha256" in result["backbone_weights"]
+        assert result["holdout"] == "none" and result["seed"] == 0
+        assert result["replay_updates"] == 4 and result["lr"] == 1e-3 and result["resolution"] == 32
+        if logged_at[stage]:
+            assert 0.0 <= result["train_accuracy"] <= 1.0
+        else:
+            assert result["train_accuracy"] is None and result["taught_episodes"] == 32
+        assert result["wall_clock_seconds"] > 0
         expected_init = None if i == 0 else str(run_dir / ["L1", "L2", "L3"][i - 1] / "final.pt")
         assert result["init_from"] == expected_init
         assert (out / "final.pt").is_file()
@@ -33,8 +41,11 @@ def test_smoke_curriculum_writes_every_stage(curriculum):
         assert not list((out / "checkpoints").glob("*.pt"))
         for metric in ("accuracy", "moves", "return", "loss_prediction", "loss_actor", "loss_baseline",
                        "episodes_per_second"):
-            rows = pd.read_csv(out / "logs" / "scalars" / f"{metric}.csv", header=None)
-            assert list(rows[0]) == [16, 32]
+            scalars = out / "logs" / "scalars" / f"{metric}.csv"
+            if logged_at[stage]:
+                assert list(pd.read_csv(scalars, header=None)[0]) == logged_at[stage]
+            else:
+                assert not scalars.exists()
     assert (run_dir / "config.yaml").is_file()
 
 
@@ -82,9 +93,10 @@ def test_single_stage_after_the_curriculum(curriculum, tmp_path):
 
 def smoke_l3(curriculum, run_dir, *overrides) -> tuple[dict, list[int]]:
     """A 32-episode L3 from the smoke curriculum's L2 model, logged every 8 episodes: its results.json
-    and the episodes at which it logged its accuracy and moves."""
-    proc = run_cli(*SMOKE, "+stage=L3", "stage.episodes=32", f"init_from={curriculum[0] / 'L2' / 'final.pt'}",
-                   *overrides, "profile.log_every=8", f"run_dir={run_dir}", timeout=300)
+    and the episodes at which it logged its accuracy and moves. The paper's learner but for the
+    overrides, so that each setting is seen alone."""
+    proc = run_cli(*SMOKE, "learner=paper", "+stage=L3", "stage.episodes=32",
+                   f"init_from={curriculum[0] / 'L2' / 'final.pt'}", *overrides, "profile.log_every=8", f"run_dir={run_dir}", timeout=300)
     assert proc.returncode == 0, proc.stderr[-3000:]
     result = json.loads((run_dir / "L3" / "results.json").read_text())
     logged = pd.read_csv(run_dir / "L3" / "logs" / "scalars" / "moves.csv", header=None)
@@ -92,31 +104,31 @@ def smoke_l3(curriculum, run_dir, *overrides) -> tuple[dict, list[int]]:
 
 
 def test_exploration_episodes_train_only_the_prediction(curriculum, tmp_path):
-    """profile.explore: that share of a stage's episodes is acted with random moves and goes to the
+    """learner.explore: that share of a stage's episodes is acted with random moves and goes to the
     prediction's replay; the logged accuracy and moves are the learned policy's alone."""
-    result, logged = smoke_l3(curriculum, tmp_path / "explore", "profile.explore={L3: 0.5}")
+    result, logged = smoke_l3(curriculum, tmp_path / "explore", "learner.explore={L3: 0.5}")
     assert result["explore"] == 0.5 and result["explored_episodes"] == 16 and result["episodes"] == 32
     assert logged == [8, 24]  # the batches at 16 and 32 explored: nothing of theirs is logged
-    baseline = run_cli(*SMOKE, "policy=passive", "+stage=L3", "stage.episodes=16", "profile.explore={L3: 0.5}",
+    baseline = run_cli(*SMOKE, "policy=passive", "+stage=L3", "stage.episodes=16", "learner.explore={L3: 0.5}",
                        f"init_from={curriculum[0] / 'L2' / 'final.pt'}", f"run_dir={tmp_path / 'passive'}")
     assert baseline.returncode == 0, baseline.stderr[-3000:]
     assert json.loads((tmp_path / "passive" / "L3" / "results.json").read_text())["explored_episodes"] == 0
 
 
 def test_teacher_episodes_act_by_the_oracle_and_are_not_logged(curriculum, tmp_path):
-    """profile.teacher: a stage's first episodes are acted by the oracle (the move policy imitates
+    """learner.teacher: a stage's first episodes are acted by the oracle (the move policy imitates
     it); the logged accuracy and moves are the learned policy's own, after them."""
-    result, logged = smoke_l3(curriculum, tmp_path / "teacher", "profile.teacher={L3: 16}", "profile.explore={L3: 0.5}")
+    result, logged = smoke_l3(curriculum, tmp_path / "teacher", "learner.teacher={L3: 0.5}", "learner.explore={L3: 0.5}")
     assert result["teacher"] == 16 and result["taught_episodes"] == 16
     assert result["explored_episodes"] == 8  # the exploration share is of the 16 episodes after the teacher's
     assert logged == [24]  # 0-16 the teacher's, 16-24 the policy's own, 24-32 explored
 
 
 def test_a_stage_acted_wholly_by_the_teacher_finishes(tmp_path):
-    """profile.teacher covering a whole stage: no episode is the policy's own, so there is no training
+    """learner.teacher covering a whole stage: no episode is the policy's own, so there is no training
     accuracy to report (null), and the stage still saves its model and results."""
     run_dir = tmp_path / "taught"
-    proc = run_cli(*SMOKE, "+stage=L1", "stage.episodes=32", "profile.teacher={L1: 32}", f"run_dir={run_dir}")
+    proc = run_cli(*SMOKE, "+stage=L1", "stage.episodes=32", "learner.teacher={L1: 1.0}", f"run_dir={run_dir}")
     assert proc.returncode == 0, proc.stderr[-2000:]
     result = json.loads((run_dir / "L1" / "results.json").read_text())
     assert result["taught_episodes"] == 32 and result["episodes"] == 32
@@ -126,11 +138,12 @@ def test_a_stage_acted_wholly_by_the_teacher_finishes(tmp_path):
 
 
 def test_actor_warmup_keeps_a_fresh_move_policy_still(curriculum, tmp_path):
-    """profile.actor_warmup: in a fresh-actor stage the move policy is not updated for that many
-    episodes (its REINFORCE term is 0 in the log), then it learns."""
+    """learner.actor_warmup: in a fresh-actor stage the move policy is not updated for that share of
+    its episodes (its REINFORCE term is 0 in the log), then it learns."""
     run_dir = tmp_path / "warmup"
     proc = run_cli(*SMOKE, "+stage=L3", "stage.episodes=48", f"init_from={curriculum[0] / 'L2' / 'final.pt'}",
-                   "profile.fresh_actor_stages=[L3]", "profile.actor_warmup=16", "profile.log_every=16",
+                   "learner=paper", "learner.fresh_actor_stages=[L3]", "learner.actor_warmup=0.3333333333333333",
+                   "profile.log_every=16",
                    f"run_dir={run_dir}", timeout=300)
     assert proc.returncode == 0, proc.stderr[-3000:]
     result = json.loads((run_dir / "L3" / "results.json").read_text())
@@ -172,6 +185,23 @@ def test_evaluation_cli(curriculum):
                    "--batch", "10")
     assert proc.returncode == 0, proc.stderr[-3000:]
     result = json.loads(proc.stdout.strip().splitlines()[-1])
-    assert result["episodes"] == 20 and 0.0 <= result["accuracy"] <= 1.0 and result["backbone_weights"] == "random"
+    assert result["episodes"] == 20 and 0.0 <= result["accuracy"] <= 1.0 and "backbone_mixed" in result["backbone_weights"]
     bad = run_cli("-m", "roep.evaluation", str(run_dir / "nope.pt"))
     assert bad.returncode == 2 and "does not exist" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_the_method_groups_sweep(tmp_path):
+    """python train.py -m learner=paper,ours acting=paper profile=smoke: one curriculum per learner,
+    each in its own folder named by the override, each with its learner's settings. The paper's acts
+    its own L1 episodes (logged); ours' L1 is wholly the oracle teacher's (nothing logged)."""
+    proc = run_cli("train.py", "-m", "learner=paper,ours", "acting=paper", "profile=smoke", f"outputs={tmp_path}",
+                   timeout=400)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    import yaml
+
+    for learner, teacher_l1 in (("paper", 0.0), ("ours", 1.0)):
+        run_dir = tmp_path / "smoke" / f"acting=paper,learner={learner}" / "learned-holdout_none-seed0"
+        config = yaml.safe_load((run_dir / "config.yaml").read_text())
+        assert config["learner"]["teacher"]["L1"] == teacher_l1 and config["acting"]["greedy_moves"] == "argmax"
+        assert json.loads((run_dir / "L4" / "results.json").read_text())["episodes"] == 32
+        assert (run_dir / "L1" / "logs" / "scalars" / "accuracy.csv").exists() == (learner == "paper")
