@@ -16,10 +16,10 @@ seen_of_largest: 0.8  # or, for an object that never shows that many, this share
 device: auto  # auto (CUDA when present) | cpu | cuda | cuda:N
 workers: 1  # renderer processes: N | auto
 autocast: null  # null: the backbone's precision as trained; true | false
-greedy_moves: null  # how a learned move policy acts: null (its profile's) | argmax | move_or_stop
-stop_when_sure: null  # stop where the predictor is surer of its answer than this: null (its profile's) | a probability in [0.5, 1.0] (1.0: never)
-stop_when_sure_from: null  # that gate from the view after this many moves on: null (its profile's) | 0 (every view) | 1 ...
-stop_when_named: null  # stop where more than this many other objects are named and the answer is no: null (its profile's) | a count in [0, 20] (20: never)
+greedy_moves: null  # how a learned move policy acts: null (its run's acting group's) | argmax | move_or_stop
+stop_when_sure: null  # stop where the predictor is surer of its answer than this: null (its run's acting group's) | a probability in [0.5, 1.0] (1.0: never)
+stop_when_sure_from: null  # that gate from the view after this many moves on: null (its run's acting group's) | 0 (every view) | 1 ...
+stop_when_named: null  # stop where more than this many other objects are named and the answer is no: null (its run's acting group's) | a count in [0, 20] (20: never)
 
 hydra:
   run:

@@ -2,7 +2,7 @@
 
 Importing roep pins torch's CPU kernels to AVX2 on x86 machines (CPU_KERNELS), before torch runs
 anything: with oneDNN's AVX-512 kernels a run's tensors depend on the torch thread count, and a
-machine with AVX-512 does not repeat one without it (BENCHMARKS.md, session 38). A variable already
+machine with AVX-512 does not repeat one without it (BENCHMARKS.md, entry 38). A variable already
 set is kept: `ONEDNN_MAX_CPU_ISA=ALL ATEN_CPU_CAPABILITY=avx512 MKL_ENABLE_INSTRUCTIONS=AVX512`
 gives torch its own choice back.
 """

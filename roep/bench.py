@@ -116,7 +116,7 @@ def bench_env(renderer, batch: int, steps: int = 40) -> float:
 
 def bench_env_over_render(renderer, batch: int, rounds: int = 6, frames: int = 200, steps: int = 5) -> dict:
     """render_fps and env_fps measured in alternating rounds of about a second each, so that both meet the
-    same load on a shared machine (one window each drifted 0.68-1.32 here, session 35); each fps is the
+    same load on a shared machine (one window each drifted 0.68-1.32 here, entry 35); each fps is the
     rounds' total, env_over_render their ratio, env_over_render_by_round each round's own."""
     scenes, env = l4_scenes(frames), RandomMoves(renderer, batch)
     env.seconds(1)  # warm-up

@@ -163,7 +163,7 @@ def resolve_workers(value, cores: int | None = None) -> int:
 def resolve_jobs(value, cores: int | None = None) -> int:
     """Training runs at once (reproduce.sh --jobs): `auto` takes one per core, at most 4 (each run
     holds a few GB; on 2 cores two 1-thread runs train 1.35x faster together than one after the
-    other, BENCHMARKS.md session 28)."""
+    other, BENCHMARKS.md entry 28)."""
     value = check_workers(value, "--jobs")
     if value != "auto":
         return value

@@ -15,7 +15,7 @@ classifier is read by our perception heads (`perception=ours`: fusion detect_tal
 
     python -m roep.pretrain --classifier-for BACKBONE.pt --frames 4000 --epochs 4 ... --out FILE.pt
 
-fits only the classifier on a frozen backbone saved without one (before session 16), on frames of
+fits only the classifier on a frozen backbone saved without one (the earlier weights files), on frames of
 another seed than its pretraining's, and saves the two together.
 """
 from __future__ import annotations

@@ -15,14 +15,14 @@ if "PYTEST_XDIST_WORKER_COUNT" in os.environ:
                           str(max(1, (os.cpu_count() or 1) // int(os.environ["PYTEST_XDIST_WORKER_COUNT"]))))
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="package")  # the tests folder: built once for the whole run
 def renderer():
     from roep.env import TabletopRenderer
 
     return TabletopRenderer(256)
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="package")  # the tests folder: built once for the whole run
 def small_renderer():
     from roep.env import TabletopRenderer
 
@@ -44,7 +44,7 @@ def pytest_collection_modifyitems(items):
             item.add_marker(pytest.mark.xdist_group("smoke_reproduction"))
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="package")  # the tests folder: built once for the whole run
 def reproduced(tmp_path_factory):
     """./reproduce.sh --profile smoke --jobs 2 end to end, into temporary folders; (outputs, results, process)."""
     base = tmp_path_factory.mktemp("reproduce")
@@ -55,7 +55,7 @@ def reproduced(tmp_path_factory):
     return outputs, results, proc
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="package")  # the tests folder: built once for the whole run
 def smoke_run(reproduced):
     """The main smoke curriculum's run directory (python train.py profile=smoke)."""
     return reproduced[0] / "smoke" / "learned-holdout_none-seed0"

@@ -258,8 +258,8 @@ def test_tables_at_a_glance(reproduced, tmp_path):
 def test_a_run_trained_beside_others_equals_it_trained_alone(reproduced, tmp_path):
     """--jobs 2 trained seed 1's curriculum beside another run, with one torch thread; the same command
     alone with two threads gives the very same tensors, so neither the run beside it nor the thread
-    count that --jobs sets changes a number. (The thread count did on session 37's machine, until roep
-    pinned torch's CPU kernels to AVX2: roep/__init__.py, BENCHMARKS.md, session 38.)"""
+    count that --jobs sets changes a number. (The thread count did on the AVX-512 machine of entry 37, until roep
+    pinned torch's CPU kernels to AVX2: roep/__init__.py, BENCHMARKS.md, entry 38.)"""
     import torch
 
     proc = run_cli("train.py", "profile=smoke", "seed=1", "evaluate=false", f"run_dir={tmp_path}",
