@@ -21,7 +21,8 @@ register()
 
 @hydra.main(config_path="conf", config_name="evaluate", version_base="1.3")
 def main(cfg: DictConfig) -> None:
-    from roep.evaluation import evaluate_checkpoint, worst_cells
+    from roep.evaluation import evaluate_checkpoint
+    from roep.metrics import worst_cells
     from roep.modules.policies import Seen
 
     test_sets = OmegaConf.to_container(cfg.test_sets) if cfg.test_sets is not None else None

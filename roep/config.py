@@ -22,6 +22,11 @@ LOGGERS = ("csv", "tensorboard", "wandb")
 MAX_SEED = 10**6  # training scene seeds (1000 * seed + stage) then stay below the test seeds (>= 10**9)
 
 
+def every_stage() -> dict[str, float]:
+    """A per-stage setting that is off in every stage (each key there, so that one can be overridden)."""
+    return dict.fromkeys(STAGE_ORDER, 0.0)
+
+
 @dataclass
 class StageConfig:
     level: str = MISSING
@@ -71,13 +76,13 @@ class LearnerConfig:
     actor_warmup: float = 0.0
     # stage -> share of its episodes acted with random moves, which train only the prediction (via the
     # replay) so that it learns to read the views after moves
-    explore: dict[str, float] = field(default_factory=dict)
+    explore: dict[str, float] = field(default_factory=every_stage)
     # stage -> share of its episodes, at its start, acted by the oracle (ground truth, in training
     # only), whose moves the move policy imitates (cross-entropy) while the prediction learns
-    teacher: dict[str, float] = field(default_factory=dict)
+    teacher: dict[str, float] = field(default_factory=every_stage)
     # stage -> weight of a cross-entropy of the move policy towards the oracle's move at every state its
     # own episodes reach (DAgger-like: the teacher labels where the policy went)
-    imitation: dict[str, float] = field(default_factory=dict)
+    imitation: dict[str, float] = field(default_factory=every_stage)
 
 
 @dataclass

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from roep.io import atomic_path, atomic_write_text
+from roep.io import atomic_write_text
 from roep.scenes import LEVEL_NAMES
 from roep.show import animate, pyplot, save_figure
 

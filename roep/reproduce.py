@@ -17,17 +17,15 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import subprocess
 import sys
-import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from tqdm import tqdm
 
 from roep.choices import ACTING_DEFAULTS, NEVER_NAMED, NEVER_SURE, profile_acting
 from roep.io import atomic_write_text
+from roep.jobs import Run, WallClock, hms, train
 from roep.report import (
     GENERALIZATION_SETS,
     PAPER_BASELINES,
@@ -53,17 +51,6 @@ PROFILES = ("smoke", "quick", "paper")
 BASELINES = ("passive", "random", "exhaustive")
 HOLDOUTS, SEEDS = ("21", "42"), (0, 1, 2)  # the holdout sweep's seeds, and our curriculum's (Table III)
 STAGE_ROWS = {"Model_L1": "L1", "Model_L2": "L2", "Model_L3": "L3", "Final": "L4"}
-
-
-@dataclass
-class Run:
-    """One training run of a step: python train.py `args` (a documented command), finished when `done`
-    exists. `after`: the run whose L1 model this one starts from, and that file; it starts once the
-    file is there (or that run has ended without it: it then fails, or trains its own L1)."""
-    name: str
-    args: list[str]
-    done: Path
-    after: tuple[str, Path] | None = None
 
 
 @dataclass
@@ -168,37 +155,6 @@ def evaluate_together(step: Step, prefix: str, layout: Layout) -> int:
     return 0
 
 
-class WallClock:
-    """The reproduction's wall-clock seconds over all its invocations (an interrupted one resumes), kept
-    in outputs/<profile>/reproduce_clock.json: each invocation's start, seconds so far, --jobs and any
-    --curriculum-jobs, rewritten every minute from a background thread, so that a killed invocation
-    loses at most that."""
-
-    def __init__(self, path: Path, jobs: int, curriculum_jobs: int | None = None):
-        self.path, self.started = path, time.time()
-        earlier = json.loads(path.read_text())["invocations"] if path.is_file() else []
-        self.invocations = [*earlier, {"started": time.strftime("%Y-%m-%dT%H:%M:%S", time.localtime(self.started)),
-                                       "seconds": 0.0, "jobs": jobs}]
-        if curriculum_jobs is not None:
-            self.invocations[-1]["curriculum_jobs"] = curriculum_jobs
-        self._stop = threading.Event()
-        self.tick()
-        threading.Thread(target=self._every_minute, daemon=True).start()
-
-    def _every_minute(self) -> None:
-        while not self._stop.wait(60):
-            self.tick()
-
-    def tick(self) -> None:
-        self.invocations[-1]["seconds"] = round(time.time() - self.started, 1)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(self.path, json.dumps({"invocations": self.invocations}, indent=2) + "\n")
-
-    def stop(self) -> None:
-        self._stop.set()
-        self.tick()
-
-
 def distinct(records: list[dict], key: str) -> list:
     """The distinct values of records' `key` (dicts, or None where a record predates it), in a stable order."""
     return [json.loads(v) for v in sorted({json.dumps(r.get(key), sort_keys=True) for r in records})]
@@ -210,24 +166,20 @@ def read_wall_clock(layout: Layout) -> dict:
     return {"wall_clock_seconds": round(sum(i["seconds"] for i in invocations), 1), "invocations": invocations}
 
 
-def _clock(seconds: float) -> str:
-    return time.strftime("%H:%M:%S", time.gmtime(seconds))
-
-
 def execute(steps: list[Step], start: float, layout: Layout, jobs: int = 1, curriculum_jobs: int | None = None) -> list[str]:
     """Run the steps not yet done; returns the titles of those that failed. The training steps' runs
     go through one queue, `jobs` at a time; with `curriculum_jobs`, the runs of a step marked `alone`
     train first, on their own, that many at a time. The evaluation waits for them all."""
     failed, queue = [], []
     for k, step in enumerate(steps, 1):
-        prefix = f"[reproduce {k}/{len(steps)} {_clock(time.time() - start)}]"
+        prefix = f"[reproduce {k}/{len(steps)} {hms(time.time() - start)}]"
         if step.finished():
             print(f"{prefix} {step.title}: done earlier, kept", flush=True)
             continue
         if step.evaluations:
             failed += train(queue, start, layout, jobs)
             queue = []
-            prefix = f"[reproduce {k}/{len(steps)} {_clock(time.time() - start)}]"
+            prefix = f"[reproduce {k}/{len(steps)} {hms(time.time() - start)}]"
             print(f"{prefix} {step.title}:", flush=True)
             if evaluate_together(step, prefix, layout) != 0:
                 print(f"{prefix} {step.title}: FAILED (its rows stay out of the tables)", flush=True)
@@ -242,67 +194,6 @@ def execute(steps: list[Step], start: float, layout: Layout, jobs: int = 1, curr
             continue
         queue += [(step.title, run) for run in todo]
     return failed + train(queue, start, layout, jobs)
-
-
-def train(queue: list[tuple[str, Run]], start: float, layout: Layout, jobs: int) -> list[str]:
-    """Train the queued runs, `jobs` at a time, each as its documented command; a run whose `after`
-    file is not there yet waits while the run that writes it is queued or training. With jobs > 1
-    each run's output goes to its run directory's reproduce.log (one line here as it starts and ends).
-    Returns the titles of the steps with a failed run."""
-    if not queue:
-        return []
-    env = dict(os.environ)
-    if jobs > 1:  # each run takes its share of the cores for torch (unless the caller chose)
-        from roep.devices import usable_cores
-
-        env.setdefault("OMP_NUM_THREADS", str(max(1, usable_cores() // jobs)))
-    waiting, running, failed, shown = list(queue), {}, [], None
-    say = print if jobs == 1 else tqdm.write
-    bar = tqdm(total=len(queue), desc=f"training runs ({jobs} at a time)", unit="run", disable=jobs == 1)
-    try:
-        while waiting or running:
-            active = {run.name for _, run in waiting} | {run.name for _, run, _ in running.values()}
-            ready = [item for item in waiting if item[1].after is None or item[1].after[1].is_file()
-                     or item[1].after[0] not in active - {item[1].name}]
-            for item in ready[:jobs - len(running)]:
-                waiting.remove(item)
-                title, run = item
-                out = None
-                if jobs > 1:
-                    log = layout.outputs / layout.profile / run.name / "reproduce.log"
-                    log.parent.mkdir(parents=True, exist_ok=True)
-                    out = log.open("a")
-                say(f"[reproduce {_clock(time.time() - start)}] {run.name}: python {' '.join(run.args)}"
-                    + (f" > {out.name}" if out else ""))
-                process = subprocess.Popen([sys.executable, *run.args], cwd=ROOT, env=env, stdout=out,
-                                           stderr=subprocess.STDOUT if out else None)
-                running[process] = (title, run, out)
-            if not running:  # only runs waiting on a run that is neither queued nor training: none here
-                raise RuntimeError(f"runs wait on nothing: {[run.name for _, run in waiting]}")
-            names = ", ".join(run.name for _, run, _ in running.values())
-            if names != shown:  # the bar names the runs training now
-                bar.set_postfix_str(shown := names)
-            ended = [p for p in running if p.poll() is not None]
-            if not ended:
-                time.sleep(1.0)
-            for process in ended:
-                title, run, out = running.pop(process)
-                if out:
-                    out.close()
-                bar.update()
-                if process.returncode == 0:
-                    say(f"[reproduce {_clock(time.time() - start)}] {run.name}: finished")
-                else:
-                    say(f"[reproduce {_clock(time.time() - start)}] {run.name}: FAILED"
-                        + (f" (its output: {out.name})" if out else "") + " (its rows stay out of the tables)")
-                    failed.append(title)
-    finally:
-        for process in running:  # interrupted: the runs resume on the next reproduction
-            process.terminate()
-        for process in running:
-            process.wait()
-        bar.close()
-    return list(dict.fromkeys(failed))
 
 
 def run_seconds(directory: Path) -> dict:
@@ -477,7 +368,7 @@ def main(argv=None) -> int:
     missing = [s.title for s in steps if not s.finished()]
     out = layout.results
     out.mkdir(parents=True, exist_ok=True)
-    print(f"[reproduce {_clock(time.time() - start)}] tables -> {out}", flush=True)
+    print(f"[reproduce {hms(time.time() - start)}] tables -> {out}", flush=True)
     summary = report(layout, start, args.report_only)
     if (layout.run_dir() / "L4" / "final.pt").is_file():  # seed 0's
         figures(layout)
@@ -488,8 +379,8 @@ def main(argv=None) -> int:
               ". Run it again to continue (finished runs are kept).", file=sys.stderr)
         return 1
     meta = summary["meta"]
-    print(f"[reproduce] done in {_clock(time.time() - start)} (this invocation; {len(meta['invocations'])} in all: "
-          f"{_clock(meta['wall_clock_seconds'])}); {meta['total_run_seconds'] / 60:.1f} min of runs: {out}")
+    print(f"[reproduce] done in {hms(time.time() - start)} (this invocation; {len(meta['invocations'])} in all: "
+          f"{hms(meta['wall_clock_seconds'])}); {meta['total_run_seconds'] / 60:.1f} min of runs: {out}")
     return 0
 
 

@@ -29,7 +29,8 @@ def check_figures(checkpoint: str | Path, test_sets=CHECK_SETS, episodes: int = 
     plays them (same seeds, batch size and greedy policy), without writing anything."""
     from roep.checkpoint import load_agent
     from roep.env import ROEPEnv, camera_settings
-    from roep.evaluation import run_episodes, summarize
+    from roep.evaluation import run_episodes
+    from roep.metrics import summarize
     from roep.scenes.testsets import TEST_SETS, seed_of_test_set
 
     agent, state = load_agent(checkpoint)

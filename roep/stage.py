@@ -27,7 +27,7 @@ from roep.bookkeeping import make_logger, resume_point, save_stage, stage_meta, 
 from roep.checkpoint import MOVE_POLICY_PARTS, checkpoints_newest_first, read_checkpoint, set_rng_state
 from roep.env import ROEPEnv, camera_settings
 from roep.errors import CheckpointError
-from roep.evaluation import episode_metrics, first_move_agreement
+from roep.metrics import episode_metrics, first_move_agreement
 from roep.io import atomic_write_text
 from roep.learner import LEARNERS, Learner
 from roep.modules import Agent

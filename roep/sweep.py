@@ -36,7 +36,7 @@ def reduce_play(played, seen) -> dict:
     the predictor's confidence and answer, the policy's move and the memory's last entry (detect_tally:
     the highest count so far of other objects named); per episode its end, the truth and the reasoning
     table's verdict (whether the start view needs a look, and the best first moves)."""
-    from roep.evaluation import best_first_moves, query_and_scene
+    from roep.metrics import best_first_moves, query_and_scene
 
     # best_first_moves is None exactly where the table says the start view needs no look
     sides = [best_first_moves(*query_and_scene(played, i), seen) for i in range(len(played))]
@@ -69,7 +69,7 @@ def cut(play: dict, sure: float = NEVER_SURE, sure_from: int = 0, named: float =
 
 
 def figures(play: dict, sure: float = NEVER_SURE, sure_from: int = 0, named: float = NEVER_NAMED) -> dict:
-    """Accuracy (%), moves and the reasoning metrics (roep.evaluation.reasoning_metrics) of the play cut
+    """Accuracy (%), moves and the reasoning metrics (roep.metrics.reasoning_metrics) of the play cut
     by the rules."""
     from roep.env.roep_env import STOP
 

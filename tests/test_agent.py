@@ -448,8 +448,10 @@ def test_a_named_head_s_checkpoint_loads_with_its_own_classifier(fusion, named_w
     state = torch.load(smoke_run / "L2" / "final.pt", weights_only=True)
     p = state["config"]["perception"]
     torch.manual_seed(0)
-    agent = Agent(named_weights, input_size=p["input_size"], fusion=fusion).eval()
+    agent = Agent(named_weights, input_size=p["input_size"], fusion=fusion, move_input=p["move_input"]).eval()
     p["fusion"], state["model"] = fusion, agent.state_dict()
+    if fusion != "detect_tally":  # the count stop reads the tally's count, which this head has not
+        state["config"]["acting"]["stop_when_named"] = NEVER_NAMED
     path = tmp_path / "named.pt"
     torch.save(state, path)
     loaded, _ = load_agent(path)

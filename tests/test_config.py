@@ -54,7 +54,8 @@ def test_paper_groups_are_the_papers_method():
     assert cfg.perception.fusion == "concat" and cfg.perception.move_input == "memory"  # the actor reads the memory only
     assert cfg.learner.actor_lr is None and cfg.learner.reward == "paper" and cfg.learner.entropy == 0.0
     assert cfg.learner.replay_updates == 0 and cfg.learner.fresh_actor_stages == []
-    assert not cfg.learner.teacher and not cfg.learner.imitation and not cfg.learner.explore  # no oracle, no random moves
+    off = dict.fromkeys(["L1", "L2", "L3", "L4"], 0.0)  # no oracle, no random moves, in any stage
+    assert cfg.learner.teacher == off and cfg.learner.imitation == off and cfg.learner.explore == off
     assert cfg.acting.greedy_moves == "argmax" and cfg.acting.stop_when_sure == 1.0 and cfg.acting.stop_when_named == 20
     assert cfg.profile.episodes.L4 == make("profile=quick").profile.episodes.L4  # the budget stays the profile's
     validate(cfg)
@@ -63,7 +64,8 @@ def test_paper_groups_are_the_papers_method():
 def test_a_profile_picks_its_groups():
     quick, paper = make("profile=quick"), make("profile=paper")
     assert quick.perception.fusion == "detect_tally" and quick.learner.teacher.L3 > 0 and quick.acting.stop_when_sure < 1
-    assert paper.perception.fusion == "concat" and not paper.learner.teacher and paper.acting.greedy_moves == "argmax"
+    assert paper.perception.fusion == "concat" and not any(paper.learner.teacher.values())
+    assert paper.acting.greedy_moves == "argmax"
     assert make("profile=quick", "learner=paper").learner.replay_updates == 0  # the command line picks over the profile
 
 

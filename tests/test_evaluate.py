@@ -11,16 +11,9 @@ from roep.modules.agent import NO
 from roep.config import MAX_SEED, STAGE_ORDER
 from roep.env import ROEPEnv
 from roep.env.roep_env import CIRCLE_LEFT, CIRCLE_RIGHT, STOP
-from roep.evaluation import (
-    TEST_SETS,
-    best_first_moves,
-    check_test_sets,
-    eval_path,
-    table_says_move,
-    seed_of_test_set,
-    split_validation,
-    wilson_interval,
-)
+from roep.evaluation import eval_path
+from roep.metrics import best_first_moves, table_says_move, wilson_interval
+from roep.scenes.testsets import TEST_SETS, check_test_sets, seed_of_test_set, split_validation
 from roep.bookkeeping import stage_seed
 from roep.modules.policies import SEEN, Seen
 from roep.scenes import SceneSampler
@@ -179,7 +172,7 @@ def test_random_baseline_alone_equals_its_evaluation_beside_the_others(smoke_run
 def test_breakdown_by_category_label_and_seen_pixels():
     from tensordict import TensorDict
 
-    from roep.evaluation import breakdown, worst_cells
+    from roep.metrics import breakdown, worst_cells
     from roep.objects import NAMES
 
     q = [NAMES.index("cracker_box"), NAMES.index("marble"), NAMES.index("marble"), NAMES.index("marble")]
@@ -305,7 +298,7 @@ def test_seen_defaults_are_the_evaluate_configs():
 def test_first_move_agreement_counts_recorded_first_actions():
     from tensordict import TensorDict
 
-    from roep.evaluation import first_move_agreement, table_says_move
+    from roep.metrics import first_move_agreement, table_says_move
     from roep.objects import word_index
     from roep.scenes import SceneSampler
 
@@ -442,7 +435,8 @@ def test_a_sweep_reads_each_rules_play_off_the_play_without_rules(small_renderer
     stop_when_sure=C (from view K on) are the unruled ones cut where the predictor is first surer than
     C from step K on, with the same answers, moves and reasoning metrics."""
     from roep import sweep
-    from roep.evaluation import Player, query_and_scene, run_together
+    from roep.evaluation import Player, run_together
+    from roep.metrics import query_and_scene
     from roep.modules import Agent
 
     def play(sure: float, sure_from: int = 0):

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+from omegaconf import OmegaConf
 from PIL import Image
 
 from conftest import ROOT, run_cli
@@ -48,7 +49,7 @@ def test_tables_have_their_rows_and_columns(reproduced):
     assert len(cells) > 0 and cells.between(0, 100).all()
     for name in ("table_stages", "table_baselines", "table_generalization", "table_breakdown"):
         markdown = (out / f"{name}.md").read_text()
-        assert "profile `smoke`" in markdown and "backbone weights `random`" in markdown
+        assert "profile `smoke`" in markdown and "backbone_mixed_table160_long_cls.pt" in markdown
         assert "learned move policies act by `argmax`" in markdown  # the smoke profile's greedy_moves
         assert "\\begin{tabular}" in (out / f"{name}.tex").read_text()
 
@@ -59,7 +60,8 @@ def test_summary_nests_table_row_test_set(reproduced):
     assert set(summary["stages"]) == {"Model_L1", "Model_L2", "Model_L3", "Final"}
     assert set(summary["baselines"]) == {"passive", "random", "exhaustive", "ours", "oracle"}
     assert set(summary["generalization"]) == {"21", "42"}
-    assert summary["meta"]["greedy_moves"] == "argmax"
+    acting = OmegaConf.load(ROOT / "conf" / "acting" / "ours.yaml")  # smoke's acting group
+    assert {key: summary["meta"][key] for key in acting} == dict(acting)
     assert set(summary["generalization"]["42"]) == {"L1", "L2-training", "L3-training", "L2-holdout", "L3-holdout"}
     cell = summary["stages"]["Final"]["L4"]
     assert 0.0 <= cell["accuracy"] <= 1.0 and cell["moves"] >= 0.0
@@ -274,7 +276,8 @@ def test_a_run_trained_beside_others_equals_it_trained_alone(reproduced, tmp_pat
 
 @pytest.mark.parametrize("jobs, order", [(3, ["first", "third", "second"]), (1, ["first", "second", "third"])])
 def test_runs_wait_for_the_model_they_start_from_and_failures_are_named(tmp_path, capsys, jobs, order):
-    from roep.reproduce import Layout, Run, train
+    from roep.jobs import Run, train
+    from roep.reproduce import Layout
 
     first_l1 = tmp_path / "first" / "L1" / "results.json"
     writes = (f"import pathlib, time; time.sleep(1); p = pathlib.Path({str(first_l1)!r}); "
@@ -296,7 +299,8 @@ def test_runs_wait_for_the_model_they_start_from_and_failures_are_named(tmp_path
 def test_the_curriculum_trains_first_on_its_own_with_curriculum_jobs(tmp_path, capsys, curriculum_jobs):
     """--curriculum-jobs 1: the curriculum step's two runs train one after the other, and a later
     step's run starts only after both, although --jobs 3 leaves room; without it all three start at once."""
-    from roep.reproduce import Layout, Run, Step, WallClock, execute
+    from roep.jobs import Run, WallClock
+    from roep.reproduce import Layout, Step, execute
 
     done = [tmp_path / f"seed{s}.done" for s in (0, 1)]
     curriculum = [Run(f"seed{s}", ["-c", f"import pathlib, time; time.sleep(1); pathlib.Path({str(d)!r}).touch()"], d)

@@ -12,8 +12,8 @@ import torch
 
 from conftest import ROOT, run_cli
 
-# the paper's learner: smoke's own L1 is wholly the oracle teacher's, which logs no accuracy to compare
-STAGE = ["train.py", "profile=smoke", "learner=paper", "+stage=L1", "stage.episodes=192", "evaluate=false", "deterministic=true"]
+# smoke's L1 is wholly the oracle teacher's, which logs no accuracy to compare: here it is the policy's
+STAGE = ["train.py", "profile=smoke", "learner.teacher.L1=0.0", "+stage=L1", "stage.episodes=192", "evaluate=false", "deterministic=true"]
 
 
 def _rows(run_dir, key="accuracy"):
@@ -117,7 +117,7 @@ def test_init_from_refuses_another_holdout_draw(uninterrupted, tmp_path):
 def test_a_fresh_move_policy_may_read_another_input_than_the_model_it_starts_from(uninterrupted, tmp_path):
     """perception.move_input changes the move policy's shape: a stage whose move policy starts afresh
     takes everything else from init_from; any other stage refuses it in one line."""
-    start = ["train.py", "profile=smoke", "learner=paper", "+stage=L2", "stage.episodes=16", "evaluate=false",
+    start = ["train.py", "profile=smoke", "learner.teacher.L2=0.0", "+stage=L2", "stage.episodes=16", "evaluate=false",
              f"init_from={uninterrupted / 'L1' / 'final.pt'}", "perception.move_input=memory"]
     proc = run_cli(*start, f"run_dir={tmp_path / 'refused'}")
     assert proc.returncode == 2 and "Traceback" not in proc.stderr

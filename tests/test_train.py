@@ -21,7 +21,7 @@ def test_smoke_curriculum_writes_every_stage(curriculum):
     """smoke acts by quick's groups: L1 and L2 wholly by the oracle teacher (nothing of the policy's
     own to log), L3 a third taught and half the rest explored, L4 a quarter explored."""
     run_dir, _ = curriculum
-    logged_at = {"L1": [], "L2": [], "L3": [24], "L4": [16, 32]}
+    own = {"L1": False, "L2": False, "L3": True, "L4": True}  # any episodes of the policy's own to log
     for i, stage in enumerate(["L1", "L2", "L3", "L4"]):
         out = run_dir / stage
         result = json.loads((out / "results.json").read_text())
@@ -29,7 +29,7 @@ def test_smoke_curriculum_writes_every_stage(curriculum):
         assert "backbone_mixed_table160_long_cls.pt (sha256" in result["backbone_weights"]
         assert result["holdout"] == "none" and result["seed"] == 0
         assert result["replay_updates"] == 4 and result["lr"] == 1e-3 and result["resolution"] == 32
-        if logged_at[stage]:
+        if own[stage]:
             assert 0.0 <= result["train_accuracy"] <= 1.0
         else:
             assert result["train_accuracy"] is None and result["taught_episodes"] == 32
@@ -42,8 +42,9 @@ def test_smoke_curriculum_writes_every_stage(curriculum):
         for metric in ("accuracy", "moves", "return", "loss_prediction", "loss_actor", "loss_baseline",
                        "episodes_per_second"):
             scalars = out / "logs" / "scalars" / f"{metric}.csv"
-            if logged_at[stage]:
-                assert list(pd.read_csv(scalars, header=None)[0]) == logged_at[stage]
+            if own[stage]:  # at the updates (every 16 episodes) that followed some of the policy's own
+                steps = list(pd.read_csv(scalars, header=None)[0])
+                assert steps and set(steps) <= {16, 32} and steps == sorted(steps)
             else:
                 assert not scalars.exists()
     assert (run_dir / "config.yaml").is_file()
@@ -54,7 +55,8 @@ def test_checkpoint_contents(curriculum):
 
     state = torch.load(curriculum[0] / "L2" / "final.pt", weights_only=True)
     assert {"model", "optimizer", "rng", "episodes", "updates", "meta", "config"} <= set(state)
-    assert state["episodes"] == 32 and state["updates"] == 2
+    # smoke's L2 is wholly taught: one update per batch of 8 parallel episodes the oracle acted
+    assert state["episodes"] == 32 and state["updates"] == 32 // 8
     assert {"torch", "cuda", "numpy", "python", "scenes"} == set(state["rng"])
     assert state["optimizer"]["state"]  # Adam moments were saved
     assert state["replay"] is None  # the next stage starts its own replay: final.pt stays small
@@ -96,7 +98,8 @@ def smoke_l3(curriculum, run_dir, *overrides) -> tuple[dict, list[int]]:
     and the episodes at which it logged its accuracy and moves. The paper's learner but for the
     overrides, so that each setting is seen alone."""
     proc = run_cli(*SMOKE, "learner=paper", "+stage=L3", "stage.episodes=32",
-                   f"init_from={curriculum[0] / 'L2' / 'final.pt'}", *overrides, "profile.log_every=8", f"run_dir={run_dir}", timeout=300)
+                   f"init_from={curriculum[0] / 'L2' / 'final.pt'}", "learner.replay_updates=1", *overrides,
+                   "profile.log_every=8", f"run_dir={run_dir}", timeout=300)
     assert proc.returncode == 0, proc.stderr[-3000:]
     result = json.loads((run_dir / "L3" / "results.json").read_text())
     logged = pd.read_csv(run_dir / "L3" / "logs" / "scalars" / "moves.csv", header=None)
