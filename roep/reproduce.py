@@ -4,8 +4,9 @@
 
 The training steps are the documented train.py commands, one subprocess per run, with resume=true
 and evaluate=false, so an interrupted reproduction continues where it stopped and a finished run is
-skipped. With --jobs N, N runs train at once, each with its share of the cores' torch threads (same
-numbers: a run's tensors do not depend on its thread count here, tests/test_reproduce.py); a run that
+skipped. With --jobs N, N runs train at once, each with its share of the cores' torch threads (a
+run's tensors do not depend on the run beside it, but do on its thread count, so a rerun repeats
+it with the same --jobs and --curriculum-jobs: tests/test_reproduce.py); a run that
 starts from another's L1 model waits for it. With --curriculum-jobs K, our curriculum's runs train
 first, on their own, K at a time: each as fast as it trains without another beside it. The last
 step evaluates every model here, as the evaluate.py commands it prints would, but together: models

@@ -259,15 +259,18 @@ def test_tables_at_a_glance(reproduced, tmp_path):
 
 def test_a_run_trained_beside_others_equals_it_trained_alone(reproduced, tmp_path):
     """--jobs 2 trained seed 1's curriculum beside another run, with one torch thread; the same command
-    alone with two threads gives the very same tensors, so neither the run beside it nor the thread
-    count that --jobs sets changes a number. (The thread count did on the AVX-512 machine of entry 37, until roep
-    pinned torch's CPU kernels to AVX2: roep/__init__.py, BENCHMARKS.md, entry 38.)"""
+    alone, at the same thread count, gives the very same tensors, so the run beside it changes no number.
+    The thread count itself does: torch's CPU reductions over large tensors sum in per-thread parts,
+    and smoke's L2 differs at two threads from its third update on (BENCHMARKS.md, entry 40); a rerun
+    repeats a run at the torch_threads its results.json records."""
     import torch
 
-    proc = run_cli("train.py", "profile=smoke", "seed=1", "evaluate=false", f"run_dir={tmp_path}",
-                   env={"OMP_NUM_THREADS": "2"}, timeout=600)
-    assert proc.returncode == 0, proc.stderr[-2000:]
     beside = reproduced[0] / "smoke" / "learned-holdout_none-seed1"
+    threads = json.loads((beside / "L4" / "results.json").read_text())["torch_threads"]
+    proc = run_cli("train.py", "profile=smoke", "seed=1", "evaluate=false", f"run_dir={tmp_path}",
+                   env={"OMP_NUM_THREADS": str(threads)}, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert json.loads((tmp_path / "L4" / "results.json").read_text())["torch_threads"] == threads
     assert "> " + str(beside / "reproduce.log") in reproduced[2].stdout  # it trained as one of two
     for stage in ("L1", "L4"):
         alone, theirs = (torch.load(run / stage / "final.pt", weights_only=True)["model"] for run in (tmp_path, beside))

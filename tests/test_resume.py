@@ -95,7 +95,8 @@ def test_finished_stage_is_kept_on_resume(uninterrupted, tmp_path):
 
 
 @pytest.mark.parametrize("override, message", [
-    ("perception.fusion=concat", "differs from this run in perception.fusion: it has detect_tally, this run concat"),
+    ("perception.fusion=concat acting.stop_when_named=20",  # the count stop needs the tally's count
+     "differs from this run in perception.fusion: it has detect_tally, this run concat"),
     ("perception.move_input=memory",
      "differs from this run in perception.move_input: it has memory_visual, this run memory"),
     ("holdout=21", "differs from this run in the holdout draw: it has holdout=none seed=0, this run holdout=21 seed=0"),
@@ -103,7 +104,7 @@ def test_finished_stage_is_kept_on_resume(uninterrupted, tmp_path):
 def test_resume_refuses_another_configuration(uninterrupted, tmp_path, override, message):
     run_dir = tmp_path / "run"
     shutil.copytree(uninterrupted, run_dir)
-    proc = run_cli(*STAGE, f"run_dir={run_dir}", "resume=true", override)
+    proc = run_cli(*STAGE, f"run_dir={run_dir}", "resume=true", *override.split())
     assert proc.returncode == 2 and message in proc.stderr and "Traceback" not in proc.stderr
 
 
