@@ -59,3 +59,19 @@ def reproduced(tmp_path_factory):
 def smoke_run(reproduced):
     """The main smoke curriculum's run directory (python train.py profile=smoke)."""
     return reproduced[0] / "smoke" / "learned-holdout_none-seed0"
+
+
+@pytest.fixture(scope="module")
+def named_weights(tmp_path_factory):
+    """(tests of the perception heads) A random backbone file that keeps a (random) pretraining classifier, as roep.pretrain saves one."""
+    import torch
+
+    from roep.objects import NAMES
+    from roep.pretrain import SegmentationNet
+
+    torch.manual_seed(3)
+    path = tmp_path_factory.mktemp("named") / "backbone.pt"
+    classes = len(NAMES) + 1
+    torch.save({"backbone": SegmentationNet().backbone_state(),
+                "classifier": {"weight": torch.randn(classes, 128, 1, 1), "bias": torch.randn(classes)}}, path)
+    return str(path)

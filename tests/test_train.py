@@ -42,9 +42,9 @@ def test_smoke_curriculum_writes_every_stage(curriculum):
         for metric in ("accuracy", "moves", "return", "loss_prediction", "loss_actor", "loss_baseline",
                        "episodes_per_second"):
             scalars = out / "logs" / "scalars" / f"{metric}.csv"
-            if own[stage]:  # at the updates (every 16 episodes) that followed some of the policy's own
+            if own[stage]:  # at updates that followed some of the policy's own, each after a batch of 8
                 steps = list(pd.read_csv(scalars, header=None)[0])
-                assert steps and set(steps) <= {16, 32} and steps == sorted(steps)
+                assert steps and set(steps) <= {8, 16, 24, 32} and steps == sorted(steps)
             else:
                 assert not scalars.exists()
     assert (run_dir / "config.yaml").is_file()
