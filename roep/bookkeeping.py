@@ -38,9 +38,9 @@ def stage_seed(seed: int, stage: str) -> int:
     return 1000 * int(seed) + STAGE_ORDER.index(stage) + 1
 
 
-def stage_share(shares, stage: str, episodes: int) -> int:
-    """How many of a stage's `episodes` a per-stage share (learner.teacher) gives it."""
-    return int(round(float(shares.get(stage, 0.0)) * episodes))
+def share_of(share: float, episodes: int) -> int:
+    """How many of a stage's `episodes` a share of them (learner.teacher, learner.actor_warmup) comes to."""
+    return int(round(float(share) * episodes))
 
 
 def default_run_dir(cfg) -> Path:
@@ -157,9 +157,9 @@ def stage_meta(cfg, name: str, stage: DictConfig, agent, init: Path | None, devi
         "episodes_per_update": int(profile.episodes_per_update), "replay_updates": int(learner.replay_updates),
         "init_from": str(init) if init else None,
         "fresh_actor": fresh,
-        "actor_warmup": int(round(learner.actor_warmup * stage.episodes)) if learned and fresh else 0,
+        "actor_warmup": share_of(learner.actor_warmup, stage.episodes) if learned and fresh else 0,
         "explore": float(learner.explore.get(name, 0.0)) if learned else 0.0,
-        "teacher": stage_share(learner.teacher, name, stage.episodes) if learned else 0,
+        "teacher": share_of(learner.teacher.get(name, 0.0), stage.episodes) if learned else 0,
         "imitation": float(learner.imitation.get(name, 0.0)) if learned else 0.0,
         "reward": str(learner.reward), "prediction_loss": str(learner.prediction_loss),
         **where_it_runs(device, workers), "autocast": bool(cfg.perception.autocast),

@@ -1,6 +1,6 @@
 """Learning rules: what a stage collects, which losses it takes and which optimiser steps it makes.
 
-The stage loop (`roep.experiment.Experiment.train_stage`) owns the counters, logging, checkpoints
+The stage loop (`roep.stage.train_stage`) owns the counters, logging, checkpoints
 and resume; a learner owns its losses, optimiser and replay, and saves them through `state_dict`.
 A new learning rule (another reward, a per-step loss, a schedule) is a `Learner` subclass registered
 in `LEARNERS` and chosen with `learner.name=NAME`; resume, logging and checkpointing stay as they are.

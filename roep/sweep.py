@@ -25,10 +25,11 @@ from pathlib import Path
 
 import torch
 
-from roep.choices import NEVER_NAMED, NEVER_SURE
+from roep.choices import ACTING_DEFAULTS, NEVER_NAMED, NEVER_SURE
 
 METRICS = ("accuracy", "moves", "table_agreement", "moves_no_move_needed", "best_side_share")
 DEFAULT_SETS = ("L2-validation", "L3-validation", "L4-validation")
+RULES = ("stop_when_sure", "stop_when_sure_from", "stop_when_named")  # the acting settings a sweep varies, in figures' order
 
 
 def reduce_play(played, seen) -> dict:
@@ -115,16 +116,16 @@ def sweep(plays: dict[str, list[dict]], checkpoints: list[str], sure, sure_from,
     import pandas as pd
 
     rows = []
-    for s, k, n in itertools.product(sure, sure_from, named):
+    for rules in itertools.product(sure, sure_from, named):
         for i, checkpoint in enumerate(checkpoints):
-            row = {"stop_when_sure": s, "stop_when_sure_from": k, "stop_when_named": n, "checkpoint": checkpoint}
+            row = {**dict(zip(RULES, rules)), "checkpoint": checkpoint}
             for name, played in plays.items():
-                row.update({f"{name} {key}": value for key, value in figures(played[i], s, k, n).items()})
+                row.update({f"{name} {key}": value for key, value in figures(played[i], *rules).items()})
             rows.append(row)
     return pd.DataFrame(rows)
 
 
-def check_against_eval(checkpoint: str, name: str, play: dict) -> str | None:
+def check_against_eval(checkpoint: str, name: str, play: dict) -> str:
     """Whether the checkpoint's own stopping rules, read off the play, give its eval file's figures of
     that set ('' where no eval file holds the set at these episodes)."""
     from roep.evaluation import eval_path
@@ -134,8 +135,7 @@ def check_against_eval(checkpoint: str, name: str, play: dict) -> str | None:
     report = json.loads(path.read_text()) if path.is_file() else {}
     if name not in report.get("test_sets", {}) or report["test_episodes"] != len(play["label"]):
         return ""
-    own = figures(play, report["stop_when_sure"], report.get("stop_when_sure_from", 0),
-                  report.get("stop_when_named", NEVER_NAMED))
+    own = figures(play, *(report.get(key, ACTING_DEFAULTS[key]) for key in RULES))
     theirs = report["test_sets"][name]
     same = all(abs(own[key] / (100 if key == "accuracy" else 1) - theirs[key]) < 1e-6 for key in METRICS)
     return f"{checkpoint} {name} at its own acting: {'the same figures as' if same else 'DIFFERENT FIGURES FROM'} {path}"
@@ -182,7 +182,7 @@ def main(argv=None) -> int:
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    settings = ["stop_when_sure", "stop_when_sure_from", "stop_when_named"]
+    settings = list(RULES)
     pd.set_option("display.width", 250)
     print(f"\nmean over {len(args.checkpoints)} checkpoint(s); accuracy in %")
     print(table.groupby(settings, sort=False).mean(numeric_only=True).round(3).to_string())
