@@ -3,6 +3,7 @@
     python evaluate.py checkpoint=outputs/quick/learned-holdout_none-seed0
     python evaluate.py checkpoint=outputs/quick/learned-holdout_none-seed0/L2/final.pt test_sets=[L2,L3]
     python evaluate.py checkpoint=... mover=oracle          # the oracle's moves: eval_oracle.json
+    python evaluate.py checkpoint=... greedy_moves=argmax tag=argmax   # acting otherwise: eval_argmax.json
 """
 from __future__ import annotations
 
@@ -30,7 +31,7 @@ def main(cfg: DictConfig) -> None:
         checkpoint = validate_evaluation(cfg)
         report, out = evaluate_checkpoint(checkpoint, test_sets, cfg.episodes, cfg.mover, cfg.batch,
                                           seen=Seen(cfg.seen_share, cfg.seen_pixels, cfg.seen_of_largest), device=cfg.device, workers=cfg.workers,
-                                          autocast=cfg.autocast, **{key: cfg[key] for key in ACTING_DEFAULTS})
+                                          autocast=cfg.autocast, tag=cfg.tag, **{key: cfg[key] for key in ACTING_DEFAULTS})
     except UsageError as exc:  # a bad value, or a checkpoint that is damaged, unsafe or foreign
         print(f"error: {exc}", file=sys.stderr)
         sys.exit(2)

@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
 # The project's main job: ./reproduce.sh [--profile smoke|quick|paper] [--device auto|cpu|cuda|cuda:N] [--workers N|auto]
-#   [--jobs N|auto] [--curriculum-jobs N|auto]
+#   [--jobs N|auto] [--curriculum-jobs N|auto] [--ablation]
 # (defaults: quick, auto = CUDA when there is one, 1 renderer process per run, auto = one training run
 # at once per core, at most 4, auto = our curriculum's runs in the same queue; N: they train first, on
-# their own, N at a time)
+# their own, N at a time; --ablation: Table V as well, what each departure from the paper buys, with
+# runs of its own)
 # Sets up the machine, checks the world (the scene generator against the renderer), then trains what
 # is missing, evaluates and writes the paper's tables and figures to results/<profile>/.
 # Interrupt it at any time and run it again: finished runs are kept, unfinished ones resume, and an
@@ -15,7 +16,8 @@ device=auto
 workers=1
 jobs=auto
 curriculum_jobs=auto
-usage="usage: ./reproduce.sh [--profile smoke|quick|paper] [--device auto|cpu|cuda|cuda:N] [--workers N|auto] [--jobs N|auto] [--curriculum-jobs N|auto]"
+ablation=()
+usage="usage: ./reproduce.sh [--profile smoke|quick|paper] [--device auto|cpu|cuda|cuda:N] [--workers N|auto] [--jobs N|auto] [--curriculum-jobs N|auto] [--ablation]"
 while [ $# -gt 0 ]; do
   case "$1" in
     --profile) profile="${2:-}"; shift 2 || { echo "error: --profile needs a value: smoke, quick or paper" >&2; exit 2; } ;;
@@ -28,6 +30,7 @@ while [ $# -gt 0 ]; do
     --jobs=*) jobs="${1#--jobs=}"; shift ;;
     --curriculum-jobs) curriculum_jobs="${2:-}"; shift 2 || { echo "error: --curriculum-jobs needs a value: N or auto" >&2; exit 2; } ;;
     --curriculum-jobs=*) curriculum_jobs="${1#--curriculum-jobs=}"; shift ;;
+    --ablation) ablation=(--ablation); shift ;;
     *) echo "error: unknown argument '$1'; $usage" >&2; exit 2 ;;
   esac
 done
@@ -37,7 +40,7 @@ case "$profile" in
 esac
 ./scripts/setup.sh
 PY=.venv/bin/python
-run=(--profile "$profile" --device "$device" --workers "$workers" --jobs "$jobs" --curriculum-jobs "$curriculum_jobs")
+run=(--profile "$profile" --device "$device" --workers "$workers" --jobs "$jobs" --curriculum-jobs "$curriculum_jobs" ${ablation[@]+"${ablation[@]}"})
 $PY -m roep.reproduce "${run[@]}" --check  # CUDA where --device asks for it, before any work
 start=$(date +%s)
 results="${ROEP_RESULTS:-results}"  # ROEP_RESULTS / ROEP_OUTPUTS move results and runs elsewhere (tests)

@@ -20,6 +20,7 @@ greedy_moves: null  # how a learned move policy acts: null (its run's acting gro
 stop_when_sure: null  # stop where the predictor is surer of its answer than this: null (its run's acting group's) | a probability in [0.5, 1.0] (1.0: never)
 stop_when_sure_from: null  # that gate from the view after this many moves on: null (its run's acting group's) | 0 (every view) | 1 ...
 stop_when_named: null  # stop where more than this many other objects are named and the answer is no: null (its run's acting group's) | a count in [0, 20] (20: never)
+tag: null  # the eval file's name: null (eval.json; eval_<mover>.json) | NAME (eval_NAME.json), e.g. for another way of acting beside the model's own figures
 
 hydra:
   run:

@@ -5,6 +5,8 @@ refuses bad values with one line naming the value and the valid choices, before 
 """
 from __future__ import annotations
 
+import re
+
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Optional
@@ -177,6 +179,7 @@ class EvaluateConfig:
     stop_when_sure: Optional[float] = None  # stop where the predictor is surer than this (1.0: never); null: its profile's
     stop_when_sure_from: Optional[int] = None  # that gate from the view after this many moves on; null: its profile's
     stop_when_named: Optional[float] = None  # stop where more others are named and the answer is no (20.0: never); null: its profile's
+    tag: Optional[str] = None  # the eval file's name: null (eval.json, eval_<mover>.json) | NAME (eval_NAME.json)
 
 
 def register() -> None:
@@ -365,6 +368,8 @@ def validate_evaluation(cfg) -> "Path":
         _positive("episodes", cfg.episodes)
     _positive("batch", cfg.batch)
     validate_acting(cfg, None, prefix="")
+    if cfg.tag is not None and not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", str(cfg.tag)):
+        raise ConfigError(f"tag={cfg.tag!r} is not valid; it names eval_<tag>.json: letters, digits, '_', '.' and '-'")
     if not 0 < cfg.seen_share <= 1:
         raise ConfigError(f"seen_share={cfg.seen_share!r} is not valid; it must be in (0, 1]")
     _count("seen_pixels", cfg.seen_pixels)

@@ -119,12 +119,14 @@ def evaluate_policy(agent, policy, env: ROEPEnv, episodes: int) -> dict[str, flo
 
 
 def eval_path(checkpoint: str | Path, policy: str | None, trained_policy: str | None = None,
-              validation: bool = False) -> Path:
+              validation: bool = False, tag: str | None = None) -> Path:
     """eval.json beside the checkpoint for its own policy (None: the one it was trained with),
     eval_<policy>.json for another move rule; eval_validation.json (eval_<policy>_validation.json)
-    for the validation sets, so that choosing a setting on them never replaces the test figures."""
+    for the validation sets, so that choosing a setting on them never replaces the test figures.
+    A `tag` names the file instead (eval_<tag>.json): an evaluation that acts otherwise than the
+    profile, such as the ablation's rows, beside the model's own figures."""
     own = policy is None or policy == trained_policy
-    name = "eval" if own else f"eval_{policy}"
+    name = f"eval_{tag}" if tag else "eval" if own else f"eval_{policy}"
     return Path(checkpoint).parent / f"{name}{'_validation' if validation else ''}.json"
 
 
@@ -171,19 +173,27 @@ def _kept_test_sets(p: dict) -> dict:
 
 @dataclass
 class EvalJob:
-    """One evaluation: a checkpoint, its test sets (None: all that apply) and a move rule (None: its own)."""
+    """One evaluation: a checkpoint, its test sets (None: all that apply), a move rule (None: its own),
+    how a learned move policy acts (ACTING_DEFAULTS' keys; None: as evaluate_checkpoints is told) and
+    a tag that names its file (eval_path)."""
 
     checkpoint: str | Path
     test_sets: list[str] | None = None
     policy: str | None = None
+    acting: dict | None = None
+    tag: str | None = None
+
+    @property
+    def out(self) -> Path:
+        return eval_path(self.checkpoint, self.policy, tag=self.tag)
 
 
 def evaluate_checkpoint(checkpoint: str | Path, test_sets=None, episodes: int | None = None,
                         policy: str | None = None, batch: int = 50, progress: bool = True,
-                        seen: Seen = SEEN, **where) -> tuple[dict, Path]:
-    """Evaluate a checkpoint on its test sets; writes and returns eval.json (atomically). `where`:
-    evaluate_checkpoints' device, workers, autocast and acting settings."""
-    return evaluate_checkpoints([EvalJob(checkpoint, test_sets, policy)], episodes, batch, progress, seen,
+                        seen: Seen = SEEN, tag: str | None = None, **where) -> tuple[dict, Path]:
+    """Evaluate a checkpoint on its test sets; writes and returns eval.json (eval_<tag>.json,
+    atomically). `where`: evaluate_checkpoints' device, workers, autocast and acting settings."""
+    return evaluate_checkpoints([EvalJob(checkpoint, test_sets, policy, tag=tag)], episodes, batch, progress, seen,
                                 **where)[0]
 
 
@@ -198,7 +208,7 @@ def evaluate_checkpoints(jobs: list[EvalJob], episodes: int | None = None, batch
     `device` (roep.devices), `workers` processes render (roep.env.workers), and autocast (None: as
     each checkpoint was trained) sets the backbone's precision; eval.json records all three, and
     `acting` (ACTING_DEFAULTS' keys: greedy_moves, stop_when_sure, ...; None or left out: each
-    checkpoint's profile's), how a learned move policy acts. Each
+    checkpoint's profile's), how a learned move policy acts, unless a job says otherwise. Each
     finished test set is kept in eval.partial.json until eval.json is written, so an interrupted
     evaluation plays only the test sets it had not finished (the same numbers: each model's episodes
     do not depend on who plays beside it)."""
@@ -212,7 +222,7 @@ def evaluate_checkpoints(jobs: list[EvalJob], episodes: int | None = None, batch
     prepared = []
     for job in jobs:  # every check before the first frame
         checkpoint = resolve_checkpoint(job.checkpoint)
-        agent, state = load_agent(checkpoint, device, autocast, **acting)
+        agent, state = load_agent(checkpoint, device, autocast, **(acting if job.acting is None else job.acting))
         state = {key: state[key] for key in ("config", "meta", "episodes")}  # not an old file's replay
         cfg = state["config"]
         trained = cfg["policy"]["name"]
@@ -225,7 +235,7 @@ def evaluate_checkpoints(jobs: list[EvalJob], episodes: int | None = None, batch
                              held=holdout_pairs(cfg["holdout"], cfg["seed"]),
                              camera=tuple(camera_settings(cfg["profile"]).items()), seen=seen_here,
                              acting=agent.policy(mover(policy, agent, seen_here)), device=str(device),
-                             out=eval_path(checkpoint, policy, trained, validation)))
+                             out=eval_path(checkpoint, policy, trained, validation, job.tag)))
     groups: dict[tuple, list[int]] = {}  # one test set's very episodes -> the jobs that play them
     for j, p in enumerate(prepared):
         for name in p["names"]:

@@ -16,36 +16,16 @@ eval.json newer than its checkpoint is kept. Results land in results/<profile>/.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-
-from roep.choices import ACTING_DEFAULTS, NEVER_NAMED, NEVER_SURE, profile_acting
-from roep.io import atomic_write_text
+from roep import ablation
+from roep.choices import profile_acting
 from roep.jobs import Run, WallClock, hms, train
-from roep.report import (
-    GENERALIZATION_SETS,
-    PAPER_BASELINES,
-    PAPER_STAGES,
-    STAGE_SETS,
-    episode_gif,
-    episode_strips,
-    generalization_summary,
-    breakdown_table,
-    generalization_table,
-    pick_episodes,
-    read_eval,
-    seeds_entry,
-    seeds_table,
-    single_model_table,
-    summary_entry,
-    training_curves,
-    write_table,
-)
+from roep.report import GENERALIZATION_SETS, STAGE_SETS, episode_gif, episode_strips, pick_episodes, training_curves
 
 ROOT = Path(__file__).resolve().parents[1]
 PROFILES = ("smoke", "quick", "paper")
@@ -67,7 +47,8 @@ class Step:
         if self.evaluations:  # an evaluation older than its model, or that acted otherwise, is redone
             from roep.evaluation import is_fresh
 
-            return all(is_fresh(out, job.checkpoint, self.acting) for job, out in zip(self.evaluations, self.done))
+            return all(is_fresh(out, job.checkpoint, job.acting or self.acting)
+                       for job, out in zip(self.evaluations, self.done))
         return all(path.is_file() for path in self.done)
 
 
@@ -90,8 +71,9 @@ class Layout:
         return self.outputs / self.profile / f"{policy}-holdout_{holdout}-seed{seed}"
 
 
-def plan(layout: Layout) -> list[Step]:
-    from roep.evaluation import EvalJob, eval_path  # torch and the renderer: not before arguments are checked
+def plan(layout: Layout, with_ablation: bool = False) -> list[Step]:
+    """The reproduction's steps; `with_ablation`: Table V's curricula and evaluations too (roep.ablation)."""
+    from roep.evaluation import EvalJob  # torch and the renderer: not before arguments are checked
 
     mains = [layout.run_dir(seed=s) for s in SEEDS]
     main = mains[0]  # seed 0: the baselines start from its Model_L1; the oracle, figures and GIF are its
@@ -104,6 +86,8 @@ def plan(layout: Layout) -> list[Step]:
     evaluations.append(EvalJob(main / "L4" / "final.pt", list(STAGE_SETS), "oracle"))
     evaluations += [EvalJob(run / "L4" / "final.pt", list(STAGE_SETS)) for run in baselines]
     evaluations += [EvalJob(run / "L4" / "final.pt", list(GENERALIZATION_SETS)) for run in holdouts]
+    if with_ablation:
+        evaluations += ablation.evaluations(layout, SEEDS, STAGE_SETS)
 
     def run(directory: Path, *overrides: str, from_l1_of: int | None = None) -> Run:
         """`from_l1_of`: the seed whose main curriculum's L1 this run starts from (its results.json is
@@ -117,7 +101,7 @@ def plan(layout: Layout) -> list[Step]:
     def step(title: str, runs: list[Run], alone: bool = False) -> Step:
         return Step(title, [r.done for r in runs], runs, alone=alone)
 
-    return [
+    steps = [
         step(f"curriculum L1 -> L4 (ours), seed={','.join(map(str, SEEDS))}",
              [run(d, f"seed={s}") for d, s in zip(mains, SEEDS)], alone=True),
         step(f"baselines {', '.join(BASELINES)} (the L4 stage from our Model_L1)",
@@ -127,17 +111,22 @@ def plan(layout: Layout) -> list[Step]:
         step(f"holdout sweep: holdout={','.join(HOLDOUTS)} x seed={','.join(map(str, SEEDS))}",
              [run(layout.run_dir("learned", h, s), f"holdout={h}", f"seed={s}", from_l1_of=s)
               for h in HOLDOUTS for s in SEEDS]),
-        Step("evaluate every model (stage models, oracle, baselines, holdout models), sharing frames",
-             [eval_path(job.checkpoint, job.policy) for job in evaluations], evaluations=evaluations,
-             acting=layout.acting),
     ]
+    if with_ablation:
+        steps.append(step(f"Table V (the ablation): its rows' own curricula, seed={','.join(map(str, SEEDS))}",
+                          [run(d, *overrides) for d, overrides in ablation.trained_runs(layout, SEEDS)]))
+    steps.append(Step("evaluate every model (stage models, oracle, baselines, holdout models"
+                      + (", the ablation's rows" if with_ablation else "") + "), sharing frames",
+                      [job.out for job in evaluations], evaluations=evaluations, acting=layout.acting))
+    return steps
 
 
 def command(job, layout: Layout) -> str:
     sets = f" test_sets=[{','.join(job.test_sets)}]" if job.test_sets else ""
     return (f"python evaluate.py checkpoint={job.checkpoint}{sets}" + (f" mover={job.policy}" if job.policy else "")
             + f" device={layout.device} workers={layout.workers}"
-            + "".join(f" {key}={value}" for key, value in layout.acting.items()))
+            + "".join(f" {key}={value}" for key, value in (job.acting or layout.acting).items())
+            + (f" tag={job.tag}" if job.tag else ""))
 
 
 def evaluate_together(step: Step, prefix: str, layout: Layout) -> int:
@@ -145,7 +134,8 @@ def evaluate_together(step: Step, prefix: str, layout: Layout) -> int:
     from roep.errors import UsageError
     from roep.evaluation import evaluate_checkpoints, is_fresh
 
-    todo = [job for job, out in zip(step.evaluations, step.done) if not is_fresh(out, job.checkpoint, step.acting)]
+    todo = [job for job, out in zip(step.evaluations, step.done)
+            if not is_fresh(out, job.checkpoint, job.acting or step.acting)]
     for job in todo:
         print(f"{prefix}   = {command(job, layout)}", flush=True)
     try:
@@ -154,17 +144,6 @@ def evaluate_together(step: Step, prefix: str, layout: Layout) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     return 0
-
-
-def distinct(records: list[dict], key: str) -> list:
-    """The distinct values of records' `key` (dicts, or None where a record predates it), in a stable order."""
-    return [json.loads(v) for v in sorted({json.dumps(r.get(key), sort_keys=True) for r in records})]
-
-
-def read_wall_clock(layout: Layout) -> dict:
-    """meta's share of the clock: the wall-clock seconds of every invocation that trained or evaluated."""
-    invocations = json.loads(layout.clock.read_text())["invocations"] if layout.clock.is_file() else []
-    return {"wall_clock_seconds": round(sum(i["seconds"] for i in invocations), 1), "invocations": invocations}
 
 
 def execute(steps: list[Step], start: float, layout: Layout, jobs: int = 1, curriculum_jobs: int | None = None) -> list[str]:
@@ -195,113 +174,6 @@ def execute(steps: list[Step], start: float, layout: Layout, jobs: int = 1, curr
             continue
         queue += [(step.title, run) for run in todo]
     return failed + train(queue, start, layout, jobs)
-
-
-def run_seconds(directory: Path) -> dict:
-    """Training episodes and wall-clock seconds of a run (all its stages) and of its evaluations."""
-    episodes, training, evaluation = 0, 0.0, 0.0
-    for results in sorted(directory.glob("L*/results.json")):
-        r = json.loads(results.read_text())
-        episodes += r["episodes"]
-        training += r["wall_clock_seconds"]
-    for found in directory.glob("L*/eval*.json"):
-        evaluation += json.loads(found.read_text()).get("seconds", 0.0)
-    training, evaluation = round(training, 1), round(evaluation, 1)  # the total is their sum, as printed
-    return {"training_episodes": episodes, "training_seconds": training, "evaluation_seconds": evaluation,
-            "seconds": round(training + evaluation, 1)}
-
-
-def report(layout: Layout, started: float, report_only: bool = False) -> dict:
-    """The three tables and summary.json. With report_only, meta keeps the seconds of the invocation
-    that reproduced the runs, not those of the report."""
-    profile, out, run_dir = layout.profile, layout.results, layout.run_dir
-    mains = {s: run_dir(seed=s) for s in SEEDS}
-    main = mains[0]
-    stage_evals = {row: {s: e for s, run in mains.items() if (e := read_eval(run / stage / "eval.json"))}
-                   for row, stage in STAGE_ROWS.items()}
-    stage_rows = {row: seeds_entry(found, STAGE_SETS) for row, found in stage_evals.items() if found}
-    baseline_evals = {b: read_eval(run_dir(b) / "L4" / "eval.json") for b in BASELINES}
-    baseline_evals["ours"] = stage_evals["Final"].get(0)  # seed 0's, from the Model_L1 the baselines start from
-    baseline_evals["oracle"] = read_eval(main / "L4" / "eval_oracle.json")
-    holdout_evals = {h: [e for s in SEEDS if (e := read_eval(run_dir("learned", h, s) / "L4" / "eval.json"))]
-                     for h in HOLDOUTS}
-
-    runs = {d.name: d for d in [*mains.values(), *(run_dir(b) for b in BASELINES),
-                                *(run_dir("learned", h, s) for h in HOLDOUTS for s in SEEDS)]}
-    per_run = {name: run_seconds(d) for name, d in runs.items()}
-    records = [json.loads(f.read_text()) for d in runs.values()
-               for f in [*d.glob("L*/results.json"), *d.glob("L*/eval*.json")]]
-    any_eval = next((e for e in [*(f for found in stage_evals.values() for f in found.values()),
-                                 *baseline_evals.values()] if e), None)
-    meta = {
-        "profile": profile,
-        "backbone_weights": any_eval["backbone_weights"] if any_eval else None,
-        "test_episodes": any_eval["test_episodes"] if any_eval else None,
-        # how the learned move policies acted (acting.greedy_moves and the gates, ACTING_DEFAULTS; the
-        # defaults in evaluations that predate them)
-        **{key: any_eval.get(key, default) if any_eval else None for key, default in ACTING_DEFAULTS.items()},
-        "runs": per_run,
-        "total_training_seconds": round(sum(r["training_seconds"] for r in per_run.values()), 1),
-        "total_evaluation_seconds": round(sum(r["evaluation_seconds"] for r in per_run.values()), 1),
-        "total_run_seconds": round(sum(r["seconds"] for r in per_run.values()), 1),
-        "this_invocation_seconds": round(time.time() - started, 1),
-        # with --jobs N the runs overlap: the reproduction's own wall clock, over its invocations
-        **read_wall_clock(layout),
-        # where the runs trained and were evaluated (device=, roep.devices), and with which packages
-        "devices": sorted({r.get("device_name", "not recorded") for r in records}),
-        "versions": distinct(records, "versions"),
-        "cpu_kernels": distinct(records, "cpu_kernels"),
-    }
-    earlier = out / "summary.json"
-    if report_only and earlier.is_file():
-        kept = json.loads(earlier.read_text()).get("meta", {}).get("this_invocation_seconds")
-        if kept is not None:
-            meta["this_invocation_seconds"] = kept
-    header = [f"profile `{profile}`; backbone weights `{meta['backbone_weights']}`; learned move policies act by "
-              f"`{meta['greedy_moves']}` (acting.greedy_moves)"
-              + ("" if meta["stop_when_sure"] in (None, NEVER_SURE) else
-                 f" and stop where the predictor is surer than {meta['stop_when_sure']} (acting.stop_when_sure)"
-                 + ("" if not meta["stop_when_sure_from"] else
-                    f" after {meta['stop_when_sure_from']} move(s) or more (acting.stop_when_sure_from)"))
-              + ("" if meta["stop_when_named"] in (None, NEVER_NAMED) else
-                 f", and where more than {meta['stop_when_named']} other objects are named and the predictor answers "
-                 "no (acting.stop_when_named)"),
-              f"test episodes per test set: {meta['test_episodes']} (fixed test seeds, the same for every model)",
-              "accuracy in %, 95% CI is the Wilson interval; moves: mean moves per episode; "
-              "paper: the published figure"]
-    main_runs = [per_run[run.name] for run in mains.values()]
-    write_table(seeds_table(stage_rows, PAPER_STAGES, STAGE_SETS), out, "table_stages",
-                "Table III: the curriculum's stage models on every test set, over seeds",
-                header[:2] + [f"mean and sd over the seeds' models (seed={','.join(map(str, SEEDS))}); moves: mean "
-                              "moves per episode; table agreement, moves where none needed, best side share: "
-                              "the reasoning metrics (docs/evaluation.md), means; paper: the published figure",
-                              f"our curriculum, per seed: {main_runs[0]['training_episodes']} training episodes, "
-                              f"{sum(r['seconds'] for r in main_runs) / len(main_runs) / 60:.1f} min on average "
-                              "(training + evaluation)"])
-    baseline_runs = ", ".join(f"{b} {per_run[run_dir(b).name]['training_episodes']} episodes"
-                              for b in BASELINES)
-    write_table(single_model_table(baseline_evals, PAPER_BASELINES, STAGE_SETS, "model"), out, "table_baselines",
-                "Table II: baselines against our final model",
-                header + [f"baselines: the same network, trained on L4 from our seed 0 Model_L1 ({baseline_runs}); "
-                          "ours: that seed's final model (Table III gives the mean over seeds); "
-                          "oracle: its predictor with ground-truth moves (not in the paper)"])
-    baseline_rows = {row: summary_entry(e, STAGE_SETS) for row, e in baseline_evals.items() if e}
-    write_table(breakdown_table({**stage_rows, **{b: c for b, c in baseline_rows.items() if b != "ours"}}, STAGE_SETS),
-                out, "table_breakdown", "Where the models fail: accuracy % by the query's category x label, and "
-                "for present queries by the most pixels of it seen in one view",
-                header[:2] + ["stage models: the mean over seeds; cells with no episode are empty; eval.json gives "
-                              "each cell's episodes"])
-    write_table(generalization_table(holdout_evals), out, "table_generalization",
-                "Table IV: generalisation to held-out object pairs",
-                header + ["mean and sd over the seeds' models (each seed has its own holdout draw)"])
-    summary = {
-        "stages": stage_rows,
-        "baselines": baseline_rows,
-        "generalization": {h: generalization_summary(e) for h, e in holdout_evals.items() if e},
-        "meta": meta,
-    }
-    atomic_write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
-    return summary
 
 
 def figures(layout: Layout, episodes: int = 48) -> None:
@@ -336,6 +208,8 @@ def main(argv=None) -> int:
     parser.add_argument("--curriculum-jobs", default="auto",
                         help="our curriculum's runs at once, trained first on their own: N | auto (beside the "
                              "other runs, --jobs at a time)")
+    parser.add_argument("--ablation", action="store_true",
+                        help="Table V too: what each departure from the paper buys (roep.ablation; its own runs)")
     parser.add_argument("--check", action="store_true", help="only check the arguments (reproduce.sh, first)")
     args = parser.parse_args(argv)
     if args.profile not in PROFILES:
@@ -358,7 +232,7 @@ def main(argv=None) -> int:
     start = time.time()
     layout = Layout(args.profile, Path(os.environ.get("ROEP_OUTPUTS", ROOT / "outputs")).resolve(),
                     Path(os.environ.get("ROEP_RESULTS", ROOT / "results")).resolve(), args.device, args.workers)
-    steps = plan(layout)
+    steps = plan(layout, args.ablation)
     failed = []
     if not args.report_only:
         clock = WallClock(layout.clock, jobs, curriculum_jobs)
@@ -370,11 +244,14 @@ def main(argv=None) -> int:
     out = layout.results
     out.mkdir(parents=True, exist_ok=True)
     print(f"[reproduce {hms(time.time() - start)}] tables -> {out}", flush=True)
+    from roep.summary import report
+
     summary = report(layout, start, args.report_only)
     if (layout.run_dir() / "L4" / "final.pt").is_file():  # seed 0's
         figures(layout)
-    for name in ("table_stages", "table_baselines", "table_generalization"):
-        print((out / f"{name}.md").read_text())
+    for name in ("table_stages", "table_baselines", "table_generalization", "table_ablation"):
+        if name != "table_ablation" or "ablation" in summary:
+            print((out / f"{name}.md").read_text())
     if missing or failed:
         print("[reproduce] NOT COMPLETE; missing: " + "; ".join(missing) +
               ". Run it again to continue (finished runs are kept).", file=sys.stderr)

@@ -46,10 +46,10 @@ def pytest_collection_modifyitems(items):
 
 @pytest.fixture(scope="package")  # the tests folder: built once for the whole run
 def reproduced(tmp_path_factory):
-    """./reproduce.sh --profile smoke --jobs 2 end to end, into temporary folders; (outputs, results, process)."""
+    """./reproduce.sh --profile smoke --jobs 2 --ablation end to end, into temporary folders; (outputs, results, process)."""
     base = tmp_path_factory.mktemp("reproduce")
     outputs, results = base / "outputs", base / "results"
-    proc = subprocess.run(["./reproduce.sh", "--profile", "smoke", "--jobs", "2"], cwd=ROOT, capture_output=True, text=True,
+    proc = subprocess.run(["./reproduce.sh", "--profile", "smoke", "--jobs", "2", "--ablation"], cwd=ROOT, capture_output=True, text=True,
                           timeout=900, env={**os.environ, "ROEP_OUTPUTS": str(outputs), "ROEP_RESULTS": str(results)})
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
     return outputs, results, proc

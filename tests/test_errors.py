@@ -61,6 +61,7 @@ CASES = [
     (["evaluate.py", "checkpoint=README.md", "stop_when_sure=0.2"],
      "stop_when_sure=0.2 is not valid; it must be a probability in [0.5, 1.0] (1.0: never)"),
     (["evaluate.py", "checkpoint=README.md", "seen_share=0"], "seen_share=0.0 is not valid; it must be in (0, 1]"),
+    (["evaluate.py", "checkpoint=README.md", "tag=../eval"], "tag='../eval' is not valid; it names eval_<tag>.json"),
     (["evaluate.py", "checkpoint=README.md", "seen_pixels=-3"], "seen_pixels=-3 is not valid; it must be an integer >= 0"),
     (["evaluate.py", "checkpoint=README.md", "seen_of_largest=2"], "seen_of_largest=2.0 is not valid; it must be in [0, 1]"),
     # where it runs (roep.devices, roep.env.workers)
