@@ -106,7 +106,9 @@ def _cell(correct: torch.Tensor, mask: torch.Tensor) -> dict:
 def breakdown(episodes: TensorDict) -> dict:
     """Where a model fails: accuracy by the query's category x label ("small/yes": a small object asked
     about and present), and, for present queries, by the most pixels of it seen in one view of the
-    episode (`by_seen_pixels`; None where the episodes did not measure them)."""
+    episode (`by_seen_pixels`; None where the episodes did not measure them); `small_by_seen_pixels`,
+    the same for small/yes alone, says whether its looks fail because the episode stops before the
+    object shows (0 px), because it shows too few pixels, or because the predictor discounts it."""
     correct = episodes["answer"] == episodes["label"].long()
     label = episodes["label"].bool()
     category = [CATALOG[NAMES[int(q)]].category for q in episodes["query"]]
@@ -117,13 +119,15 @@ def breakdown(episodes: TensorDict) -> dict:
             out["by_category_label"][f"{name}/{answer}"] = _cell(correct, of_category & present)
     pixels = episodes.get(SEEN_PIXELS, None)
     if pixels is None or bool((pixels[episodes["steps", "mask"]] < 0).any()):
-        out["by_seen_pixels"] = None
+        out["by_seen_pixels"] = out["small_by_seen_pixels"] = None
         return out
     seen = torch.where(episodes["steps", "mask"], pixels, -1).max(1).values
-    out["by_seen_pixels"] = {}
-    for low, high in PIXEL_BINS:
-        in_bin = (seen >= low) if high is None else (seen >= low) & (seen <= high)
-        out["by_seen_pixels"][_bin_name(low, high)] = _cell(correct, label & in_bin)
+    small = torch.tensor([c == "small" for c in category], dtype=torch.bool)
+    for key, of in (("by_seen_pixels", label), ("small_by_seen_pixels", label & small)):
+        out[key] = {}
+        for low, high in PIXEL_BINS:
+            in_bin = (seen >= low) if high is None else (seen >= low) & (seen <= high)
+            out[key][_bin_name(low, high)] = _cell(correct, of & in_bin)
     return out
 
 

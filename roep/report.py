@@ -96,8 +96,9 @@ def mean_breakdown(breakdowns: list[dict]) -> dict:
     first = breakdowns[0]
     out = {"by_category_label": {k: merge([b["by_category_label"][k] for b in breakdowns])
                                  for k in first["by_category_label"]}}
-    pixels = [b["by_seen_pixels"] for b in breakdowns]
-    out["by_seen_pixels"] = None if any(p is None for p in pixels) else {k: merge([p[k] for p in pixels]) for k in pixels[0]}
+    for key in ("by_seen_pixels", "small_by_seen_pixels"):  # the latter: not in evaluations that predate it
+        pixels = [b.get(key) for b in breakdowns]
+        out[key] = None if any(p is None for p in pixels) else {k: merge([p[k] for p in pixels]) for k in pixels[0]}
     return out
 
 
@@ -151,7 +152,8 @@ def breakdown_table(rows_of_cells: dict[str, dict], sets) -> pd.DataFrame:
             if found is None:
                 continue
             cells = {**found["by_category_label"],
-                     **{f"seen {k} px": v for k, v in (found["by_seen_pixels"] or {}).items()}}
+                     **{f"seen {k} px": v for k, v in (found["by_seen_pixels"] or {}).items()},
+                     **{f"small/yes, seen {k} px": v for k, v in (found.get("small_by_seen_pixels") or {}).items()}}
             rows.append({"model": row, "test set": test_set_title(name),
                          **{k: None if c["accuracy"] is None else 100 * c["accuracy"] for k, c in cells.items()}})
     return pd.DataFrame(rows)

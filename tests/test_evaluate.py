@@ -192,9 +192,12 @@ def test_breakdown_by_category_label_and_seen_pixels():
     assert seen["1-9"] == {"accuracy": 0.0, "episodes": 1} and seen["30-99"] == {"accuracy": 1.0, "episodes": 1}
     assert seen["100+"] == {"accuracy": 1.0, "episodes": 1} and seen["0"]["episodes"] == 0  # absent ones not counted
     assert worst_cells(cells, count=2, min_episodes=1) == ["present, seen 1-9 px 0.0% (1)", "small/yes 50.0% (2)"]
+    small = cells["small_by_seen_pixels"]  # the two present marbles, not the cracker box
+    assert small["1-9"] == {"accuracy": 0.0, "episodes": 1} and small["30-99"] == {"accuracy": 1.0, "episodes": 1}
+    assert sum(c["episodes"] for c in small.values()) == 2
     unmeasured = episodes.clone()
     unmeasured["steps", "info", "query_pixels"] = torch.full((4, 2), -1)
-    assert breakdown(unmeasured)["by_seen_pixels"] is None
+    assert breakdown(unmeasured)["by_seen_pixels"] is None and breakdown(unmeasured)["small_by_seen_pixels"] is None
 
 
 def test_eval_json_breaks_failures_down(smoke_run):

@@ -55,7 +55,7 @@ def test_tables_have_their_rows_and_columns(reproduced):
 
 def test_summary_nests_table_row_test_set(reproduced):
     summary = json.loads((reproduced[1] / "smoke" / "summary.json").read_text())
-    assert set(summary) == {"stages", "baselines", "generalization", "meta"}
+    assert set(summary) == {"stages", "baselines", "generalization", "ablation", "meta"}  # --ablation: Table V
     assert set(summary["stages"]) == {"Model_L1", "Model_L2", "Model_L3", "Final"}
     assert set(summary["baselines"]) == {"passive", "random", "exhaustive", "ours", "oracle"}
     assert set(summary["generalization"]) == {"21", "42"}
@@ -71,7 +71,7 @@ def test_summary_nests_table_row_test_set(reproduced):
         assert figures == {k: own["test_sets"]["L4"][k] for k in ("accuracy", "moves")}
     for row in (*summary["stages"].values(), *summary["baselines"].values()):
         assert {"table_agreement", "moves_no_move_needed", "best_side_share"} <= set(row["L4"])
-    assert set(cell["breakdown"]) == {"by_category_label", "by_seen_pixels"}  # where it fails, for every row
+    assert set(cell["breakdown"]) == {"by_category_label", "by_seen_pixels", "small_by_seen_pixels"}  # where it fails, for every row
     assert all("breakdown" in cells["L3"] for cells in summary["baselines"].values())
     meta = summary["meta"]
     assert meta["profile"] == "smoke" and "backbone_mixed_table160_long_cls.pt" in meta["backbone_weights"] and meta["test_episodes"] == 16
