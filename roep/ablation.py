@@ -1,8 +1,9 @@
 """Table V: what each of the profile's departures from the paper buys (./reproduce.sh --ablation).
 
 From `paper_rule` (our perception, the paper's learning rule made to explore, the paper's acting)
-each row adds one departure, to `ours` (the profile as it is); `no_count` is ours with a head that
-does not count the named objects. A row either trains curricula of its own (seeds 0-2, python
+each row adds one departure, to `ours` (the profile as it is); `count_stop` adds the opt-in
+two-object stop (acting=two_objects), and `no_count` is ours with a head that does not count the
+named objects. A row either trains curricula of its own (seeds 0-2, python
 train.py with its overrides) or acts our curriculum's final models otherwise; every row is
 evaluated on the same test episodes (eval_ablation_<row>.json beside each model).
 """
@@ -11,7 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from roep.choices import NEVER_NAMED, profile_acting
+from roep.choices import profile_acting
 
 
 @dataclass(frozen=True)
@@ -24,13 +25,13 @@ class Row:
 
 
 def rows(profile: str) -> list[Row]:
-    """The table's rows, in order; the acting rows take their values from conf/acting/{paper,<profile's>}."""
-    paper, ours = profile_acting(profile, "paper"), profile_acting(profile)
+    """The table's rows, in order; the acting rows take their values from conf/acting/ (paper, the
+    profile's, two_objects)."""
+    paper, ours, two = profile_acting(profile, "paper"), profile_acting(profile), profile_acting(profile, "two_objects")
 
     def ours_in(*keys: str) -> dict:
         return {**paper, **{key: ours[key] for key in keys}}
 
-    sure = ("greedy_moves", "stop_when_sure", "stop_when_sure_from")
     return [
         Row("paper_rule", "our perception; the paper's REINFORCE + cross-entropy, made to explore (learner=explore); "
             "the paper's acting (acting=paper)", ("learner=explore", "acting=paper"), paper),
@@ -38,12 +39,11 @@ def rows(profile: str) -> list[Row]:
             None, paper, "ablation_teacher"),
         Row("move_or_stop", "+ deciding to move before where (acting.greedy_moves=move_or_stop)", None,
             ours_in("greedy_moves"), "ablation_move_or_stop"),
-        Row("stop_when_sure", "+ stopping after a look once the predictor is sure (acting.stop_when_sure)", None,
-            ours_in(*sure), "ablation_stop_when_sure"),
-        Row("ours", "+ stopping where two other objects are named (acting.stop_when_named): the profile", None, ours),
-        Row("no_count", "ours with a head that does not count named objects (perception.fusion=detect_inventory), "
-            "so without the count stop", ("perception.fusion=detect_inventory", f"acting.stop_when_named={NEVER_NAMED}"),
-            {**ours, "stop_when_named": NEVER_NAMED}),
+        Row("ours", "+ stopping after a look once the predictor is sure (acting.stop_when_sure): the profile", None, ours),
+        Row("count_stop", "+ stopping where two other objects are named and the answer is no (acting=two_objects, "
+            "opt-in: true only in a world of two objects at most)", None, two, "ablation_count_stop"),
+        Row("no_count", "ours with a head that does not count the objects named (perception.fusion=detect_inventory)",
+            ("perception.fusion=detect_inventory",), ours),
     ]
 
 

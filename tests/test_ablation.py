@@ -12,7 +12,7 @@ from roep.choices import ACTING_DEFAULTS, NEVER_NAMED, profile_acting
 from roep.config import register, validate
 
 register()
-NAMES = ["paper_rule", "teacher", "move_or_stop", "stop_when_sure", "ours", "no_count"]
+NAMES = ["paper_rule", "teacher", "move_or_stop", "ours", "count_stop", "no_count"]
 
 
 def changed(a: dict, b: dict) -> set:
@@ -25,12 +25,12 @@ def test_rows_go_from_the_papers_acting_to_the_profiles_one_setting_at_a_time():
     assert rows["paper_rule"].acting == rows["teacher"].acting == profile_acting("quick", "paper")
     assert rows["ours"].acting == profile_acting("quick")
     assert changed(rows["teacher"].acting, rows["move_or_stop"].acting) == {"greedy_moves"}
-    assert changed(rows["move_or_stop"].acting, rows["stop_when_sure"].acting) == {"stop_when_sure", "stop_when_sure_from"}
-    assert changed(rows["stop_when_sure"].acting, rows["ours"].acting) == {"stop_when_named"}
-    assert changed(rows["ours"].acting, rows["no_count"].acting) == {"stop_when_named"}
-    assert rows["no_count"].acting["stop_when_named"] == NEVER_NAMED
+    assert changed(rows["move_or_stop"].acting, rows["ours"].acting) == {"stop_when_sure", "stop_when_sure_from"}
+    assert changed(rows["ours"].acting, rows["count_stop"].acting) == {"stop_when_named"}
+    assert rows["count_stop"].acting == profile_acting("quick", "two_objects")
+    assert rows["ours"].acting["stop_when_named"] == rows["no_count"].acting["stop_when_named"] == NEVER_NAMED
     # rows that act our models otherwise than the profile write their own file; the others, eval.json
-    assert [row.tag is not None for row in rows.values()] == [False, True, True, True, False, False]
+    assert [row.tag is not None for row in rows.values()] == [False, True, True, False, True, False]
 
 
 @pytest.mark.parametrize("profile", ["quick", "smoke"])
@@ -56,6 +56,7 @@ def test_trained_rows_are_valid_train_commands(profile, tmp_path):
                 assert {key: cfg.acting[key] for key in ACTING_DEFAULTS} == profile_acting(profile, "paper")
             else:
                 assert cfg.perception.fusion == "detect_inventory" and cfg.acting.stop_when_named == NEVER_NAMED
+                assert {key: cfg.acting[key] for key in ACTING_DEFAULTS} == profile_acting(profile)
 
 
 def test_reproduce_writes_table_v(reproduced):

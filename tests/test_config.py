@@ -170,7 +170,7 @@ def test_evaluate_config_matches_dataclass():
     (["acting.stop_when_sure_from=-1"], "acting.stop_when_sure_from=-1 is not valid; it must be an integer >= 0 "
                                         "(0: every view)"),
     (["acting.stop_when_named=25"], "acting.stop_when_named=25.0 is not valid; it must be a count in [0, 20] (20: never)"),
-    (["perception=paper"], "acting.stop_when_named=1.9 reads detect_tally's count; perception.fusion=concat has none"),
+    (["perception=paper", "acting=two_objects"], "acting.stop_when_named=1.9 reads detect_tally's count; perception.fusion=concat has none"),
     (["test_sets=[L2-holdout]"], "unknown test set 'L2-holdout'"),
     (["test_sets=[L4,L4-validation]"], "L4-validation is a validation set, played by evaluate.py"),
     (["run_dir=' '"], "run_dir=' ' is not valid; give a directory"),

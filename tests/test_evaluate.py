@@ -408,7 +408,7 @@ def test_the_greedy_move_rule_is_recorded_and_another_one_evaluates_again(smoke_
     assert sure["stop_when_sure"] == 0.5 and not evaluation.is_fresh(out, copy, {"stop_when_sure": 1.0})
     assert sure["test_sets"]["L3"]["moves"] == 0  # at 0.5 the predictor is always sure enough, so it never looks
     late, _ = evaluation.evaluate_checkpoint(copy, ["L3"], progress=False, stop_when_sure=0.5, stop_when_sure_from=1)
-    assert late["stop_when_sure_from"] == 1 and late["stop_when_named"] == 1.9
+    assert late["stop_when_sure_from"] == 1 and late["stop_when_named"] == NEVER_NAMED
     assert late["test_sets"]["L3"]["moves"] <= 1  # after one move it is sure enough
     assert evaluation.is_fresh(out, copy, {"stop_when_sure": 0.5, "stop_when_sure_from": 1})
     assert not evaluation.is_fresh(out, copy, {"stop_when_sure": 0.5, "stop_when_sure_from": 0})

@@ -95,7 +95,7 @@ def test_finished_stage_is_kept_on_resume(uninterrupted, tmp_path):
 
 
 @pytest.mark.parametrize("override, message", [
-    ("perception.fusion=concat acting.stop_when_named=20",  # the count stop needs the tally's count
+    ("perception.fusion=concat",
      "differs from this run in perception.fusion: it has detect_tally, this run concat"),
     ("perception.move_input=memory",
      "differs from this run in perception.move_input: it has memory_visual, this run memory"),

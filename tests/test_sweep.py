@@ -87,7 +87,7 @@ def test_the_sweep_command_agrees_with_the_evaluation(smoke_run, tmp_path):
     assert "the same figures as" in proc.stdout and "DIFFERENT" not in proc.stdout
     table = pd.read_csv(tmp_path / "sweep.csv")
     assert len(table) == 8
-    own = table[(table.stop_when_sure == 0.99) & (table.stop_when_sure_from == 1) & (table.stop_when_named == 1.9)]
+    own = table[(table.stop_when_sure == 0.99) & (table.stop_when_sure_from == 1) & (table.stop_when_named == 20)]  # acting=ours
     assert own["L3-validation accuracy"].item() == pytest.approx(100 * report["test_sets"]["L3-validation"]["accuracy"])
     bad = run_cli("-m", "roep.sweep", str(copy), "--sets", "L9")
     assert bad.returncode == 2 and "unknown set 'L9'; valid sets: L1, L2" in bad.stderr and "Traceback" not in bad.stderr
