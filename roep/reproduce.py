@@ -23,15 +23,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from roep import ablation
-from roep.choices import profile_acting
 from roep.jobs import Run, WallClock, hms, train
+from roep.layout import BASELINES, HOLDOUTS, SEEDS, STAGE_ROWS, Layout
 from roep.report import GENERALIZATION_SETS, STAGE_SETS, episode_gif, episode_strips, pick_episodes, training_curves
+from roep.summary import report
 
 ROOT = Path(__file__).resolve().parents[1]
 PROFILES = ("smoke", "quick", "paper")
-BASELINES = ("passive", "random", "exhaustive")
-HOLDOUTS, SEEDS = ("21", "42"), (0, 1, 2)  # the holdout sweep's seeds, and our curriculum's (Table III)
-STAGE_ROWS = {"Model_L1": "L1", "Model_L2": "L2", "Model_L3": "L3", "Final": "L4"}
 
 
 @dataclass
@@ -50,25 +48,6 @@ class Step:
             return all(is_fresh(out, job.checkpoint, job.acting or self.acting)
                        for job, out in zip(self.evaluations, self.done))
         return all(path.is_file() for path in self.done)
-
-
-class Layout:
-    """Where one profile's runs and results live (ROEP_OUTPUTS / ROEP_RESULTS move them, e.g. in tests)."""
-
-    def __init__(self, profile: str, outputs: Path, results: Path, device: str = "auto", workers: str = "1"):
-        self.profile, self.outputs, self.results = profile, outputs, results / profile
-        self.device, self.workers = device, workers  # where every step runs (roep.devices, roep.env.workers)
-        # how the learned policies act in the evaluation: the profile's rule as it is now, since it
-        # changes no training (runs trained before the setting are evaluated by it too)
-        self.acting = profile_acting(profile)
-
-    @property
-    def clock(self) -> Path:
-        """The reproduction's wall clock over its invocations (WallClock)."""
-        return self.outputs / self.profile / "reproduce_clock.json"
-
-    def run_dir(self, policy: str = "learned", holdout: str = "none", seed: int = 0) -> Path:
-        return self.outputs / self.profile / f"{policy}-holdout_{holdout}-seed{seed}"
 
 
 def plan(layout: Layout, with_ablation: bool = False) -> list[Step]:
@@ -244,8 +223,6 @@ def main(argv=None) -> int:
     out = layout.results
     out.mkdir(parents=True, exist_ok=True)
     print(f"[reproduce {hms(time.time() - start)}] tables -> {out}", flush=True)
-    from roep.summary import report
-
     summary = report(layout, start, args.report_only)
     if (layout.run_dir() / "L4" / "final.pt").is_file():  # seed 0's
         figures(layout)

@@ -25,7 +25,7 @@ from roep.report import (
     summary_entry,
     write_table,
 )
-from roep.reproduce import BASELINES, HOLDOUTS, SEEDS, STAGE_ROWS, Layout
+from roep.layout import BASELINES, HOLDOUTS, SEEDS, STAGE_ROWS, Layout
 
 
 def distinct(records: list[dict], key: str) -> list:

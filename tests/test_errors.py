@@ -41,8 +41,8 @@ CASES = [
      "unknown setting 'perception.foo'; valid keys of perception: fusion, move_input, dropout, weights, input_size"),
     (["train.py", "learner.explore={L9: 0.1}"],
      "unknown setting 'learner.explore.L9'; valid keys of learner.explore: L1, L2, L3, L4"),
-    (["train.py", "learner=fast"], "learner='fast' is not valid; valid choices: ours, paper"),
-    (["train.py", "-m", "acting=paper,greedy"], "acting='greedy' is not valid; valid choices: ours, paper"),
+    (["train.py", "learner=fast"], "learner='fast' is not valid; valid choices: explore, ours, paper"),
+    (["train.py", "-m", "acting=paper,greedy"], "acting='greedy' is not valid; valid choices: ours, paper, two_objects"),
     (["train.py", "profile.teacher={L3: 0.5}"],  # the keys that moved from the profiles to the method's groups
      "unknown setting 'profile.teacher'; valid keys of profile: name, resolution, framing, input_size, backbone, lr"),
     (["train.py", "profile.teacher={L3: 0.5}"], "(teacher is a setting of the learner group now: learner.teacher)"),

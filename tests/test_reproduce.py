@@ -126,7 +126,8 @@ def test_figures_act_as_the_evaluation_does(reproduced, tmp_path, monkeypatch):
 
 def test_progress_is_printed(reproduced):
     stdout = reproduced[2].stdout
-    assert "[reproduce 1/4" in stdout and "curriculum L1 -> L4" in stdout and "holdout sweep" in stdout
+    assert "[reproduce 1/5" in stdout and "curriculum L1 -> L4" in stdout and "holdout sweep" in stdout
+    assert "Table V (the ablation)" in stdout  # --ablation
 
 
 def _reproduce(outputs, results, *args):
@@ -139,7 +140,8 @@ def test_finished_runs_keep_final_models_but_no_checkpoints(reproduced):
     """reproduce passes prune_checkpoints=true: a finished stage keeps final.pt, not its checkpoints."""
     outputs, _, _ = reproduced
     finals = sorted((outputs / "smoke").glob("*/L*/final.pt"))
-    assert len(finals) == 3 * 4 + 3 + 6 * 4  # our curriculum's three seeds, the baselines' L4, six holdout curricula
+    # our curriculum's three seeds, the baselines' L4, six holdout curricula, the ablation's six
+    assert len(finals) == 3 * 4 + 3 + 6 * 4 + 6 * 4
     assert not list((outputs / "smoke").glob("*/L*/checkpoints/*.pt"))
 
 
