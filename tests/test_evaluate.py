@@ -430,3 +430,18 @@ def test_a_checkpoint_acts_by_its_runs_acting_group():
                                                                   "stop_when_sure": 0.9}
     with pytest.raises(TypeError, match="load_agent: no acting setting 'stop_when'; valid: greedy_moves, stop_when_sure"):
         load_agent("unread.pt", stop_when=0.9)
+
+
+def test_a_tag_names_the_eval_file_and_leaves_the_models_own(smoke_run, tmp_path):
+    """evaluate.py tag=NAME (the ablation's rows): eval_NAME.json, acting as told; eval.json is not touched."""
+    import roep.evaluation as evaluation
+
+    copy = tmp_path / "final.pt"
+    copy.write_bytes((smoke_run / "L4" / "final.pt").read_bytes())
+    own, own_path = evaluation.evaluate_checkpoint(copy, ["L3"], progress=False)
+    before = own_path.read_bytes()
+    report, out = evaluation.evaluate_checkpoint(copy, ["L3"], progress=False, tag="argmax", greedy_moves="argmax")
+    assert out.name == "eval_argmax.json" and report["greedy_moves"] == "argmax" != own["greedy_moves"]
+    assert own_path.read_bytes() == before
+    job = evaluation.EvalJob(copy, ["L3"], acting={"greedy_moves": "argmax"}, tag="argmax")
+    assert job.out == out and evaluation.is_fresh(out, copy, job.acting)
