@@ -3,9 +3,9 @@
 From `paper_rule` (our perception, the paper's learning rule made to explore, the paper's acting)
 each row adds one departure, to `ours` (the profile as it is); `count_stop` adds the opt-in
 two-object stop (acting=two_objects), and `no_count` is ours with a head that does not count the
-named objects. A row either trains curricula of its own (seeds 0-2, python
-train.py with its overrides) or acts our curriculum's final models otherwise; every row is
-evaluated on the same test episodes (eval_ablation_<row>.json beside each model).
+named objects. A row either trains curricula of its own (seeds 0-2, python train.py with its
+overrides; their eval.json) or acts our curriculum's final models otherwise (eval_ablation_<row>.json
+beside them); every row plays the same test episodes.
 """
 from __future__ import annotations
 
