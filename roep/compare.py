@@ -38,9 +38,13 @@ def evaluated_runs(roots: list[Path], stage: str = "L4"):
         for path in sorted(root.rglob(f"{stage}/eval.json")):
             run = path.parent.parent
             report = json.loads(path.read_text())
-            setting = str(run.relative_to(root).with_name(SEED.sub("", run.name)))
+            if run == root:  # a run directory named itself: its setting is its path less the seed
+                setting = str(run.with_name(SEED.sub("", run.name)))
+            else:
+                setting = str(run.relative_to(root).with_name(SEED.sub("", run.name)))
+                setting = setting if len(roots) == 1 else f"{root}/{setting}"
             for name, cell in report["test_sets"].items():
-                rows.append({"setting": setting if len(roots) == 1 else f"{root}/{setting}", "seed": report["seed"],
+                rows.append({"setting": setting, "seed": report["seed"],
                              "test_set": name, "episodes": report["test_episodes"],
                              "accuracy": 100 * cell["accuracy"], "moves": cell["moves"],
                              "table_agreement": cell.get("table_agreement")})

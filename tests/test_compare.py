@@ -59,6 +59,13 @@ def test_compare_runs_puts_settings_side_by_side_over_seeds(tmp_path):
     _evaluated(tmp_path / "smoke" / "learner=ours" / "learned-holdout_none-seed2", 2, 0.97, 1.0, episodes=50)
     mixed = subprocess.run([sys.executable, "-m", "roep.compare", "runs", tmp_path], cwd=ROOT, capture_output=True, text=True)
     assert mixed.returncode == 2 and "evaluated on 100 and 50 episodes" in mixed.stderr
+    named = subprocess.run([sys.executable, "-m", "roep.compare", "runs",  # run directories named one by one
+                            *(tmp_path / "smoke" / "learner=paper" / f"learned-holdout_none-seed{s}" for s in (0, 1)),
+                            "--csv", out], cwd=ROOT, capture_output=True, text=True)
+    assert named.returncode == 0, named.stderr
+    alone = pd.read_csv(out).set_index(["setting", "test_set"]).loc[
+        (str(tmp_path / "smoke" / "learner=paper" / "learned-holdout_none"), "L4")]
+    assert alone["seeds"] == 2 and alone["accuracy"] == pytest.approx(92.0)
     none = subprocess.run([sys.executable, "-m", "roep.compare", "runs", tmp_path / "smoke", "--stage", "L2"], cwd=ROOT,
                           capture_output=True, text=True)
     assert none.returncode == 2 and "no evaluated run (L2/eval.json)" in none.stderr
