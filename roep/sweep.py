@@ -108,7 +108,9 @@ def play_without_rules(checkpoints: list[str], name: str, episodes: int, batch: 
     together = run_together(players, episodes, f"{name} ({len(players)} models, no stopping rule)",
                             keep=("answer_logits", "memory"), shared=shared, seed=seed_of_test_set(name))
     seen = SEEN.at(profile["resolution"])
-    return [reduce_play(played, seen) for played, _ in together]
+    # each play keeps the greedy rule it acted by (the checkpoint's own): the stopping rules read off it are its
+    return [{**reduce_play(played, seen), "greedy_moves": agent.greedy_moves}
+            for (played, _), (agent, _) in zip(together, loaded)]
 
 
 def sweep(plays: dict[str, list[dict]], checkpoints: list[str], sure, sure_from, named):
@@ -127,13 +129,15 @@ def sweep(plays: dict[str, list[dict]], checkpoints: list[str], sure, sure_from,
 
 def check_against_eval(checkpoint: str, name: str, play: dict) -> str:
     """Whether the checkpoint's own stopping rules, read off the play, give its eval file's figures of
-    that set ('' where no eval file holds the set at these episodes)."""
+    that set ('' where no eval file holds the set at these episodes, or it acted by another greedy rule)."""
     from roep.evaluation import eval_path
     from roep.scenes.testsets import VALIDATION_SETS
 
     path = eval_path(checkpoint, None, validation=name in VALIDATION_SETS)
     report = json.loads(path.read_text()) if path.is_file() else {}
     if name not in report.get("test_sets", {}) or report["test_episodes"] != len(play["label"]):
+        return ""
+    if report.get("greedy_moves", ACTING_DEFAULTS["greedy_moves"]) != play.get("greedy_moves", ACTING_DEFAULTS["greedy_moves"]):
         return ""
     own = figures(play, *(report.get(key, ACTING_DEFAULTS[key]) for key in RULES))
     theirs = report["test_sets"][name]

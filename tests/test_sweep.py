@@ -91,3 +91,15 @@ def test_the_sweep_command_agrees_with_the_evaluation(smoke_run, tmp_path):
     assert own["L3-validation accuracy"].item() == pytest.approx(100 * report["test_sets"]["L3-validation"]["accuracy"])
     bad = run_cli("-m", "roep.sweep", str(copy), "--sets", "L9")
     assert bad.returncode == 2 and "unknown set 'L9'; valid sets: L1, L2" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_the_eval_check_skips_an_eval_file_played_by_another_greedy_rule(tmp_path):
+    """A play acts by the checkpoint's own greedy rule; an eval file made by another one is no check of it."""
+    import json
+
+    from roep import sweep
+
+    checkpoint = tmp_path / "final.pt"
+    report = {"greedy_moves": "argmax", "test_episodes": 4, "test_sets": {"L3": {"accuracy": 1.0}}}
+    (tmp_path / "eval.json").write_text(json.dumps(report))
+    assert sweep.check_against_eval(str(checkpoint), "L3", {"label": [0] * 4, "greedy_moves": "move_or_stop"}) == ""
