@@ -14,6 +14,8 @@ from pathlib import Path
 
 from roep.choices import profile_acting
 
+EVAL_FILES = "eval_ablation_*.json"  # the acting rows' evaluations of our final models (their tags)
+
 
 @dataclass(frozen=True)
 class Row:
@@ -61,12 +63,13 @@ def trained_runs(layout, seeds) -> list[tuple[Path, list[str]]]:
 
 
 def evaluations(layout, seeds, sets) -> list:
-    """The EvalJobs of every row's final models, each acting as its row does; the `ours` row is our
-    curriculum's own evaluation (made by the reproduction in any case)."""
+    """The EvalJobs of every row's final models, each acting as its row does, but for a row that is our
+    curriculum's own evaluation (`ours`: no curricula and no tag of its own), which the reproduction
+    makes in any case."""
     from roep.evaluation import EvalJob
 
     return [EvalJob(run_dir(layout, row, s) / "L4" / "final.pt", list(sets), acting=row.acting, tag=row.tag)
-            for row in rows(layout.profile) if row.name != "ours" for s in seeds]
+            for row in rows(layout.profile) if row.training is not None or row.tag is not None for s in seeds]
 
 
 def summary(layout, seeds, sets) -> dict:

@@ -6,7 +6,6 @@ refuses bad values with one line naming the value and the valid choices, before 
 from __future__ import annotations
 
 import re
-
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Optional

@@ -187,6 +187,10 @@ class EvalJob:
     def out(self) -> Path:
         return eval_path(self.checkpoint, self.policy, tag=self.tag)
 
+    def acts_by(self, default: dict | None) -> dict | None:
+        """How it acts: its own acting, or `default` where it has none."""
+        return default if self.acting is None else self.acting
+
 
 def evaluate_checkpoint(checkpoint: str | Path, test_sets=None, episodes: int | None = None,
                         policy: str | None = None, batch: int = 50, progress: bool = True,
@@ -222,7 +226,7 @@ def evaluate_checkpoints(jobs: list[EvalJob], episodes: int | None = None, batch
     prepared = []
     for job in jobs:  # every check before the first frame
         checkpoint = resolve_checkpoint(job.checkpoint)
-        agent, state = load_agent(checkpoint, device, autocast, **(acting if job.acting is None else job.acting))
+        agent, state = load_agent(checkpoint, device, autocast, **job.acts_by(acting))
         state = {key: state[key] for key in ("config", "meta", "episodes")}  # not an old file's replay
         cfg = state["config"]
         trained = cfg["policy"]["name"]

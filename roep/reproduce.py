@@ -45,7 +45,7 @@ class Step:
         if self.evaluations:  # an evaluation older than its model, or that acted otherwise, is redone
             from roep.evaluation import is_fresh
 
-            return all(is_fresh(out, job.checkpoint, job.acting or self.acting)
+            return all(is_fresh(out, job.checkpoint, job.acts_by(self.acting))
                        for job, out in zip(self.evaluations, self.done))
         return all(path.is_file() for path in self.done)
 
@@ -104,7 +104,7 @@ def command(job, layout: Layout) -> str:
     sets = f" test_sets=[{','.join(job.test_sets)}]" if job.test_sets else ""
     return (f"python evaluate.py checkpoint={job.checkpoint}{sets}" + (f" mover={job.policy}" if job.policy else "")
             + f" device={layout.device} workers={layout.workers}"
-            + "".join(f" {key}={value}" for key, value in (job.acting or layout.acting).items())
+            + "".join(f" {key}={value}" for key, value in job.acts_by(layout.acting).items())
             + (f" tag={job.tag}" if job.tag else ""))
 
 
@@ -114,7 +114,7 @@ def evaluate_together(step: Step, prefix: str, layout: Layout) -> int:
     from roep.evaluation import evaluate_checkpoints, is_fresh
 
     todo = [job for job, out in zip(step.evaluations, step.done)
-            if not is_fresh(out, job.checkpoint, job.acting or step.acting)]
+            if not is_fresh(out, job.checkpoint, job.acts_by(step.acting))]
     for job in todo:
         print(f"{prefix}   = {command(job, layout)}", flush=True)
     try:

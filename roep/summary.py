@@ -39,17 +39,20 @@ def read_wall_clock(layout: Layout) -> dict:
     return {"wall_clock_seconds": round(sum(i["seconds"] for i in invocations), 1), "invocations": invocations}
 
 
+def evaluation_seconds(files) -> float:
+    """The seconds of finished evaluations (an eval.partial.json is not one)."""
+    return sum(json.loads(f.read_text()).get("seconds", 0.0) for f in files if not f.name.endswith(".partial.json"))
+
+
 def run_seconds(directory: Path) -> dict:
     """Training episodes and wall-clock seconds of a run (all its stages) and of its evaluations, but
     for those of the ablation's rows (ablation_seconds)."""
-    episodes, training, evaluation = 0, 0.0, 0.0
+    episodes, training = 0, 0.0
     for results in sorted(directory.glob("L*/results.json")):
         r = json.loads(results.read_text())
         episodes += r["episodes"]
         training += r["wall_clock_seconds"]
-    for found in directory.glob("L*/eval*.json"):
-        if not found.name.startswith("eval_ablation_") and not found.name.endswith(".partial.json"):
-            evaluation += json.loads(found.read_text()).get("seconds", 0.0)
+    evaluation = evaluation_seconds(f for f in directory.glob("L*/eval*.json") if not f.match(ablation.EVAL_FILES))
     training, evaluation = round(training, 1), round(evaluation, 1)  # the total is their sum, as printed
     return {"training_episodes": episodes, "training_seconds": training, "evaluation_seconds": evaluation,
             "seconds": round(training + evaluation, 1)}
@@ -58,8 +61,7 @@ def run_seconds(directory: Path) -> dict:
 def ablation_seconds(layout: Layout) -> dict:
     """Table V's runs: its own curricula (training and evaluation) and its evaluations of ours."""
     own = {d.name: run_seconds(d) for d, _ in ablation.trained_runs(layout, SEEDS)}
-    of_ours = sum(json.loads(f.read_text()).get("seconds", 0.0) for s in SEEDS
-                  for f in layout.run_dir(seed=s).glob("L4/eval_ablation_*.json") if not f.name.endswith(".partial.json"))
+    of_ours = evaluation_seconds(f for s in SEEDS for f in layout.run_dir(seed=s).glob(f"L4/{ablation.EVAL_FILES}"))
     return {"runs": own, "training_seconds": round(sum(r["training_seconds"] for r in own.values()), 1),
             "evaluation_seconds": round(sum(r["evaluation_seconds"] for r in own.values()) + of_ours, 1),
             "total_run_seconds": round(sum(r["seconds"] for r in own.values()) + of_ours, 1)}
@@ -114,8 +116,8 @@ def report(layout: Layout, started: float, report_only: bool = False) -> dict:
         kept = json.loads(earlier.read_text()).get("meta", {}).get("this_invocation_seconds")
         if kept is not None:
             meta["this_invocation_seconds"] = kept
-    header = [f"profile `{profile}`; backbone weights `{meta['backbone_weights']}`; learned move policies act by "
-              f"`{meta['greedy_moves']}` (acting.greedy_moves)"
+    made_by = f"profile `{profile}`; backbone weights `{meta['backbone_weights']}`"
+    header = [f"{made_by}; learned move policies act by `{meta['greedy_moves']}` (acting.greedy_moves)"
               + ("" if meta["stop_when_sure"] in (None, NEVER_SURE) else
                  f" and stop where the predictor is surer than {meta['stop_when_sure']} (acting.stop_when_sure)"
                  + ("" if not meta["stop_when_sure_from"] else
@@ -161,7 +163,7 @@ def report(layout: Layout, started: float, report_only: bool = False) -> dict:
     if entries:
         cost = meta["ablation"]
         ablation.write_table(layout, entries, STAGE_SETS, [
-            header[0].split("; learned move policies")[0], header[1],
+            made_by, header[1],
             f"mean and sd over the seeds' final models (seed={','.join(map(str, SEEDS))}); each row acts as it says, "
             "not as the profile; paper: the published Final beside paper_rule",
             f"the ablation's own curricula: {cost['training_seconds'] / 3600:.2f} h of training; its runs in all "
