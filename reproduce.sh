@@ -47,11 +47,11 @@ results="${ROEP_RESULTS:-results}"  # ROEP_RESULTS / ROEP_OUTPUTS move results a
 if [ "$profile" = smoke ]; then
   scenes=50; world="$results/smoke/world"; levels="L3"
 else
-  scenes=1000; world="$results/world"; levels="L1 L2 L3 L4"
+  scenes=1000; world="$results/world"; levels="L1 L2 L3 L4 L5 L6"
 fi
 mkdir -p "$world"
 echo "[reproduce] verifying the scene generator against the renderer ($scenes scenes per level, $profile's framing)"
-$PY -m roep.env.verify --level L1 --level L2 --level L3 --level L4 --scenes "$scenes" --profile "$profile" \
+$PY -m roep.env.verify --level L1 --level L2 --level L3 --level L4 --level L5 --level L6 --scenes "$scenes" --profile "$profile" \
   --out "$world/verification.json"
 [ "$profile" = smoke ] || $PY -m roep.show --catalog --out "$world/objects.png"
 for level in $levels; do

@@ -17,7 +17,7 @@ from roep.errors import ConfigError
 from roep.scenes import HOLDOUT_SIZES, LEVELS
 from roep.scenes.testsets import TEST_SETS, VALIDATION_SETS, check_test_sets, default_test_sets, split_validation
 
-STAGE_ORDER = ("L1", "L2", "L3", "L4")
+STAGE_ORDER = ("L1", "L2", "L3", "L4", "L5", "L6")  # L5, L6: beyond the paper, after its L4 (+stage=L5)
 HOLDOUT_CHOICES = ("none", *map(str, HOLDOUT_SIZES))
 LOGGERS = ("csv", "tensorboard", "wandb")
 MAX_SEED = 10**6  # training scene seeds (1000 * seed + stage) then stay below the test seeds (>= 10**9)
@@ -84,6 +84,9 @@ class LearnerConfig:
     # stage -> weight of a cross-entropy of the move policy towards the oracle's move at every state its
     # own episodes reach (DAgger-like: the teacher labels where the policy went)
     imitation: dict[str, float] = field(default_factory=every_stage)
+    # stage -> share of its episodes, at its end, over which the move policy's and its baseline's
+    # learning rate falls linearly to zero (1.0: over the whole stage), so that the policy settles
+    actor_anneal: dict[str, float] = field(default_factory=every_stage)
 
 
 @dataclass
@@ -272,6 +275,9 @@ def validate_learner(learner) -> None:
         _choice("learner.imitation", name, STAGE_ORDER)
         if not weight >= 0:
             raise ConfigError(f"learner.imitation.{name}={weight!r} is not valid; it must be >= 0")
+    for name, share in learner.actor_anneal.items():
+        _choice("learner.actor_anneal", name, STAGE_ORDER)
+        _share(f"learner.actor_anneal.{name}", share)
 
 
 def validate_acting(acting, fusion: str, prefix: str = "acting.") -> None:

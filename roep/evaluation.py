@@ -231,7 +231,8 @@ def evaluate_checkpoints(jobs: list[EvalJob], episodes: int | None = None, batch
         cfg = state["config"]
         trained = cfg["policy"]["name"]
         policy = job.policy or trained
-        names = check_test_sets(job.test_sets or default_test_sets(cfg["holdout"]), cfg["holdout"])
+        names = check_test_sets(job.test_sets or default_test_sets(cfg["holdout"], state["meta"].get("stage")),
+                                cfg["holdout"])
         validation = split_validation(names)
         seen_here = seen.at(cfg["profile"]["resolution"])
         prepared.append(dict(checkpoint=checkpoint, agent=agent, state=state, cfg=cfg, trained=trained, policy=policy,

@@ -30,24 +30,25 @@ def episode_metrics(episodes: TensorDict) -> dict[str, float]:
             "return": episodes["reward"].mean().item(), "episodes": len(correct)}
 
 
-def table_says_move(query: str, scene: tuple, seen: Seen = SEEN) -> bool:
-    """The reasoning table: move iff what the answer needs is not seen from the start and a view
-    shows it: the queried object, or the place behind the only object seen when that one is larger
-    than the query (the oracle's first action, roep.modules.policies.oracle_target)."""
-    target = oracle_target(query, scene, 0, seen)
+def table_says_move(query: str, scene: tuple, seen: Seen = SEEN, most: int = 2) -> bool:
+    """The reasoning table, in a world of at most `most` objects: move iff what the answer needs is
+    not seen from the start and a view shows it: the queried object, or a place the query could hide
+    behind a larger object seen (the oracle's first action, roep.modules.policies.oracle_target)."""
+    target = oracle_target(query, scene, 0, seen, most)
     return target is not None and any(target)
 
 
-def best_first_moves(query: str, scene: tuple, seen: Seen = SEEN) -> set[int] | None:
+def best_first_moves(query: str, scene: tuple, seen: Seen = SEEN, most: int = 2) -> set[int] | None:
     """The first moves that show what is hidden from the start in the fewest moves, or None when
     nothing needs to be seen (the oracle's target, roep.modules.policies)."""
-    best = best_moves(query, scene, 0, seen)
+    best = best_moves(query, scene, 0, seen, most)
     return None if best == (STOP,) else set(best)
 
 
-def query_and_scene(episodes: TensorDict, i: int) -> tuple[str, tuple]:
-    """Episode i's query word and its scene's (name, x, y, yaw) objects."""
-    return NAMES[int(episodes["query"][i])], scene_objects(episodes["objects"][i], episodes["poses"][i])
+def query_and_scene(episodes: TensorDict, i: int) -> tuple[str, tuple, int]:
+    """Episode i's query word, its scene's (name, x, y, yaw) objects and its level's most objects."""
+    return (NAMES[int(episodes["query"][i])], scene_objects(episodes["objects"][i], episodes["poses"][i]),
+            int(episodes["most_objects"][i]))
 
 
 def first_move_agreement(episodes: TensorDict, seen: Seen = SEEN) -> float | None:
@@ -56,8 +57,8 @@ def first_move_agreement(episodes: TensorDict, seen: Seen = SEEN) -> float | Non
     training curves' version of `table_agreement`, from the episodes without their steps)."""
     agree = known = 0
     for i in (episodes["first_move"] >= 0).nonzero().flatten().tolist():
-        query, scene = query_and_scene(episodes, i)
-        agree += table_says_move(query, scene, seen) == (int(episodes["first_move"][i]) != STOP)
+        query, scene, most = query_and_scene(episodes, i)
+        agree += table_says_move(query, scene, seen, most) == (int(episodes["first_move"][i]) != STOP)
         known += 1
     return agree / known if known else None
 
@@ -67,14 +68,14 @@ def reasoning_metrics(episodes: TensorDict, seen: Seen = SEEN) -> dict[str, floa
     needed, and whether a first move goes to the side that shows the hidden place soonest."""
     agree, idle_moves, best, first_moves = 0, [], 0, 0
     for i in range(len(episodes)):
-        query, scene = query_and_scene(episodes, i)
+        query, scene, most = query_and_scene(episodes, i)
         first = int(episodes["steps", "move"][i, 0])
-        needed = table_says_move(query, scene, seen)
+        needed = table_says_move(query, scene, seen, most)
         agree += needed == (first != STOP)
         if not needed:
             idle_moves.append(int(episodes["moves"][i]))
         if first != STOP:
-            sides = best_first_moves(query, scene, seen)
+            sides = best_first_moves(query, scene, seen, most)
             if sides is not None:
                 first_moves += 1
                 best += first in sides

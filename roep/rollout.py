@@ -22,7 +22,7 @@ def collect_episodes(env: ROEPEnv, policy, initial_memory: torch.Tensor, keep=()
     The policy runs on the device of `initial_memory` (the agent's); the env stays on the CPU, and
     each step's observation goes to that device in one copy (frames batched; a no-op on the CPU).
     Returns a [B] TensorDict of episodes on that device: `label`, `kind`, `answer`, `reward` (the final
-    reward), `moves`, the scene (`query`, `objects`, `poses`) and `steps`, a [B, MAX_MOVES + 1]
+    reward), `moves`, the scene (`query`, `objects`, `poses`, `most_objects`: its level's prior) and `steps`, a [B, MAX_MOVES + 1]
     TensorDict whose `mask` marks real steps and `view` the view each step saw (plus the `keep` keys,
     e.g. pixels).
     """
@@ -34,7 +34,8 @@ def collect_episodes(env: ROEPEnv, policy, initial_memory: torch.Tensor, keep=()
     outcome = TensorDict(reward=torch.zeros(b), answer=torch.zeros(b, dtype=torch.int64),
                          moves=torch.zeros(b, dtype=torch.int64), batch_size=[b])
     scene = TensorDict(label=td["info", "label"], kind=td["info", "kind"], query=td["query"],
-                       objects=td["info", "objects"], poses=td["info", "poses"], batch_size=[b]).clone()
+                       objects=td["info", "objects"], poses=td["info", "poses"],
+                       most_objects=td["info", "most_objects"], batch_size=[b]).clone()
     for _ in range(MAX_MOVES + 1):
         idx = active.nonzero().squeeze(-1)
         on_device = idx.to(device)

@@ -40,7 +40,8 @@ def reduce_play(played, seen) -> dict:
     from roep.metrics import best_first_moves, query_and_scene
 
     # best_first_moves is None exactly where the table says the start view needs no look
-    sides = [best_first_moves(*query_and_scene(played, i), seen) for i in range(len(played))]
+    scenes = [query_and_scene(played, i) for i in range(len(played))]
+    sides = [best_first_moves(query, scene, seen, most) for query, scene, most in scenes]
     probs = played["steps", "answer_logits"].softmax(-1)
     return {"sure": probs.amax(-1), "answer": probs.argmax(-1), "move": played["steps", "move"],
             "mask": played["steps", "mask"], "moves": played["moves"], "final_answer": played["answer"],

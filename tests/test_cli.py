@@ -32,10 +32,10 @@ def test_show_framings_side_by_side(tmp_path):
 
 
 @pytest.mark.parametrize("args,message", [
-    (["-m", "roep.show", "--level", "L7"], "error: unknown level 'L7'; valid levels: L1, L2, L3, L4"),
+    (["-m", "roep.show", "--level", "L7"], "error: unknown level 'L7'; valid levels: L1, L2, L3, L4, L5, L6"),
     (["-m", "roep.show", "--framing", "wide"], "error: unknown framing 'wide'; valid framings: square, table"),
     (["-m", "roep.env.verify", "--framing", "wide"], "error: unknown framing 'wide'; valid framings: square, table"),
-    (["-m", "roep.env.verify", "--level", "X"], "error: unknown level 'X'; valid levels: L1, L2, L3, L4"),
+    (["-m", "roep.env.verify", "--level", "X"], "error: unknown level 'X'; valid levels: L1, L2, L3, L4, L5, L6"),
     (["-m", "roep.env.verify", "--scenes", "0"], "error: --scenes must be >= 1, got 0"),
     (["-m", "roep.env.verify", "--profile", "fast"], "error: unknown profile 'fast'; valid profiles: paper, quick, smoke"),
 ])
@@ -54,7 +54,7 @@ def test_verify_cli_writes_json(tmp_path):
                    "--profile", "quick")
     assert proc.returncode == 0, proc.stderr
     data = json.loads(out.read_text())
-    assert data["L3"]["occluded_scenes"] == 20 and 0.0 <= data["L3"]["occluded_rate"] <= 1.0
+    assert data["L3"]["occluded_objects"] == 20 and 0.0 <= data["L3"]["occluded_rate"] <= 1.0
     assert data["L3"]["framing"] == "table"  # the quick profile's frames
 
 

@@ -7,7 +7,7 @@ from omegaconf import OmegaConf
 
 from conftest import ROOT
 from roep.choices import CLASSIFIER_FUSIONS
-from roep.config import (ActingConfig, ConfigError, LearnerConfig, LoggerConfig, PerceptionConfig, PolicyConfig,
+from roep.config import (STAGE_ORDER, ActingConfig, ConfigError, LearnerConfig, LoggerConfig, PerceptionConfig, PolicyConfig,
                          ProfileConfig, StageConfig, TrainConfig, register, validate)
 
 register()
@@ -54,8 +54,9 @@ def test_paper_groups_are_the_papers_method():
     assert cfg.perception.fusion == "concat" and cfg.perception.move_input == "memory"  # the actor reads the memory only
     assert cfg.learner.actor_lr is None and cfg.learner.reward == "paper" and cfg.learner.entropy == 0.0
     assert cfg.learner.replay_updates == 0 and cfg.learner.fresh_actor_stages == []
-    off = dict.fromkeys(["L1", "L2", "L3", "L4"], 0.0)  # no oracle, no random moves, in any stage
+    off = dict.fromkeys(STAGE_ORDER, 0.0)  # no oracle, no random moves, no annealing, in any stage
     assert cfg.learner.teacher == off and cfg.learner.imitation == off and cfg.learner.explore == off
+    assert cfg.learner.actor_anneal == off
     assert cfg.acting.greedy_moves == "argmax" and cfg.acting.stop_when_sure == 1.0 and cfg.acting.stop_when_named == 20
     assert cfg.profile.episodes.L4 == make("profile=quick").profile.episodes.L4  # the budget stays the profile's
     validate(cfg)
@@ -140,7 +141,7 @@ def test_evaluate_config_matches_dataclass():
     (["policy=oracle"], "policy=oracle is evaluation-only"),
     (["holdout=13"], "holdout='13' is not valid; valid choices: none, 21, 42"),
     (["stages.L2.episodes=-5"], "stages.L2.episodes=-5 is not valid; it must be an integer >= 1"),
-    (["+stage=L2", "stage.level=L7"], "stage.level='L7' is not valid; valid choices: L1, L2, L3, L4"),
+    (["+stage=L2", "stage.level=L7"], "stage.level='L7' is not valid; valid choices: L1, L2, L3, L4, L5, L6"),
     (["perception.weights=/no/such.pt"], "perception.weights='/no/such.pt' is not valid"),
     (["init_from=/no/such.pt"], "init_from='/no/such.pt': no such checkpoint file"),
     (["profile.resolution=8"], "profile.resolution=8 is not valid"),
@@ -151,15 +152,15 @@ def test_evaluate_config_matches_dataclass():
     (["perception.move_input=view"], "perception.move_input='view' is not valid; valid choices: memory, memory_visual"),
     (["seed=1000000"], "seed=1000000 is not valid; it must be an integer in [0, 1000000)"),
     (["learner.actor_lr=0"], "learner.actor_lr=0.0 is not valid"),
-    (["learner.fresh_actor_stages=[L5]"], "learner.fresh_actor_stages='L5' is not valid; valid choices: L1"),
+    (["learner.fresh_actor_stages=[L7]"], "learner.fresh_actor_stages='L7' is not valid; valid choices: L1"),
     (["learner.entropy=-1"], "learner.entropy=-1.0 is not valid; it must be >= 0"),
     (["learner.reward=bonus"], "learner.reward='bonus' is not valid; valid choices: paper, probability"),
     (["learner.prediction_loss=all"], "learner.prediction_loss='all' is not valid; valid choices: final, every_step"),
     (["learner.actor_warmup=2"], "learner.actor_warmup=2.0 is not valid; it must be a share in [0, 1]"),
-    (["+learner.explore.L5=0.5"], "learner.explore='L5' is not valid; valid choices: L1"),
+    (["+learner.explore.L7=0.5"], "learner.explore='L7' is not valid; valid choices: L1"),
     (["learner.explore={L3: 1.0}"], "learner.explore.L3=1.0 is not valid; it must be a share in [0, 1)"),
     (["learner.teacher={L3: -1}"], "learner.teacher.L3=-1.0 is not valid; it must be a share in [0, 1]"),
-    (["+learner.teacher.L5=0.5"], "learner.teacher='L5' is not valid; valid choices: L1"),
+    (["+learner.teacher.L7=0.5"], "learner.teacher='L7' is not valid; valid choices: L1"),
     (["learner.imitation={L4: -0.5}"], "learner.imitation.L4=-0.5 is not valid; it must be >= 0"),
     (["learner.explore={L3: 0.5}", "learner.replay_updates=0"], "learner.explore.L3=0.5 needs learner.replay_updates >= 1"),
     (["learner.name=ppo"], "learner.name='ppo' is not valid; valid choices: reinforce"),

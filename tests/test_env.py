@@ -33,8 +33,20 @@ def test_check_env_specs(make_env):
     assert obs["pixels"].shape == (4, 3, RES, RES) and obs["pixels"].dtype == torch.uint8
     assert obs["query"].max() < len(NAMES) and (obs["moves"] == 0).all()
     assert obs["action_mask"].all()
-    assert set(obs["info"].keys()) == {"label", "kind", "view", "objects", "poses", "query_pixels"}
+    assert set(obs["info"].keys()) == {"label", "kind", "view", "objects", "poses", "most_objects", "query_pixels"}
     assert "label" not in obs.keys()  # ground truth only under info
+
+
+@pytest.mark.parametrize("level, most", [("L4", 2), ("L5", 3), ("L6", 4)])
+def test_levels_of_more_objects_fill_the_object_slots(make_env, level, most):
+    env = make_env(level, batch_size=6, seed=1)
+    check_env_specs(env)
+    info = env.reset()["info"]
+    assert (info["most_objects"] == most).all() and info["objects"].shape == (6, 4)
+    counts = (info["objects"] >= 0).sum(-1)
+    assert ((counts >= 3) & (counts <= most)).all() if level != "L4" else (counts <= 2).all()
+    for i, scene in enumerate(env.scenes):  # the slots hold the scene's objects, in order, then -1
+        assert [NAMES[k] for k in info["objects"][i].tolist() if k >= 0] == list(scene.names)
 
 
 def test_table_frames_flow_through_the_env():

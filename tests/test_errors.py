@@ -14,7 +14,7 @@ NO_CUDA = [] if torch.cuda.is_available() else [
 ]
 
 CASES = [
-    (["train.py", "+stage=L9"], "stage='L9' is not valid; valid choices: L1, L2, L3, L4"),
+    (["train.py", "+stage=L9"], "stage='L9' is not valid; valid choices: L1, L2, L3, L4, L5, L6"),
     (["train.py", "holdout=13"], "holdout='13' is not valid; valid choices: none, 21, 42"),
     (["train.py", "-m", "holdout=21,13"], "holdout='13' is not valid; valid choices: none, 21, 42"),
     (["train.py", "stages.L2.episodes=-5"], "stages.L2.episodes=-5 is not valid; it must be an integer >= 1"),
@@ -40,7 +40,7 @@ CASES = [
     (["train.py", "perception.foo=2"],
      "unknown setting 'perception.foo'; valid keys of perception: fusion, move_input, dropout, weights, input_size"),
     (["train.py", "learner.explore={L9: 0.1}"],
-     "unknown setting 'learner.explore.L9'; valid keys of learner.explore: L1, L2, L3, L4"),
+     "unknown setting 'learner.explore.L9'; valid keys of learner.explore: L1, L2, L3, L4, L5, L6"),
     (["train.py", "learner=fast"], "learner='fast' is not valid; valid choices: explore, ours, paper"),
     (["train.py", "-m", "acting=paper,greedy"], "acting='greedy' is not valid; valid choices: ours, paper, two_objects"),
     (["train.py", "profile.teacher={L3: 0.5}"],  # the keys that moved from the profiles to the method's groups
@@ -75,7 +75,7 @@ CASES = [
     (["-m", "roep.evaluation", "README.md"], "checkpoint README.md is truncated or corrupted"),
     (["-m", "roep.checkpoint", "upgrade", "/no/such.pt"], "checkpoint /no/such.pt does not exist"),
     (["-m", "roep.show", "--object", "marbel"], "unknown object 'marbel'; valid objects: cracker_box,"),
-    (["-m", "roep.evaluation", "/no/such.pt", "--level", "L5"], "unknown level 'L5'; valid levels: L1, L2, L3, L4"),
+    (["-m", "roep.evaluation", "/no/such.pt", "--level", "L7"], "unknown level 'L7'; valid levels: L1, L2, L3, L4, L5, L6"),
     *NO_CUDA,
 ]
 

@@ -2,6 +2,7 @@
 import json
 from dataclasses import replace
 
+import numpy as np
 import pytest
 import torch
 
@@ -9,9 +10,12 @@ from conftest import run_cli
 from roep.choices import NEVER_NAMED
 from roep.config import MAX_SEED, STAGE_ORDER
 from roep.env import ROEPEnv
-from roep.env.roep_env import CIRCLE_LEFT, CIRCLE_RIGHT, STOP
+from roep.env.roep_env import CIRCLE_LEFT, CIRCLE_RIGHT, MAX_MOVES, STOP, VIEW_DELTA
 from roep.evaluation import eval_path
 from roep.metrics import best_first_moves, table_says_move, wilson_interval
+from roep.modules.policies import oracle_move, oracle_target
+from roep.scenes.geometry import NUM_VIEWS
+from roep.scenes.layouts import LAYOUTS, claims_hold
 from roep.scenes.testsets import TEST_SETS, check_test_sets, seed_of_test_set, split_validation
 from roep.bookkeeping import stage_seed
 from roep.modules.policies import SEEN, Seen
@@ -49,8 +53,8 @@ def test_validation_sets_keep_the_test_sets_seeds():
     assert [seed_of_test_set(n) for n in ("L1", "L4", "L3-holdout")] == [10**9, 10**9 + 3, 10**9 + 7]
     assert check_test_sets(["L4-validation"], "none") == ("L4-validation",)
     assert check_test_sets(["L2-validation", "L3-holdout"], "21") == ("L2-validation", "L3-holdout")
-    with pytest.raises(ValueError, match="unknown test set 'L5-validation'; valid test sets: L1, L2"):
-        check_test_sets(["L5-validation"], "none")
+    with pytest.raises(ValueError, match="unknown test set 'L7-validation'; valid test sets: L1, L2"):
+        check_test_sets(["L7-validation"], "none")
     # written apart, so that choosing a setting on them never replaces the test figures
     assert split_validation(["L3-validation", "L4-validation"]) and not split_validation(["L4"])
     with pytest.raises(ValueError, match="mixes validation and test sets; evaluate L4-validation apart"):
@@ -75,6 +79,27 @@ def test_reasoning_table():
     if table_says_move(scene.query, scene.objects):
         assert sides and sides <= {CIRCLE_LEFT, CIRCLE_RIGHT}
     assert best_first_moves("cracker_box", alone) is None
+
+
+def test_reasoning_table_for_more_objects():
+    """In a world of at most `most` objects the table looks while fewer are seen and a larger one
+    seen could hide the query; at most two objects, it gives the paper's table (above)."""
+    three = (("cracker_box", -0.2, 0.25, 0.0), ("apple", 0.2, -0.25, 0.0), ("mug", -0.25, -0.2, 0.0))
+    assert claims_hold(LAYOUTS["three_visible"], three, 0.35)  # all three in view from the start
+    assert not table_says_move("marble", three, most=3)  # three seen of at most three
+    assert table_says_move("marble", three, most=4)  # a fourth could hide behind any of them
+    assert best_first_moves("marble", three, most=4) <= {CIRCLE_LEFT, CIRCLE_RIGHT}
+    assert not table_says_move("laptop", three, most=4)  # nothing seen hides a large object
+    assert table_says_move("mug", three, most=3) is False  # the query itself in view
+    # a marble behind the box, the apple in view: the unseen marble must be seen, whatever is asked
+    hidden = (("cracker_box", 0.1, 0.0, np.pi / 2), ("marble", -0.05, 0.0, 0.0), ("apple", 0.2, -0.3, 0.0))
+    assert claims_hold(LAYOUTS["three_one_hidden"], hidden, 0.35)
+    assert table_says_move("dice", hidden, most=3) and table_says_move("marble", hidden, most=3)
+    assert not table_says_move("dice", hidden[:1] + hidden[2:], most=2)  # two seen of at most two
+    view, moves = 0, 0  # the oracle walks round until the marble shows, then stops
+    while (move := oracle_move("dice", hidden, view, most=3)) != STOP:
+        view, moves = (view + VIEW_DELTA[move]) % NUM_VIEWS, moves + 1
+    assert 1 <= moves <= MAX_MOVES and oracle_target("dice", hidden, view, most=3) is None
 
 
 def test_holdout_sets_need_a_holdout_model():

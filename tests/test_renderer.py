@@ -76,6 +76,9 @@ def test_generator_verified_by_segmentation(renderer):
     assert l2["visible_rate"] == 1.0
     l1 = verify("L1", 60, seed=777, renderer=renderer, progress=False)
     assert l1["visible_rate"] == 1.0
+    for level in ("L5", "L6"):  # every hidden object of three and four, chains included
+        more = verify(level, 60, seed=777, renderer=renderer, progress=False)
+        assert more["occluded_rate"] >= 0.95 and more["visible_rate"] == 1.0 and more["occluded_objects"] >= 50
 
 
 def test_generator_verified_in_the_table_frames():

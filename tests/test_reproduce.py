@@ -105,7 +105,8 @@ def test_figures_and_world_evidence(reproduced):
     assert len(agreement) >= 1 and agreement.between(0, 1).all()  # the move policy's first actions vs the table
     assert not (run / "L2" / "logs" / "scalars" / "table_agreement.csv").exists()  # no move is ever needed there
     world = json.loads((out / "world" / "verification.json").read_text())
-    assert set(world) == {"L1", "L2", "L3", "L4"} and world["L3"]["scenes"] == 50  # checked against the renderer
+    assert set(world) == {"L1", "L2", "L3", "L4", "L5", "L6"} and world["L5"]["scenes"] == 50  # checked against the renderer
+    assert world["L5"]["occluded_rate"] >= 0.9 and world["L6"]["visible_rate"] == 1.0
 
 
 def test_figures_act_as_the_evaluation_does(reproduced, tmp_path, monkeypatch):

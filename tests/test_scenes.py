@@ -7,6 +7,7 @@ import pytest
 from roep.objects import CATALOG, CATEGORIES, NAMES
 from roep.scenes import CROSS_PAIRS, KINDS, LEVELS, Scene, SceneSampler, check_pairs, draw_holdout, validate_scene
 from roep.scenes.geometry import PLACEMENT_RADIUS, TABLE_RADIUS, Silhouette, visible_fraction
+from roep.scenes.layouts import LAYOUTS, Layout, claims_hold, hidden_indices, visible_share
 
 N = 600
 
@@ -33,15 +34,56 @@ def test_scene_is_frozen_dataclass(samples):
     assert isinstance(name, str) and all(isinstance(v, float) for v in (x, y, yaw))
 
 
+THREE = {"three_visible", "three_one_hidden", "three_two_hidden", "three_chain"}
+
+
 @pytest.mark.parametrize("level,kinds", [("L1", {"one"}), ("L2", {"two_visible"}), ("L3", {"two_occluded"}),
-                                         ("L4", set(KINDS))])
+                                         ("L4", {"one", "two_visible", "two_occluded"}), ("L5", THREE),
+                                         ("L6", THREE | {"four_visible", "four_one_hidden", "four_two_hidden"})])
 def test_levels_have_their_kinds(samples, level, kinds):
     counts = collections.Counter(s.kind for s in samples[level])
-    assert set(counts) == kinds
-    for kind in kinds:  # 1/3 each in L4: binomial sd of the share is 0.019 at N=600
+    assert set(counts) == kinds and set(KINDS) >= kinds
+    for kind in kinds:  # 1/3 each in L4: binomial sd of the share is 0.019 at N=600 (L6: 1/7, 0.014)
         assert abs(counts[kind] / N - 1 / len(kinds)) < 0.08
     for s in samples[level]:
-        assert len(s.objects) == (1 if s.kind == "one" else 2)
+        assert len(s.objects) == (LAYOUTS[s.kind].objects if s.kind in LAYOUTS else 1 if s.kind == "one" else 2)
+
+
+@pytest.mark.parametrize("level", ["L5", "L6"])
+def test_layout_scenes_hide_what_they_claim(samples, level):
+    sampler = SceneSampler(level, seed=0)
+    for s in samples[level]:
+        layout = LAYOUTS[s.kind]
+        assert len(set(s.names)) == len(s.names) and layout.sizes_fit(s.names)
+        assert claims_hold(layout, s.objects, sampler.occluded_max_visible)
+        silhouettes = [Silhouette(*o) for o in s.objects]
+        for i, occluder in enumerate(layout.behind):
+            others = silhouettes[:i] + silhouettes[i + 1:]
+            if occluder is None:
+                assert visible_share(silhouettes[i], others) == 1.0
+            else:  # the larger occluder comes first and hides most of it
+                assert _rank(s.names[occluder]) < _rank(s.names[i])
+                assert visible_share(silhouettes[i], others) <= sampler.occluded_max_visible
+    chains = [s for s in samples[level] if s.kind == "three_chain"]
+    assert chains and all([_rank(n) for n in s.names] == [0, 1, 2] for s in chains)  # large, medium, small
+
+
+def test_hidden_indices_and_layouts():
+    assert hidden_indices("two_occluded") == (1,) and hidden_indices("two_visible") == ()
+    assert hidden_indices("three_chain") == (1, 2) and hidden_indices("four_two_hidden") == (1, 3)
+    assert not Layout((None, 0, 0)).sizes_fit(("cracker_box", "marble", "wine"))  # a large never hides a large
+    with pytest.raises(ValueError, match="must come before it"):
+        Layout((1, None))
+
+
+def test_layout_levels_keep_held_out_pairs_apart():
+    held = draw_holdout(42, seed=4)
+    sampler = SceneSampler("L5", seed=5, holdout_pairs=held)
+    for _ in range(100):
+        names = sampler.sample().names
+        assert not any(frozenset((a, b)) in held for a in names for b in names if a != b)
+    with pytest.raises(ValueError, match="level L5 has three or more objects"):
+        SceneSampler("L5", seed=5, holdout_pairs=held, pairs="holdout")
 
 
 @pytest.mark.parametrize("level", LEVELS)
@@ -180,7 +222,7 @@ def test_bounded_retries(monkeypatch):
 
 
 @pytest.mark.parametrize("kwargs,message", [
-    (dict(level="L5"), r"unknown level 'L5'; valid levels: L1, L2, L3, L4"),
+    (dict(level="L7"), r"unknown level 'L7'; valid levels: L1, L2, L3, L4, L5, L6"),
     (dict(level="L3", holdout_pairs=[("marble", "spoon")]), r"unknown object 'spoon'; valid objects"),
     (dict(level="L3", holdout_pairs=[("marble", "dice")]), r"\('marble', 'dice'\) is not cross-category"),
     (dict(level="L3", holdout_pairs=[("marble", "dice", "wine")]), "has two object names"),

@@ -32,8 +32,8 @@ def test_a_sweep_reads_each_rules_play_off_the_play_without_rules(small_renderer
     played = play(1.0)
     unruled = sweep.reduce_play(played, SEEN.at(32))
     assert unruled["moves"].float().mean() > 3  # the unruled policy moves, so a rule has steps to cut
-    assert unruled["needed"].tolist() == [table_says_move(*query_and_scene(played, i), SEEN.at(32))
-                                          for i in range(len(played))]
+    scenes = [query_and_scene(played, i) for i in range(len(played))]
+    assert unruled["needed"].tolist() == [table_says_move(query, scene, SEEN.at(32), most) for query, scene, most in scenes]
     c = unruled["sure"][unruled["mask"]].median().item()
     for sure_from in (0, 1):
         real = play(c, sure_from)

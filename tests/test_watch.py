@@ -40,7 +40,7 @@ def test_watch_a_scene_of_ones_own(tmp_path):
     (["--query", "marble", "--scene", "mug:0.1"], "--scene 'mug:0.1': give NAME:X,Y or NAME:X,Y,YAW"),
     (["--scene", "mug:0.1,0"], "--scene needs --query NAME"),
     (["--query", "marbel"], "unknown object 'marbel' for --query; valid objects:"),
-    (["--level", "L7"], "unknown level 'L7'; valid levels: L1, L2, L3, L4"),
+    (["--level", "L7"], "unknown level 'L7'; valid levels: L1, L2, L3, L4, L5, L6"),
     (["--greedy-moves", "max"], "--greedy-moves 'max' is not valid; valid choices: argmax, move_or_stop"),
 ])
 def test_bad_scene_input_is_one_line(args, message, tmp_path):

@@ -10,6 +10,7 @@ replay_updates: 4  # prediction-only updates on replayed episodes after each fre
 replay_capacity: 1024  # episodes the replay keeps
 fresh_actor_stages: [L3]  # stages whose move policy and baseline are re-initialised first
 actor_warmup: 0.3333333333333333  # share of such a stage's episodes (here a third) before its move policy learns
-explore: {L1: 0.0, L2: 0.0, L3: 0.5, L4: 0.25}  # stage -> share of episodes acted with random moves, which train the prediction only
-teacher: {L1: 0.0, L2: 0.0, L3: 0.0, L4: 0.0}  # stage -> share of its episodes, at its start, acted by the oracle (ground truth), which the move policy imitates
-imitation: {L1: 0.0, L2: 0.0, L3: 0.0, L4: 0.0}  # stage -> weight of imitating the oracle's move at every state the policy's own episodes reach
+explore: {L1: 0.0, L2: 0.0, L3: 0.5, L4: 0.25, L5: 0.25, L6: 0.25}  # stage -> share of episodes acted with random moves, which train the prediction only
+teacher: {L1: 0.0, L2: 0.0, L3: 0.0, L4: 0.0, L5: 0.0, L6: 0.0}  # stage -> share of its episodes, at its start, acted by the oracle (ground truth), which the move policy imitates
+imitation: {L1: 0.0, L2: 0.0, L3: 0.0, L4: 0.0, L5: 0.0, L6: 0.0}  # stage -> weight of imitating the oracle's move at every state the policy's own episodes reach
+actor_anneal: {L1: 0.0, L2: 0.0, L3: 0.0, L4: 0.0, L5: 0.0, L6: 0.0}  # stage -> share of its episodes, at its end, over which the move policy's rate falls linearly to zero

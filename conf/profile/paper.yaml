@@ -11,7 +11,7 @@ framing: square  # the whole 58-degree view (the paper does not record its camer
 input_size: 224  # the width the backbone reads
 backbone: auto  # auto (ImageNet when it can be had, else a fixed random backbone) | imagenet | random | PATH
 lr: 1.0e-4  # Adam's learning rate
-episodes: {L1: 900000, L2: 900000, L3: 400000, L4: 400000}  # training episodes per stage
+episodes: {L1: 900000, L2: 900000, L3: 400000, L4: 400000, L5: 400000, L6: 400000}  # training episodes per stage
 baseline_episodes: null  # the fixed-move baselines' L4; null: episodes.L4
 parallel_episodes: 32  # episodes rendered side by side
 episodes_per_update: 32  # fresh episodes per update

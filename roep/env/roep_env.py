@@ -18,7 +18,7 @@ from torchrl.data import Binary, Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from roep.objects import NAMES, word_index
-from roep.scenes import KINDS, SceneSampler
+from roep.scenes import KINDS, MOST_OBJECTS, SceneSampler
 from roep.scenes.geometry import NUM_VIEWS, frame_shape
 
 from .renderer import TabletopRenderer
@@ -28,7 +28,7 @@ CIRCLE_LEFT, CIRCLE_RIGHT, STOP = range(3)
 VIEW_DELTA = {CIRCLE_LEFT: -1, CIRCLE_RIGHT: +1}  # left = 30 degrees clockwise; views count anticlockwise
 ANSWERS = ("no", "yes")
 MAX_MOVES = 6
-MAX_OBJECTS = 2
+MAX_OBJECTS = max(MOST_OBJECTS.values())  # info's object slots: the most any level holds
 
 
 def episode_reward(correct: torch.Tensor, moves: torch.Tensor) -> torch.Tensor:
@@ -47,8 +47,9 @@ class ROEPEnv(EnvBase):
 
     Observations: `pixels` (uint8, 3 x H x W), `query` (word index into roep.objects.NAMES),
     `moves` (moves made so far), `action_mask` (allowed moves). Ground truth for evaluation sits
-    under `info` (label, scene kind, current view, object ids and poses, the query's visible pixels,
-    -1 with query_pixels=False, which spares reading the segmentation); policies must not read it.
+    under `info` (label, scene kind, current view, object ids and poses, the most objects the level's
+    scenes hold, the query's visible pixels, -1 with query_pixels=False, which spares reading the
+    segmentation); policies must not read it.
     """
 
     batch_locked = True
@@ -79,6 +80,7 @@ class ROEPEnv(EnvBase):
         self._objects = torch.full((n, MAX_OBJECTS), -1, dtype=torch.int64)
         self._poses = torch.zeros(n, MAX_OBJECTS, 3)
         self._query_pixels = torch.zeros(n, dtype=torch.int64)
+        self._most_objects = torch.full((n,), MOST_OBJECTS[level], dtype=torch.int64)
         self._make_specs()
 
     def _make_specs(self) -> None:
@@ -94,6 +96,7 @@ class ROEPEnv(EnvBase):
                 view=Categorical(NUM_VIEWS, shape=shape),
                 objects=Bounded(-1, len(NAMES) - 1, shape=(*shape, MAX_OBJECTS), dtype=torch.int64),
                 poses=Unbounded(shape=(*shape, MAX_OBJECTS, 3)),
+                most_objects=Bounded(1, MAX_OBJECTS, shape=shape, dtype=torch.int64),
                 query_pixels=Bounded(-1, height * width, shape=shape, dtype=torch.int64),  # -1: not measured
                 shape=shape,
             ),
@@ -148,7 +151,7 @@ class ROEPEnv(EnvBase):
             action_mask=mask,
             info=TensorDict(label=self._label.clone(), kind=self._kind.clone(), view=self._view.clone(),
                             objects=self._objects.clone(), poses=self._poses.clone(),
-                            query_pixels=self._query_pixels.clone(), batch_size=self.batch_size),
+                            most_objects=self._most_objects.clone(), query_pixels=self._query_pixels.clone(), batch_size=self.batch_size),
             batch_size=self.batch_size,
             device=self.device,
         )

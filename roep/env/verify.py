@@ -5,9 +5,10 @@
 --profile NAME checks the frames that profile's runs see (its framing, conf/profile/NAME.yaml), at
 --resolution (256 px by default: fine enough to count the few pixels a hidden object keeps).
 
-For occlusion scenes: the hidden object's pixels at view 0 divided by its pixels with the occluder
-removed (the target is at most 0.5 in at least 95% of scenes). For scenes that claim visibility:
-whether every object shows at least one pixel at view 0 (the target is 100%).
+For each object a scene claims hidden (two_occluded's smaller one; each hidden object of L5's and L6's
+layouts): its pixels at view 0 divided by its pixels with every other object removed (the target is
+at most 0.5 in at least 95% of them). For each object claimed in view: whether it shows at least one
+pixel at view 0 (the target is 100%).
 """
 from __future__ import annotations
 
@@ -24,44 +25,48 @@ from tqdm import tqdm
 from roep.cli import CONF, group_options
 from roep.io import atomic_write_text
 from roep.scenes import LEVELS, Scene, SceneSampler, check_level
+from roep.scenes.layouts import hidden_indices
 
 from .renderer import TabletopRenderer
 
 MAX_VISIBLE_RATIO = 0.5
 
 
-def occlusion_ratio(renderer: TabletopRenderer, scene: Scene) -> float:
-    """Visible pixels of the hidden object (second in an occlusion scene) relative to the occluder removed."""
-    occluder, hidden = scene.names
+def occlusion_ratios(renderer: TabletopRenderer, scene: Scene) -> list[float]:
+    """For each object the scene claims hidden: its visible pixels at view 0 relative to its pixels
+    with every other object removed."""
     _, visible = renderer.render(scene, 0)
-    alone = dataclasses.replace(scene, objects=scene.objects[1:])
-    _, unoccluded = renderer.render(alone, 0)
-    return visible[hidden] / max(unoccluded[hidden], 1)
+    ratios = []
+    for i in hidden_indices(scene.kind):
+        name = scene.objects[i][0]
+        _, unoccluded = renderer.render(dataclasses.replace(scene, objects=(scene.objects[i],)), 0)
+        ratios.append(visible[name] / max(unoccluded[name], 1))
+    return ratios
 
 
-def all_visible(renderer: TabletopRenderer, scene: Scene) -> bool:
+def in_view(renderer: TabletopRenderer, scene: Scene) -> list[bool]:
+    """For each object the scene claims in view: whether it shows at least one pixel at view 0."""
     _, visible = renderer.render(scene, 0)
-    return all(p > 0 for p in visible.values())
+    hidden = hidden_indices(scene.kind)
+    return [visible[o[0]] > 0 for i, o in enumerate(scene.objects) if i not in hidden]
 
 
 def verify(level: str, scenes: int, seed: int, renderer: TabletopRenderer, progress: bool = True) -> dict:
-    """Rates over `scenes` sampled scenes of `level`, split by scene kind."""
+    """Rates over the objects of `scenes` sampled scenes of `level`: those claimed hidden, those in view."""
     sampler = SceneSampler(level, seed=seed)
     ratios, visible = [], []
     for _ in tqdm(range(scenes), desc=f"verify {level}", disable=not progress, leave=False):
         scene = sampler.sample()
-        if scene.kind == "two_occluded":
-            ratios.append(occlusion_ratio(renderer, scene))
-        else:
-            visible.append(all_visible(renderer, scene))
+        ratios += occlusion_ratios(renderer, scene)
+        visible += in_view(renderer, scene)
     out = {"level": level, "scenes": scenes, "seed": seed, "resolution": renderer.resolution,
            "framing": renderer.framing}
     if ratios:
         r = np.asarray(ratios)
-        out.update(occluded_scenes=len(r), occluded_rate=float((r <= MAX_VISIBLE_RATIO).mean()),
+        out.update(occluded_objects=len(r), occluded_rate=float((r <= MAX_VISIBLE_RATIO).mean()),
                    occluded_ratio_mean=float(r.mean()), occluded_ratio_p95=float(np.quantile(r, 0.95)))
     if visible:
-        out.update(visible_scenes=len(visible), visible_rate=float(np.mean(visible)))
+        out.update(visible_objects=len(visible), visible_rate=float(np.mean(visible)))
     return out
 
 

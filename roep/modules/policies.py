@@ -112,18 +112,32 @@ class Sight(Sequence):
 
 @lru_cache(maxsize=4096)
 def visibility(query: str, objects: tuple, seen: Seen = SEEN) -> tuple[Sight, ...]:
-    """For each object of the scene, and then for a probe of the query's size hidden just behind the
-    largest object that is larger than the query (if any), which of the 12 views show it."""
+    """For each object of the scene, then for each object larger than the query a probe of the
+    query's size hidden just behind it from the start view (a place the query could hide), which
+    of the 12 views show it."""
     rows = [Sight(o, tuple(p for p in objects if p is not o), seen) for o in objects]
-    larger = [o for o in objects if size_rank(o[0]) < size_rank(query)]
-    if larger:
-        occluder = min(larger, key=lambda o: size_rank(o[0]))
+    for occluder in (o for o in objects if size_rank(o[0]) < size_rank(query)):
         ray = np.array(occluder[1:3]) - camera_pose(0)[0][:2]
         ray /= np.linalg.norm(ray)
         depth = CATALOG[occluder[0]].footprint_radius + CATALOG[query].footprint_radius + 0.01
         probe = (query, *(np.array(occluder[1:3]) + depth * ray).tolist(), 0.0)
         rows.append(Sight(probe, tuple(objects), seen))
     return tuple(rows)
+
+
+class AnyOf(Sequence):
+    """The views that show at least one of several targets: the oracle goes to the nearest."""
+
+    def __init__(self, targets: list[Sequence[bool]]):
+        self.targets = targets
+
+    def __len__(self) -> int:
+        return NUM_VIEWS
+
+    def __getitem__(self, view: int) -> bool:
+        if not 0 <= view < NUM_VIEWS:
+            raise IndexError(view)
+        return any(target[view] for target in self.targets)
 
 
 def scene_objects(objects: torch.Tensor, poses: torch.Tensor) -> tuple:
@@ -137,46 +151,52 @@ def moves_to_see(target: Sequence[bool], view: int) -> dict[int, int]:
             for move, delta in VIEW_DELTA.items()}
 
 
-def oracle_target(query: str, objects: tuple, view: int, seen: Seen = SEEN) -> Sight | None:
+def oracle_target(query: str, objects: tuple, view: int, seen: Seen = SEEN, most: int = 2) -> AnyOf | None:
     """The views that show what must still be seen before answering, or None to answer now.
 
-    The reasoning table with perfect perception: the queried object, while it is on the table and
-    hidden; otherwise, while only one object is seen and it is larger than the query, the place
-    behind it (the second object when there is one, else an empty hiding place).
+    The reasoning table with perfect perception, in a world of at most `most` objects (the level's
+    prior, roep.scenes.MOST_OBJECTS): the queried object, while it is on the table and hidden;
+    otherwise, while fewer than `most` objects are seen and one of them is larger than the query
+    (it could hide the query), the objects not seen from here, or where every object is seen, the
+    places behind those larger ones. With at most two objects: the place behind the only object
+    seen, when it is larger than the query.
     """
     rows = visibility(query, objects, seen)
     names = [o[0] for o in objects]
     if query in names:
         target = rows[names.index(query)]
-        return None if target[view] else target
-    shown = [o for o, row in zip(objects, rows) if row[view]]
-    if len(shown) != 1 or size_rank(shown[0][0]) >= size_rank(query):
-        return None  # two objects seen (there are at most two), or nothing the query could hide behind
-    hidden = [row for o, row in zip(objects, rows) if not row[view]]
-    target = hidden[0] if hidden else rows[len(objects)]
-    return None if target[view] else target
+        return None if target[view] else AnyOf([target])
+    shown = [i for i in range(len(objects)) if rows[i][view]]
+    larger = [i for i in range(len(objects)) if size_rank(names[i]) < size_rank(query)]
+    hiders = [i for i in shown if i in larger]
+    if len(shown) >= most or not hiders:
+        return None  # every object the world holds is seen, or nothing seen could hide the query
+    unseen = [rows[i] for i in range(len(objects)) if i not in shown]
+    places = [rows[len(objects) + larger.index(i)] for i in hiders]  # each probe's row follows the objects'
+    targets = unseen or [place for place in places if not place[view]]
+    return AnyOf(targets) if targets else None
 
 
-def best_moves(query: str, objects: tuple, view: int, seen: Seen = SEEN) -> tuple[int, ...]:
+def best_moves(query: str, objects: tuple, view: int, seen: Seen = SEEN, most: int = 2) -> tuple[int, ...]:
     """The oracle's equally good actions from `view`: (STOP,) when nothing is left to see (or no view
     shows it), else the sides that show it in the fewest moves, circle_right first."""
-    target = oracle_target(query, objects, view, seen)
+    target = oracle_target(query, objects, view, seen, most)
     if target is None or not any(target):
         return (STOP,)
     steps = moves_to_see(target, view)
     return tuple(move for move in (CIRCLE_RIGHT, CIRCLE_LEFT) if steps[move] == min(steps.values()))
 
 
-def oracle_move(query: str, objects: tuple, view: int, seen: Seen = SEEN) -> int:
+def oracle_move(query: str, objects: tuple, view: int, seen: Seen = SEEN, most: int = 2) -> int:
     """The oracle's action from `view`: the first of its best moves (circle_right on a tie)."""
-    return best_moves(query, objects, view, seen)[0]
+    return best_moves(query, objects, view, seen, most)[0]
 
 
-def best_moves_of(query, moves, view, objects, poses, seen: Seen = SEEN) -> list[tuple[int, ...]]:
+def best_moves_of(query, moves, view, objects, poses, most, seen: Seen = SEEN) -> list[tuple[int, ...]]:
     """Per batch row of `info` tensors: the oracle's best moves from where it stands (best_moves), and
     only STOP once it has made MAX_MOVES."""
     return [(STOP,) if moves[i] >= MAX_MOVES else
-            best_moves(NAMES[int(query[i])], scene_objects(objects[i], poses[i]), int(view[i]), seen)
+            best_moves(NAMES[int(query[i])], scene_objects(objects[i], poses[i]), int(view[i]), seen, int(most[i]))
             for i in range(len(moves))]
 
 
@@ -189,8 +209,8 @@ class Oracle(nn.Module):
         super().__init__()
         self.seen = seen
 
-    def forward(self, query, moves, view, objects, poses):
-        best = best_moves_of(query, moves, view, objects, poses, self.seen)
+    def forward(self, query, moves, view, objects, poses, most_objects):
+        best = best_moves_of(query, moves, view, objects, poses, most_objects, self.seen)
         return torch.tensor([first for first, *_ in best], dtype=moves.dtype, device=moves.device).reshape(moves.shape)
 
 
@@ -200,7 +220,7 @@ def best_moves_at_real_steps(episodes, seen: Seen = SEEN) -> tuple[torch.Tensor,
     steps = episodes["steps"]
     i, k = steps["mask"].nonzero().unbind(1)
     return i, k, best_moves_of(episodes["query"][i], k, steps["view"][i, k], episodes["objects"][i],
-                               episodes["poses"][i], seen)
+                               episodes["poses"][i], episodes["most_objects"][i], seen)
 
 
 def oracle_moves(episodes, seen: Seen = SEEN) -> torch.Tensor:
@@ -226,4 +246,4 @@ def mover(policy: str, agent, seen: Seen = SEEN) -> TensorDictModule:
     if policy == "exhaustive":
         return TensorDictModule(Exhaustive(), in_keys=["moves"], out_keys=["move"])
     return TensorDictModule(Oracle(seen), out_keys=["move"], in_keys=[
-        "query", "moves", ("info", "view"), ("info", "objects"), ("info", "poses")])
+        "query", "moves", ("info", "view"), ("info", "objects"), ("info", "poses"), ("info", "most_objects")])

@@ -38,11 +38,11 @@ class ObjectSpec:
         """Hull points of all parts, object frame (N x 3)."""
         return np.concatenate([p.points() for p in self.parts])
 
-    @property
+    @cached_property
     def height(self) -> float:
         return float(self.points[:, 2].max())
 
-    @property
+    @cached_property  # read at every placement try of the scene generator
     def footprint_radius(self) -> float:
         """Radius of the smallest origin-centred circle that holds the object seen from above."""
         return float(np.linalg.norm(self.points[:, :2], axis=1).max())

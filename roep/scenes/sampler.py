@@ -8,16 +8,25 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Iterable
 
+from itertools import combinations
+
 import numpy as np
 
 from roep.objects import CATALOG, NAMES, get_object, size_rank
 
 from .geometry import PLACEMENT_RADIUS, TABLE_RADIUS, Silhouette, camera_pose, visible_fraction
 from .holdout import Pair, check_pairs
+from .layouts import LAYOUTS, claims_hold
 
-KINDS = ("one", "two_visible", "two_occluded")
-LEVELS = {"L1": ("one",), "L2": ("two_visible",), "L3": ("two_occluded",), "L4": KINDS}
-LEVEL_NAMES = {"L1": "L1-1-vis", "L2": "L2-2-vis", "L3": "L3-2-occ", "L4": "L4-overall"}
+PAPER_KINDS = ("one", "two_visible", "two_occluded")
+KINDS = PAPER_KINDS + tuple(LAYOUTS)  # appended: a kind's index (the env's info.kind) stays
+LEVELS = {"L1": ("one",), "L2": ("two_visible",), "L3": ("two_occluded",), "L4": PAPER_KINDS,
+          "L5": tuple(k for k in LAYOUTS if k.startswith("three")), "L6": tuple(LAYOUTS)}
+LEVEL_NAMES = {"L1": "L1-1-vis", "L2": "L2-2-vis", "L3": "L3-2-occ", "L4": "L4-overall",
+               "L5": "L5-3-obj", "L6": "L6-4-obj"}
+# the most objects a level's scenes hold: the prior the reasoning table and the oracle reason with
+# (two objects seen in a world of at most two leave nothing to hide the query)
+MOST_OBJECTS = {"L1": 2, "L2": 2, "L3": 2, "L4": 2, "L5": 3, "L6": 4}
 PAIR_SETS = ("train", "holdout")
 GAP = 0.005  # minimum free space between footprints, metres
 
@@ -71,7 +80,9 @@ class SceneSampler:
         self.holdout_pairs = check_pairs(self.holdout_pairs)
         if self.pairs == "holdout" and not self.holdout_pairs:
             raise ValueError("pairs='holdout' needs a non-empty holdout_pairs")
-        self._pairs = {kind: self._allowed_pairs(kind) for kind in LEVELS[self.level] if kind != "one"}
+        if self.pairs == "holdout" and any(kind in LAYOUTS for kind in LEVELS[self.level]):
+            raise ValueError(f"pairs='holdout' draws two-object scenes; level {self.level} has three or more objects")
+        self._pairs = {kind: self._allowed_pairs(kind) for kind in LEVELS[self.level] if kind in PAPER_KINDS[1:]}
         for kind, allowed in self._pairs.items():
             if not allowed:
                 raise ValueError(f"level {self.level} needs {kind} scenes, but no object pair is allowed "
@@ -97,6 +108,8 @@ class SceneSampler:
     # ---- sampling ---------------------------------------------------------------------------
     def sample(self) -> Scene:
         kind = str(self.rng.choice(LEVELS[self.level]))
+        if kind in LAYOUTS:
+            return self._sample_layout(kind)
         for _ in range(self.max_tries):
             query = NAMES[self.rng.integers(len(NAMES))]
             label = bool(self.rng.random() < 0.5)
@@ -108,6 +121,57 @@ class SceneSampler:
                 return Scene(objects, query, label, kind)
         raise RuntimeError(f"could not generate a {kind} scene in {self.max_tries} tries "
                            f"(level {self.level}, pairs={self.pairs!r}, {len(self.holdout_pairs)} pairs held out)")
+
+    def _sample_layout(self, kind: str) -> Scene:
+        """A scene of three or more objects: the query and label first, then names and places for them
+        until the layout's claims hold (so the query stays uniform, whatever fits the layout)."""
+        layout = LAYOUTS[kind]
+        query = NAMES[self.rng.integers(len(NAMES))]
+        label = bool(self.rng.random() < 0.5)
+        for _ in range(self.max_tries):
+            names = self._layout_names(layout, query, label)
+            objects = None if names is None else self._place_layout(layout, names)
+            if objects is not None:
+                return Scene(objects, query, label, kind)
+        raise RuntimeError(f"could not generate a {kind} scene for {query!r} (label {label}) in {self.max_tries} "
+                           f"tries (level {self.level}, {len(self.holdout_pairs)} pairs held out)")
+
+    def _layout_names(self, layout, query: str, label: bool) -> tuple[str, ...] | None:
+        """Distinct names for the layout's places, the query among them iff `label`, each occluder
+        larger than what it hides, no held-out pair together; None where this draw fails."""
+        names = [NAMES[i] for i in self.rng.choice(len(NAMES), size=layout.objects, replace=False)]
+        if label and query not in names:
+            names[self.rng.integers(layout.objects)] = query
+        if (query in names) != label or not layout.sizes_fit(names):
+            return None
+        if any(frozenset(pair) in self.holdout_pairs for pair in combinations(names, 2)):
+            return None
+        return tuple(names)
+
+    def _place_layout(self, layout, names: tuple[str, ...], tries: int = 100):
+        """Poses for `names` as `layout` claims (hidden objects behind their occluders), or None."""
+        camera = camera_pose(0)[0][:2]
+        for _ in range(tries):
+            placed = []
+            for name, occluder in zip(names, layout.behind):
+                pose = self._pose(name) if occluder is None else self._behind(placed[occluder], name, camera)
+                if not (_on_table(pose) and all(_apart(pose, other) for other in placed)):
+                    break
+                placed.append(pose)
+            else:
+                if claims_hold(layout, placed, self.occluded_max_visible):
+                    return tuple(placed)
+        return None
+
+    def _behind(self, occluder, name: str, camera) -> tuple[str, float, float, float]:
+        """A pose for `name` just behind `occluder`, on the far side from the start camera."""
+        ray = np.array(occluder[1:3]) - camera
+        ray /= np.linalg.norm(ray)
+        side = np.array([-ray[1], ray[0]])
+        r_occ, r_hid = CATALOG[occluder[0]].footprint_radius, CATALOG[name].footprint_radius
+        depth = self.rng.uniform(r_occ + r_hid + GAP, r_occ + r_hid + 0.2)
+        xy = np.array(occluder[1:3]) + depth * ray + self.rng.uniform(-0.7, 0.7) * r_occ * side
+        return (name, float(xy[0]), float(xy[1]), float(self.rng.uniform(-np.pi, np.pi)))
 
     def _choose_objects(self, kind: str, query: str, label: bool) -> tuple[str, ...] | None:
         if kind == "one":
@@ -149,16 +213,9 @@ class SceneSampler:
         if size_rank(occluder) == size_rank(hidden):
             raise ValueError(f"occlusion scenes need objects of different categories, got {names}")
         camera = camera_pose(0)[0][:2]
-        r_occ, r_hid = CATALOG[occluder].footprint_radius, CATALOG[hidden].footprint_radius
         for _ in range(tries):
             po = self._pose(occluder)
-            # Put the hidden object behind the occluder, on the far side from the start camera.
-            ray = np.array(po[1:3]) - camera
-            ray /= np.linalg.norm(ray)
-            side = np.array([-ray[1], ray[0]])
-            depth = self.rng.uniform(r_occ + r_hid + GAP, r_occ + r_hid + 0.2)
-            xy = np.array(po[1:3]) + depth * ray + self.rng.uniform(-0.7, 0.7) * r_occ * side
-            ph = (hidden, float(xy[0]), float(xy[1]), float(self.rng.uniform(-np.pi, np.pi)))
+            ph = self._behind(po, hidden, camera)
             if not (_on_table(ph) and _apart(po, ph)):
                 continue
             if visible_fraction(Silhouette(*ph), Silhouette(*po)) <= self.occluded_max_visible:

@@ -1,0 +1,5 @@
+# L5: L5-3-obj, three objects: in view, one or two hidden, or a chain of three (beyond the paper; roep.scenes.layouts)
+level: L5
+episodes: ${profile.episodes.L5}
+alpha: 1.0e-4  # weight of the REINFORCE loss, as in L4
+beta: 1.0  # weight of the baseline loss

@@ -1,0 +1,5 @@
+# L6: L6-4-obj, three or four objects: L5's kinds, and four in view, one or two hidden (beyond the paper; roep.scenes.layouts)
+level: L6
+episodes: ${profile.episodes.L6}
+alpha: 1.0e-4  # weight of the REINFORCE loss, as in L4
+beta: 1.0  # weight of the baseline loss
