@@ -33,6 +33,7 @@ perception:
 device: auto  # where the agent, loss and replay run: auto (CUDA when present) | cpu | cuda | cuda:N
 env:
   workers: 1  # renderer processes, each with its own SAPIEN scene: N | auto (from the core count)
+  appearance: fixed  # fixed | random: lights, table, floor and small objects' colours, camera jitter per episode
 
 hydra:
   run:

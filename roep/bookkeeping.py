@@ -179,5 +179,5 @@ def save_stage(path: Path, agent, learner, env, progress: dict, meta: dict, conf
     """A checkpoint of a stage: model, learner (optimiser, replay), RNG states, counters, settings."""
     plain = {**progress, "window": [w.to_dict() for w in progress["window"]]}  # weights_only-loadable
     save_checkpoint(path, model=agent.state_dict(), **learner.state_dict(replay=replay),
-                    rng=rng_state(env.sampler.rng), progress=plain, episodes=progress["episodes"],
+                    rng=rng_state(env.sampler.rng, env.sampler.looks), progress=plain, episodes=progress["episodes"],
                     updates=progress["updates"], meta=meta, config=config)

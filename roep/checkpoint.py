@@ -71,14 +71,16 @@ def plain_numpy_state(state: tuple) -> dict:
             "has_gauss": int(has_gauss), "cached_gaussian": float(gauss)}
 
 
-def rng_state(scene_rng: np.random.Generator) -> dict:
-    """Every random stream a stage draws from, as tensors and plain values (CUDA's where it is used)."""
+def rng_state(scene_rng: np.random.Generator, looks_rng: np.random.Generator | None = None) -> dict:
+    """Every random stream a stage draws from, as tensors and plain values (CUDA's where it is used;
+    the scenes' looks where they are drawn, env.appearance=random)."""
     cuda = torch.cuda.get_rng_state_all() if torch.cuda.is_initialized() else []
+    looks = {"looks": looks_rng.bit_generator.state} if looks_rng is not None else {}
     return {"torch": torch.get_rng_state(), "cuda": cuda, "numpy": plain_numpy_state(np.random.get_state()),
-            "python": random.getstate(), "scenes": scene_rng.bit_generator.state}
+            "python": random.getstate(), "scenes": scene_rng.bit_generator.state, **looks}
 
 
-def set_rng_state(scene_rng: np.random.Generator, state: dict) -> None:
+def set_rng_state(scene_rng: np.random.Generator, state: dict, looks_rng: np.random.Generator | None = None) -> None:
     torch.set_rng_state(state["torch"])
     if state.get("cuda") and torch.cuda.is_available() and len(state["cuda"]) == torch.cuda.device_count():
         torch.cuda.set_rng_state_all(state["cuda"])  # resumed on the machine that saved it
@@ -87,6 +89,8 @@ def set_rng_state(scene_rng: np.random.Generator, state: dict) -> None:
                          n["cached_gaussian"]))
     random.setstate(state["python"])
     scene_rng.bit_generator.state = state["scenes"]
+    if looks_rng is not None and "looks" in state:
+        looks_rng.bit_generator.state = state["looks"]
 
 
 def save_checkpoint(path: str | Path, **content) -> None:

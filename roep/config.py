@@ -15,6 +15,7 @@ from omegaconf import MISSING, OmegaConf
 
 from roep.errors import ConfigError
 from roep.scenes import HOLDOUT_SIZES, LEVELS
+from roep.scenes.appearance import APPEARANCES
 from roep.scenes.testsets import TEST_SETS, VALIDATION_SETS, check_test_sets, default_test_sets, split_validation
 
 STAGE_ORDER = ("L1", "L2", "L3", "L4", "L5", "L6")  # L5, L6: beyond the paper, after its L4 (+stage=L5)
@@ -128,6 +129,7 @@ class PerceptionConfig:
 @dataclass
 class EnvConfig:
     workers: Any = 1  # renderer processes (roep.env.workers): an integer >= 1, or auto (from the core count)
+    appearance: str = "fixed"  # random: lights, colours and camera jitter drawn per episode (roep.scenes.appearance)
 
 
 @dataclass
@@ -307,6 +309,7 @@ def validate(cfg) -> None:
 
     check_device(cfg.device)
     check_workers(cfg.env.workers)
+    _choice("env.appearance", cfg.env.appearance, APPEARANCES)
     _choice("policy", cfg.policy.name, POLICIES)
     if cfg.policy.name == "oracle":
         raise ConfigError("policy=oracle is evaluation-only (it reads the ground truth); "

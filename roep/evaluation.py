@@ -32,8 +32,8 @@ from roep.modules.policies import SEEN, Seen
 from roep.rollout import collect_episodes
 from roep.errors import UsageError
 from roep.scenes import LEVELS, check_level
-from roep.scenes.testsets import (TEST_SETS, check_test_sets, default_test_sets, holdout_pairs, seed_of_test_set,
-                                  split_validation)
+from roep.scenes.testsets import (TEST_SETS, appearance_of_test_set, check_test_sets, default_test_sets, holdout_pairs,
+                                  seed_of_test_set, split_validation)
 
 class SharedViews:
     """The renderer of models evaluated together on one test set: within a batch of episodes each
@@ -263,7 +263,7 @@ def evaluate_checkpoints(jobs: list[EvalJob], episodes: int | None = None, batch
         players = [Player(prepared[j]["agent"], prepared[j]["acting"],
                           ROEPEnv(level, batch_size=min(batch, n), seed=seed_of_test_set(name), holdout_pairs=held,
                                   pairs=pairs or "train", renderer=shared or renderers[camera], query_pixels=True,
-                                  **dict(camera))) for j in members]
+                                  appearance=appearance_of_test_set(name), **dict(camera))) for j in members]
         desc = (name if len(members) == 1 else f"{name} ({len(members)} models)") if progress else None
         together = run_together(players, n, desc, keep=(SEEN_PIXELS[1:],), shared=shared, seed=seed_of_test_set(name))
         for j, (played, spent) in zip(members, together):

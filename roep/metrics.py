@@ -46,9 +46,12 @@ def best_first_moves(query: str, scene: tuple, seen: Seen = SEEN, most: int = 2)
 
 
 def query_and_scene(episodes: TensorDict, i: int) -> tuple[str, tuple, int]:
-    """Episode i's query word, its scene's (name, x, y, yaw) objects and its level's most objects."""
+    """Episode i's query word, its scene's (name, x, y, yaw) objects and its level's most objects
+    (2, the paper's world, for episodes that do not record it: a training window kept in an older
+    checkpoint)."""
+    most = episodes.get("most_objects", None)
     return (NAMES[int(episodes["query"][i])], scene_objects(episodes["objects"][i], episodes["poses"][i]),
-            int(episodes["most_objects"][i]))
+            2 if most is None else int(most[i]))
 
 
 def first_move_agreement(episodes: TensorDict, seen: Seen = SEEN) -> float | None:

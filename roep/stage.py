@@ -70,7 +70,7 @@ def restore(resumed: dict, agent: Agent, learner: Learner, env: ROEPEnv, progres
     """Continue a stage from its checkpoint `resumed`."""
     agent.load_state_dict(resumed["model"])
     learner.load_state_dict(resumed)
-    set_rng_state(env.sampler.rng, resumed["rng"])
+    set_rng_state(env.sampler.rng, resumed["rng"], env.sampler.looks)
     progress.update(resumed["progress"])
     progress["window"] = [TensorDict(w, batch_size=[len(w["label"])]) for w in progress["window"]]
 
@@ -97,7 +97,7 @@ def train_stage(cfg, config: dict, name: str, stage: DictConfig, out: Path, init
     random.seed(seed)
     env = ROEPEnv(stage.level, batch_size=profile.parallel_episodes, seed=seed,
                   holdout_pairs=holdout_pairs(cfg.holdout, cfg.seed), renderer=renderer, query_pixels=False,
-                  **camera_settings(profile))
+                  appearance=cfg.env.appearance, **camera_settings(profile))
     agent = build_agent(cfg, device)
     meta = stage_meta(cfg, name, stage, agent, init, device, workers)
     learner = build_learner(cfg, agent, stage, meta)

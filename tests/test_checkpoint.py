@@ -48,18 +48,19 @@ def test_command_lines_refuse_it_in_one_line(tmp_path, command):
 
 
 def test_rng_state_round_trips_through_a_safe_file(tmp_path):
-    scenes = np.random.default_rng(7)
+    scenes, looks = np.random.default_rng(7), np.random.default_rng(8)
     torch.manual_seed(3)
     np.random.seed(4)
-    state = rng_state(scenes)
+    state = rng_state(scenes, looks)
     torch.save(state, tmp_path / "rng.pt")
-    expected = (torch.rand(3), np.random.rand(3), scenes.random(3))
+    expected = (torch.rand(3), np.random.rand(3), scenes.random(3), looks.random(3))
     np.random.seed(99)
     torch.manual_seed(99)
-    set_rng_state(scenes, torch.load(tmp_path / "rng.pt", weights_only=True))
-    again = (torch.rand(3), np.random.rand(3), scenes.random(3))
+    looks.random(5)
+    set_rng_state(scenes, torch.load(tmp_path / "rng.pt", weights_only=True), looks)
+    again = (torch.rand(3), np.random.rand(3), scenes.random(3), looks.random(3))
     assert torch.equal(expected[0], again[0])
-    assert np.array_equal(expected[1], again[1]) and np.array_equal(expected[2], again[2])
+    assert all(np.array_equal(a, b) for a, b in zip(expected[1:], again[1:]))
 
 
 def test_version_2_checkpoint_is_refused_then_upgraded(smoke_run, tmp_path):

@@ -140,6 +140,7 @@ def test_evaluate_config_matches_dataclass():
 @pytest.mark.parametrize("overrides,message", [
     (["policy=oracle"], "policy=oracle is evaluation-only"),
     (["holdout=13"], "holdout='13' is not valid; valid choices: none, 21, 42"),
+    (["env.appearance=foggy"], "env.appearance='foggy' is not valid; valid choices: fixed, random"),
     (["stages.L2.episodes=-5"], "stages.L2.episodes=-5 is not valid; it must be an integer >= 1"),
     (["+stage=L2", "stage.level=L7"], "stage.level='L7' is not valid; valid choices: L1, L2, L3, L4, L5, L6"),
     (["perception.weights=/no/such.pt"], "perception.weights='/no/such.pt' is not valid"),

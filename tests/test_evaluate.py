@@ -30,8 +30,10 @@ def test_wilson_interval():
 
 
 def test_test_seeds_never_meet_training_seeds():
+    from roep.scenes.testsets import RANDOM_SETS
+
     tests = {seed_of_test_set(name) for name in TEST_SETS}
-    assert len(tests) == len(TEST_SETS)
+    assert len(tests) == len(TEST_SETS) - len(RANDOM_SETS)  # a random-looking set plays its plain set's scenes
     highest_training = stage_seed(MAX_SEED - 1, STAGE_ORDER[-1])
     assert min(tests) > highest_training
     assert len({stage_seed(s, st) for s in range(50) for st in STAGE_ORDER}) == 50 * len(STAGE_ORDER)
@@ -100,6 +102,16 @@ def test_reasoning_table_for_more_objects():
     while (move := oracle_move("dice", hidden, view, most=3)) != STOP:
         view, moves = (view + VIEW_DELTA[move]) % NUM_VIEWS, moves + 1
     assert 1 <= moves <= MAX_MOVES and oracle_target("dice", hidden, view, most=3) is None
+
+
+def test_random_sets_are_the_plain_episodes_in_random_looks():
+    from roep.scenes.testsets import RANDOM_SETS, appearance_of_test_set, default_test_sets
+
+    for name, plain in RANDOM_SETS.items():
+        assert seed_of_test_set(name) == seed_of_test_set(plain) and TEST_SETS[name] == TEST_SETS[plain]
+        assert appearance_of_test_set(name) == "random" and appearance_of_test_set(plain) == "fixed"
+    assert default_test_sets("none") == ("L1", "L2", "L3", "L4")  # the paper's, until a model trains on L5
+    assert default_test_sets("none", "L5")[4:] == ("L5", "L6", "L4-random", "L5-random")
 
 
 def test_holdout_sets_need_a_holdout_model():

@@ -5,8 +5,7 @@ from conftest import run_cli
 from roep.env import TabletopRenderer
 from roep.env.verify import verify
 from roep.objects import BY_CATEGORY
-from roep.scenes import Scene
-from roep.scenes import SceneSampler
+from roep.scenes import Scene, SceneSampler
 from roep.scenes.geometry import NUM_VIEWS, PLACEMENT_RADIUS, TABLE_BAND, TABLE_RADIUS, frame_shape, project
 
 
@@ -79,6 +78,19 @@ def test_generator_verified_by_segmentation(renderer):
     for level in ("L5", "L6"):  # every hidden object of three and four, chains included
         more = verify(level, 60, seed=777, renderer=renderer, progress=False)
         assert more["occluded_rate"] >= 0.95 and more["visible_rate"] == 1.0 and more["occluded_objects"] >= 50
+
+
+def test_random_looks_change_the_frames_not_what_is_hidden(renderer):
+    scenes = [SceneSampler("L3", seed=5).sample(), SceneSampler("L3", seed=6).sample()]
+    looks = SceneSampler("L3", seed=5, appearance="random").sample()
+    assert looks.objects == scenes[0].objects
+    before = renderer.render(scenes[0], 1)[0]
+    random_frame, _ = renderer.render(looks, 1)
+    renderer.render(scenes[1], 1)
+    assert np.abs(random_frame.astype(int) - before.astype(int)).mean() > 2  # other lights, colours, camera
+    assert np.array_equal(renderer.render(scenes[0], 1)[0], before)  # the fixed world's frames come back
+    checked = verify("L5", 60, seed=779, renderer=renderer, progress=False, appearance="random")
+    assert checked["appearance"] == "random" and checked["occluded_rate"] >= 0.95 and checked["visible_rate"] == 1.0
 
 
 def test_generator_verified_in_the_table_frames():

@@ -12,7 +12,8 @@ def test_the_rewards_of_three_stops():
     p_correct, correct, moves = torch.tensor([0.3, 0.9, 0.5]), torch.tensor([False, True, True]), torch.tensor([0, 2, 6])
     latency = 1.0 / (moves + 2.0)
     expected = {"paper": torch.tensor([-1.0, 1.0, 1.0]), "probability": p_correct,
-                "clipped_linear": torch.tensor([0.0, 0.4, 0.0])}  # at or below chance: nothing but the latency term
+                "clipped_linear": torch.tensor([0.0, 0.4, 0.0]),  # at or below chance: nothing but the latency term
+                "expected": torch.tensor([-0.4, 0.8, 0.0])}  # 2p - 1: the +-1 in expectation
     for reward in REWARDS:
         assert torch.allclose(internal_reward(reward, p_correct, correct, moves), expected[reward] + latency), reward
 

@@ -7,6 +7,7 @@ import pytest
 from roep.objects import CATALOG, CATEGORIES, NAMES
 from roep.scenes import CROSS_PAIRS, KINDS, LEVELS, Scene, SceneSampler, check_pairs, draw_holdout, validate_scene
 from roep.scenes.geometry import PLACEMENT_RADIUS, TABLE_RADIUS, Silhouette, visible_fraction
+from roep.scenes.appearance import BOUNDS, FIXED, Appearance
 from roep.scenes.layouts import LAYOUTS, Layout, claims_hold, hidden_indices, visible_share
 
 N = 600
@@ -27,7 +28,8 @@ def _rank(name):
 
 def test_scene_is_frozen_dataclass(samples):
     scene = samples["L1"][0]
-    assert set(scene.__dataclass_fields__) == {"objects", "query", "label", "kind"}
+    assert set(scene.__dataclass_fields__) == {"objects", "query", "label", "kind", "appearance"}
+    assert scene.appearance == FIXED
     with pytest.raises(Exception):
         scene.query = "dice"
     name, x, y, yaw = scene.objects[0]
@@ -247,3 +249,22 @@ def test_validate_scene_rejects_overlap_and_unknown_objects():
         validate_scene(Scene((("spoon", 0.0, 0.0, 0.0),), "spoon", True, "one"))
     with pytest.raises(ValueError, match="outside the placement disk"):
         validate_scene(Scene((("dice", 0.45, 0.0, 0.0),), "dice", True, "one"))
+
+
+@pytest.mark.parametrize("level", ["L4", "L5"])
+def test_random_looks_are_drawn_per_seed_on_the_same_scenes(level):
+    draws = []
+    for seed in (21, 21, 22):
+        sampler = SceneSampler(level, seed=seed, appearance="random")
+        draws.append([sampler.sample() for _ in range(30)])
+    assert draws[0] == draws[1]  # the seed decides the looks as it does the scenes
+    assert [s.appearance for s in draws[0]] != [s.appearance for s in draws[2]]
+    plain = SceneSampler(level, seed=21)
+    assert all(s.objects == plain.sample().objects for s in draws[0])  # the fixed world's scenes, other looks
+    assert len({s.appearance for s in draws[0]}) == 30
+    for s in draws[0]:  # every value within its bounds
+        for name, (low, high) in BOUNDS.items():
+            value = np.atleast_1d(getattr(s.appearance, name))
+            assert ((value >= low) & (value <= high)).all(), name
+    with pytest.raises(ValueError, match="unknown appearance 'foggy'; valid appearances: fixed, random"):
+        SceneSampler(level, appearance="foggy")

@@ -3,7 +3,7 @@
 name: reinforce  # the learning rule (roep.learner.LEARNERS)
 actor_lr: null  # the move policy's and its baseline's learning rate; null: profile.lr
 entropy: 0.0  # entropy bonus of the move policy, relative to REINFORCE
-reward: paper  # the move policy's return: paper (+-1 right / wrong) | probability | clipped_linear (IRRL), each + 1/(T+2)
+reward: paper  # the move policy's return: paper (+-1 right / wrong) | probability | clipped_linear (IRRL) | expected (2p - 1), each + 1/(T+2)
 prediction_loss: final  # where the prediction is supervised: final (after the last view) | every_step
 replay_updates: 0  # prediction-only updates on replayed episodes after each fresh update
 replay_capacity: 1024  # episodes the replay keeps

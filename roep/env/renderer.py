@@ -10,8 +10,10 @@ import numpy as np
 
 from roep.objects import CATALOG, NAMES
 from roep.scenes import Scene, validate_scene
+from roep.scenes.appearance import FIXED, FLOOR_COLOR, TABLE_COLOR, Appearance
 from roep.scenes.geometry import (
     CAMERA_FOVY,
+    CAMERA_PITCH,
     TABLE_HEIGHT,
     TABLE_RADIUS,
     camera_pose,
@@ -25,8 +27,8 @@ from roep.objects.primitives import quat_axis_angle
 
 SHADERS = ("minimal", "default")
 PARKED = (0.0, 0.0, -50.0)  # below the floor, out of every view
-TABLE_COLOR = (0.55, 0.60, 0.66)
-FLOOR_COLOR = (0.36, 0.33, 0.30)
+AMBIENT = (0.45, 0.45, 0.45)
+LIGHTS = (((0.3, 0.2, -1.0), (0.55, 0.55, 0.55)), ((-0.4, -0.3, -0.6), (0.25, 0.25, 0.25)))  # (direction, colour)
 
 
 class RenderDeviceError(RuntimeError):
@@ -67,8 +69,10 @@ class TabletopRenderer:
             self._scene = sapien.Scene()
         except RuntimeError as exc:
             raise _device_error(exc) from exc
+        self._small_materials: list = []  # (material, colour) of every part of a small object
         self._build_world()
         self._actors = {name: self._build_object(name) for name in NAMES}
+        self._look = FIXED
         self._ids = {actor.per_scene_id: name for name, actor in self._actors.items()}
         self._placed: set[str] = set()
         self._props: dict = {}
@@ -92,14 +96,14 @@ class TabletopRenderer:
 
     def _build_world(self) -> None:
         scene, sapien = self._scene, self._sapien
-        scene.set_ambient_light([0.45, 0.45, 0.45])
-        scene.add_directional_light([0.3, 0.2, -1.0], [0.55, 0.55, 0.55])
-        scene.add_directional_light([-0.4, -0.3, -0.6], [0.25, 0.25, 0.25])
+        scene.set_ambient_light(list(AMBIENT))
+        self._lights = [scene.add_directional_light(list(direction), list(color)) for direction, color in LIGHTS]
+        self._light_poses = [light.entity.pose for light in self._lights]
         builder = scene.create_actor_builder()
-        builder.add_box_visual(sapien.Pose([0, 0, -0.01]), [8.0, 8.0, 0.01], self._material(FLOOR_COLOR))
+        self._floor, self._table = self._material(FLOOR_COLOR), self._material(TABLE_COLOR)
+        builder.add_box_visual(sapien.Pose([0, 0, -0.01]), [8.0, 8.0, 0.01], self._floor)
         up = quat_axis_angle((0, 1, 0), -np.pi / 2)
-        builder.add_cylinder_visual(sapien.Pose([0, 0, TABLE_HEIGHT - 0.015], up), TABLE_RADIUS, 0.015,
-                                    self._material(TABLE_COLOR))
+        builder.add_cylinder_visual(sapien.Pose([0, 0, TABLE_HEIGHT - 0.015], up), TABLE_RADIUS, 0.015, self._table)
         builder.add_cylinder_visual(sapien.Pose([0, 0, (TABLE_HEIGHT - 0.03) / 2], up), 0.05,
                                     (TABLE_HEIGHT - 0.03) / 2, self._material((0.25, 0.25, 0.27)))
         builder.add_cylinder_visual(sapien.Pose([0, 0, 0.01], up), 0.3, 0.01, self._material((0.25, 0.25, 0.27)))
@@ -109,12 +113,15 @@ class TabletopRenderer:
         sapien = self._sapien
         builder = self._scene.create_actor_builder()
         for part in CATALOG[name].parts:
-            self._add_part(builder, part)
+            material = self._add_part(builder, part)
+            if CATALOG[name].category == "small":
+                self._small_materials.append((material, part.color))
         actor = builder.build_kinematic(name=name)
         actor.set_pose(sapien.Pose(PARKED))
         return actor
 
-    def _add_part(self, builder, part) -> None:
+    def _add_part(self, builder, part):
+        """Add `part`'s visual to `builder`; returns its material."""
         pose, material = self._sapien.Pose(list(part.pos), list(part.quat)), self._material(part.color)
         if part.kind == "box":
             builder.add_box_visual(pose, list(part.dims), material)
@@ -124,6 +131,7 @@ class TabletopRenderer:
             builder.add_sphere_visual(pose, part.dims[0], material)
         else:
             builder.add_capsule_visual(pose, *part.dims, material)
+        return material
 
     def add_prop(self, name: str, parts) -> None:
         """Add a non-catalogue object (Parts, as in roep.objects), parked until `place_prop` puts it on
@@ -148,6 +156,24 @@ class TabletopRenderer:
             self._props[name].set_pose(self._sapien.Pose([x, y, TABLE_HEIGHT], list(quat_axis_angle((0, 0, 1), yaw))))
 
     # ---- rendering --------------------------------------------------------------------------
+    def look(self, appearance: Appearance) -> None:
+        """Set the lights and colours of `appearance` (roep.scenes.appearance); the camera's jitter is
+        applied per frame (render)."""
+        if appearance == self._look:
+            return
+        a, sapien = appearance, self._sapien
+        tint = np.asarray(a.light_tint) * a.light
+        self._scene.set_ambient_light(list(np.asarray(AMBIENT) * tint))
+        turn = sapien.Pose([0, 0, 0], list(quat_axis_angle((0, 0, 1), a.light_turn)))
+        for light, pose, (_, color) in zip(self._lights, self._light_poses, LIGHTS):
+            light.set_color(list(np.asarray(color) * tint))
+            light.entity.set_pose(turn * pose)
+        self._table.set_base_color([*a.table_color, 1.0])
+        self._floor.set_base_color([*a.floor_color, 1.0])
+        for material, color in self._small_materials:
+            material.set_base_color([*np.minimum(np.asarray(color) * a.small_tint, 1.0), 1.0])
+        self._look = appearance
+
     def place(self, scene: Scene) -> None:
         """Move the scene's objects onto the table and park the others."""
         sapien = self._sapien
@@ -163,8 +189,11 @@ class TabletopRenderer:
         segmentation; visible=False skips reading it, a third of the frame's cost, and returns None)."""
         view = check_view(view)
         self.place(scene)
+        self.look(scene.appearance)
         position, _ = camera_pose(view)
-        self._camera.entity.set_pose(self._sapien.Pose(position + [0, 0, TABLE_HEIGHT], list(camera_quat(view))))
+        lift, pitch = scene.appearance.camera_height, CAMERA_PITCH + scene.appearance.camera_pitch
+        self._camera.entity.set_pose(self._sapien.Pose(position + [0, 0, TABLE_HEIGHT + lift],
+                                                       list(camera_quat(view, pitch))))
         self._scene.update_render()
         self._camera.take_picture()
         rgba = self._camera.get_picture("Color")

@@ -4,6 +4,8 @@
 
 --profile NAME checks the frames that profile's runs see (its framing, conf/profile/NAME.yaml), at
 --resolution (256 px by default: fine enough to count the few pixels a hidden object keeps).
+--appearance random renders each scene in its drawn looks, camera jitter included (the claims are
+made with the fixed camera).
 
 For each object a scene claims hidden (two_occluded's smaller one; each hidden object of L5's and L6's
 layouts): its pixels at view 0 divided by its pixels with every other object removed (the target is
@@ -25,6 +27,7 @@ from tqdm import tqdm
 from roep.cli import CONF, group_options
 from roep.io import atomic_write_text
 from roep.scenes import LEVELS, Scene, SceneSampler, check_level
+from roep.scenes.appearance import check_appearance
 from roep.scenes.layouts import hidden_indices
 
 from .renderer import TabletopRenderer
@@ -51,16 +54,17 @@ def in_view(renderer: TabletopRenderer, scene: Scene) -> list[bool]:
     return [visible[o[0]] > 0 for i, o in enumerate(scene.objects) if i not in hidden]
 
 
-def verify(level: str, scenes: int, seed: int, renderer: TabletopRenderer, progress: bool = True) -> dict:
+def verify(level: str, scenes: int, seed: int, renderer: TabletopRenderer, progress: bool = True,
+           appearance: str = "fixed") -> dict:
     """Rates over the objects of `scenes` sampled scenes of `level`: those claimed hidden, those in view."""
-    sampler = SceneSampler(level, seed=seed)
+    sampler = SceneSampler(level, seed=seed, appearance=appearance)
     ratios, visible = [], []
     for _ in tqdm(range(scenes), desc=f"verify {level}", disable=not progress, leave=False):
         scene = sampler.sample()
         ratios += occlusion_ratios(renderer, scene)
         visible += in_view(renderer, scene)
     out = {"level": level, "scenes": scenes, "seed": seed, "resolution": renderer.resolution,
-           "framing": renderer.framing}
+           "framing": renderer.framing, "appearance": appearance}
     if ratios:
         r = np.asarray(ratios)
         out.update(occluded_objects=len(r), occluded_rate=float((r <= MAX_VISIBLE_RATIO).mean()),
@@ -78,6 +82,7 @@ def main(argv=None) -> int:
     parser.add_argument("--resolution", type=int, default=256)
     parser.add_argument("--framing", default="square", help="square | table (profile.framing)")
     parser.add_argument("--profile", help="smoke | quick | paper: that profile's framing (instead of --framing)")
+    parser.add_argument("--appearance", default="fixed", help="fixed | random (env.appearance)")
     parser.add_argument("--out", type=Path, help="also write the rates, per level, to this JSON file")
     args = parser.parse_args(argv)
     levels = args.level or ["L2", "L3"]
@@ -87,6 +92,7 @@ def main(argv=None) -> int:
     try:
         for level in levels:
             check_level(level)
+        check_appearance(args.appearance)
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -103,7 +109,7 @@ def main(argv=None) -> int:
         return 2
     results = {}
     for level in levels:
-        results[level] = verify(level, args.scenes, args.seed, renderer)
+        results[level] = verify(level, args.scenes, args.seed, renderer, appearance=args.appearance)
         print(json.dumps(results[level]))
     if args.out:
         atomic_write_text(args.out, json.dumps(results, indent=2) + "\n")

@@ -76,11 +76,12 @@ def camera_pose(view: int) -> tuple[np.ndarray, np.ndarray]:
     return position, rotation
 
 
-def camera_quat(view: int) -> tuple[float, float, float, float]:
-    """SAPIEN quaternion (w, x, y, z) of the camera at `view`: yaw towards the centre, then pitch down."""
+def camera_quat(view: int, pitch: float = CAMERA_PITCH) -> tuple[float, float, float, float]:
+    """SAPIEN quaternion (w, x, y, z) of the camera at `view`: yaw towards the centre, then `pitch` down
+    (radians; a randomised appearance jitters it, roep.scenes.appearance)."""
     angle = check_view(view) * VIEW_STEP
     yaw = quat_axis_angle((0, 0, 1), angle + np.pi)
-    pitch = quat_axis_angle((0, 1, 0), CAMERA_PITCH)  # about the camera's left axis: nose down
+    pitch = quat_axis_angle((0, 1, 0), pitch)  # about the camera's left axis: nose down
     return quat_mul(yaw, pitch)
 
 

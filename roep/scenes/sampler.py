@@ -5,7 +5,7 @@ fixed start view (view 0), without rendering. The renderer checks these claims (
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Iterable
 
 from itertools import combinations
@@ -14,6 +14,7 @@ import numpy as np
 
 from roep.objects import CATALOG, NAMES, get_object, size_rank
 
+from .appearance import FIXED, Appearance, appearance_rng, check_appearance, draw_appearance
 from .geometry import PLACEMENT_RADIUS, TABLE_RADIUS, Silhouette, camera_pose, visible_fraction
 from .holdout import Pair, check_pairs
 from .layouts import LAYOUTS, claims_hold
@@ -39,6 +40,7 @@ class Scene:
     query: str
     label: bool
     kind: str
+    appearance: Appearance = FIXED  # how it looks (env.appearance=random draws it per episode)
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -67,10 +69,12 @@ class SceneSampler:
     pairs: str = "train"
     occluded_max_visible: float = 0.35
     max_tries: int = 2000
+    appearance: str = "fixed"  # random: each scene's looks drawn from a generator of their own (roep.scenes.appearance)
     rng: np.random.Generator = field(init=False, repr=False)
 
     def __post_init__(self):
         check_level(self.level)
+        check_appearance(self.appearance)
         if self.pairs not in PAIR_SETS:
             raise ValueError(f"unknown pair set {self.pairs!r}; valid: {', '.join(PAIR_SETS)}")
         if not 0.0 <= self.occluded_max_visible < 1.0:
@@ -92,6 +96,7 @@ class SceneSampler:
     def reseed(self, seed: int | None) -> None:
         self.seed = seed
         self.rng = np.random.default_rng(seed)
+        self.looks = appearance_rng(seed)
 
     def _allowed_pairs(self, kind: str) -> list[Pair]:
         out = []
@@ -107,6 +112,14 @@ class SceneSampler:
 
     # ---- sampling ---------------------------------------------------------------------------
     def sample(self) -> Scene:
+        """One scene, and with appearance="random" its looks (from their own generator: the scenes are
+        those of the fixed world)."""
+        scene = self._sample()
+        if self.appearance == "random":
+            scene = replace(scene, appearance=draw_appearance(self.looks))
+        return scene
+
+    def _sample(self) -> Scene:
         kind = str(self.rng.choice(LEVELS[self.level]))
         if kind in LAYOUTS:
             return self._sample_layout(kind)

@@ -20,9 +20,12 @@ TEST_SETS = {
     "L1-validation": ("L1", None), "L2-validation": ("L2", None), "L3-validation": ("L3", None),
     "L4-validation": ("L4", None),
     "L5": ("L5", None), "L6": ("L6", None), "L5-validation": ("L5", None), "L6-validation": ("L6", None),
+    "L4-random": ("L4", None), "L5-random": ("L5", None),
 }
 PLAIN_SETS = ("L1", "L2", "L3", "L4")
-HARDER_SETS = ("L5", "L6")  # beyond the paper: a model trained on them is tested on them too
+# the episodes of L4 and L5 in randomised looks (env.appearance=random): the very scenes, from their seeds
+RANDOM_SETS = {"L4-random": "L4", "L5-random": "L5"}
+HARDER_SETS = ("L5", "L6", *RANDOM_SETS)  # beyond the paper: a model trained on L5 or L6 is tested on them too
 HOLDOUT_SETS = ("L2-training", "L3-training", "L2-holdout", "L3-holdout")
 VALIDATION_SETS = ("L1-validation", "L2-validation", "L3-validation", "L4-validation", "L5-validation", "L6-validation")
 # Training scenes use seeds 1000 * seed + stage (seed < 10**6, roep.config); test sets live above 10**9.
@@ -35,19 +38,24 @@ def holdout_pairs(holdout: str, seed: int) -> frozenset:
 
 
 def seed_of_test_set(name: str) -> int:
-    return TEST_SEED_BASE + list(TEST_SETS).index(name)
+    return TEST_SEED_BASE + list(TEST_SETS).index(RANDOM_SETS.get(name, name))
+
+
+def appearance_of_test_set(name: str) -> str:
+    """How a test set's episodes look (roep.scenes.appearance)."""
+    return "random" if name in RANDOM_SETS else "fixed"
 
 
 def default_test_sets(holdout: str, stage: str | None = None) -> tuple[str, ...]:
     """The test sets of a model trained with `holdout` up to `stage`: the paper's, the holdout sets
-    with a holdout, and L5 and L6 once it has trained on one of them."""
+    with a holdout, and L5, L6 and the random-looking sets once it has trained on L5 or L6."""
     sets = PLAIN_SETS if str(holdout) == "none" else PLAIN_SETS + HOLDOUT_SETS
-    return sets + HARDER_SETS if stage in HARDER_SETS else sets
+    return sets + HARDER_SETS if stage in ("L5", "L6") else sets
 
 
 def check_test_sets(names, holdout: str) -> tuple[str, ...]:
     """Validate test set names for a model trained with `holdout`; one line naming the bad value."""
-    valid = default_test_sets(holdout, HARDER_SETS[0]) + VALIDATION_SETS
+    valid = default_test_sets(holdout, "L5") + VALIDATION_SETS
     for name in names:
         if name not in valid:
             extra = "" if name not in HOLDOUT_SETS else " (the training/holdout sets need a model trained with a holdout)"
