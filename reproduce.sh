@@ -1,10 +1,10 @@
 #!/usr/bin/env bash
 # The project's main job: ./reproduce.sh [--profile smoke|quick|paper] [--device auto|cpu|cuda|cuda:N] [--workers N|auto]
-#   [--jobs N|auto] [--curriculum-jobs N|auto] [--ablation]
+#   [--jobs N|auto] [--curriculum-jobs N|auto] [--ablation] [--harder]
 # (defaults: quick, auto = CUDA when there is one, 1 renderer process per run, auto = one training run
 # at once per core, at most 4, auto = our curriculum's runs in the same queue; N: they train first, on
 # their own, N at a time; --ablation: Table V as well, what each departure from the paper buys, with
-# runs of its own)
+# runs of its own; --harder: Table VI, three and four objects and randomised looks, with runs of its own)
 # Sets up the machine, checks the world (the scene generator against the renderer), then trains what
 # is missing, evaluates and writes the paper's tables and figures to results/<profile>/.
 # Interrupt it at any time and run it again: finished runs are kept, unfinished ones resume, and an
@@ -17,7 +17,8 @@ workers=1
 jobs=auto
 curriculum_jobs=auto
 ablation=()
-usage="usage: ./reproduce.sh [--profile smoke|quick|paper] [--device auto|cpu|cuda|cuda:N] [--workers N|auto] [--jobs N|auto] [--curriculum-jobs N|auto] [--ablation]"
+harder=()
+usage="usage: ./reproduce.sh [--profile smoke|quick|paper] [--device auto|cpu|cuda|cuda:N] [--workers N|auto] [--jobs N|auto] [--curriculum-jobs N|auto] [--ablation] [--harder]"
 while [ $# -gt 0 ]; do
   case "$1" in
     --profile) profile="${2:-}"; shift 2 || { echo "error: --profile needs a value: smoke, quick or paper" >&2; exit 2; } ;;
@@ -31,6 +32,7 @@ while [ $# -gt 0 ]; do
     --curriculum-jobs) curriculum_jobs="${2:-}"; shift 2 || { echo "error: --curriculum-jobs needs a value: N or auto" >&2; exit 2; } ;;
     --curriculum-jobs=*) curriculum_jobs="${1#--curriculum-jobs=}"; shift ;;
     --ablation) ablation=(--ablation); shift ;;
+    --harder) harder=(--harder); shift ;;
     *) echo "error: unknown argument '$1'; $usage" >&2; exit 2 ;;
   esac
 done
@@ -40,7 +42,7 @@ case "$profile" in
 esac
 ./scripts/setup.sh
 PY=.venv/bin/python
-run=(--profile "$profile" --device "$device" --workers "$workers" --jobs "$jobs" --curriculum-jobs "$curriculum_jobs" ${ablation[@]+"${ablation[@]}"})
+run=(--profile "$profile" --device "$device" --workers "$workers" --jobs "$jobs" --curriculum-jobs "$curriculum_jobs" ${ablation[@]+"${ablation[@]}"} ${harder[@]+"${harder[@]}"})
 $PY -m roep.reproduce "${run[@]}" --check  # CUDA where --device asks for it, before any work
 start=$(date +%s)
 results="${ROEP_RESULTS:-results}"  # ROEP_RESULTS / ROEP_OUTPUTS move results and runs elsewhere (tests)

@@ -21,8 +21,9 @@ ROOT = Path(__file__).resolve().parents[1]
 @dataclass
 class Run:
     """One training run of a step: python train.py `args` (a documented command), finished when `done`
-    exists. `after`: the run whose L1 model this one starts from, and that file; it starts once the
-    file is there (or that run has ended without it: it then fails, or trains its own L1)."""
+    exists. `after`: the run whose model this one starts from (an L1, or a stage of the same run
+    directory), and that file; it starts once the file is there (or that run has ended without it:
+    it then fails, or trains its own L1)."""
     name: str
     args: list[str]
     done: Path
@@ -89,7 +90,7 @@ def train(queue: list[tuple[str, Run]], start: float, layout, jobs: int) -> list
                 title, run = item
                 out = None
                 if jobs > 1:
-                    log = layout.outputs / layout.profile / run.name / "reproduce.log"
+                    log = run.done.parent.parent / "reproduce.log"  # in its run directory
                     log.parent.mkdir(parents=True, exist_ok=True)
                     out = log.open("a")
                 say(f"[reproduce {hms(time.time() - start)}] {run.name}: python {' '.join(run.args)}"

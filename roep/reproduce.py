@@ -22,7 +22,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from roep import ablation
+from roep import ablation, harder
 from roep.jobs import Run, WallClock, hms, train
 from roep.layout import BASELINES, HOLDOUTS, SEEDS, STAGE_ROWS, Layout
 from roep.report import GENERALIZATION_SETS, STAGE_SETS, episode_gif, episode_strips, pick_episodes, training_curves
@@ -50,8 +50,9 @@ class Step:
         return all(path.is_file() for path in self.done)
 
 
-def plan(layout: Layout, with_ablation: bool = False) -> list[Step]:
-    """The reproduction's steps; `with_ablation`: Table V's curricula and evaluations too (roep.ablation)."""
+def plan(layout: Layout, with_ablation: bool = False, with_harder: bool = False) -> list[Step]:
+    """The reproduction's steps; `with_ablation`: Table V's curricula and evaluations too (roep.ablation);
+    `with_harder`: Table VI's (roep.harder)."""
     from roep.evaluation import EvalJob  # torch and the renderer: not before arguments are checked
 
     mains = [layout.run_dir(seed=s) for s in SEEDS]
@@ -67,6 +68,8 @@ def plan(layout: Layout, with_ablation: bool = False) -> list[Step]:
     evaluations += [EvalJob(run / "L4" / "final.pt", list(GENERALIZATION_SETS)) for run in holdouts]
     if with_ablation:
         evaluations += ablation.evaluations(layout, SEEDS, STAGE_SETS)
+    if with_harder:
+        evaluations += harder.evaluations(layout)
 
     def run(directory: Path, *overrides: str, from_l1_of: int | None = None) -> Run:
         """`from_l1_of`: the seed whose main curriculum's L1 this run starts from (its results.json is
@@ -94,8 +97,15 @@ def plan(layout: Layout, with_ablation: bool = False) -> list[Step]:
     if with_ablation:
         steps.append(step(f"Table V (the ablation): its rows' own curricula, seed={','.join(map(str, SEEDS))}",
                           [run(d, *overrides) for d, overrides in ablation.trained_runs(layout, SEEDS)]))
+    if with_harder:  # each run's L6 starts from its own L5, and waits for it
+        runs = [Run(f"{d.name}-{stage}", ["train.py", *common, *overrides], d / stage / "results.json",
+                    None if stage == harder.STAGES[0] else (f"{d.name}-{harder.STAGES[0]}", d / harder.STAGES[0] / "results.json"))
+                for d, stage, overrides in harder.trained_runs(layout)]
+        steps.append(step(f"Table VI (the harder world): our final models trained on {' then '.join(harder.STAGES)}, "
+                          f"in fixed and random looks, seed={','.join(map(str, SEEDS))}", runs))
     steps.append(Step("evaluate every model (stage models, oracle, baselines, holdout models"
-                      + (", the ablation's rows" if with_ablation else "") + "), sharing frames",
+                      + (", the ablation's rows" if with_ablation else "")
+                      + (", the harder world's rows" if with_harder else "") + "), sharing frames",
                       [job.out for job in evaluations], evaluations=evaluations, acting=layout.acting))
     return steps
 
@@ -189,6 +199,8 @@ def main(argv=None) -> int:
                              "other runs, --jobs at a time)")
     parser.add_argument("--ablation", action="store_true",
                         help="Table V too: what each departure from the paper buys (roep.ablation; its own runs)")
+    parser.add_argument("--harder", action="store_true",
+                        help="Table VI too: three and four objects, randomised looks (roep.harder; its own runs)")
     parser.add_argument("--check", action="store_true", help="only check the arguments (reproduce.sh, first)")
     args = parser.parse_args(argv)
     if args.profile not in PROFILES:
@@ -211,7 +223,7 @@ def main(argv=None) -> int:
     start = time.time()
     layout = Layout(args.profile, Path(os.environ.get("ROEP_OUTPUTS", ROOT / "outputs")).resolve(),
                     Path(os.environ.get("ROEP_RESULTS", ROOT / "results")).resolve(), args.device, args.workers)
-    steps = plan(layout, args.ablation)
+    steps = plan(layout, args.ablation, args.harder)
     failed = []
     if not args.report_only:
         clock = WallClock(layout.clock, jobs, curriculum_jobs)
@@ -226,9 +238,10 @@ def main(argv=None) -> int:
     summary = report(layout, start, args.report_only)
     if (layout.run_dir() / "L4" / "final.pt").is_file():  # seed 0's
         figures(layout)
-    for name in ("table_stages", "table_baselines", "table_generalization", "table_ablation"):
-        if name != "table_ablation" or "ablation" in summary:
-            print((out / f"{name}.md").read_text())
+    for name in ("table_stages", "table_baselines", "table_generalization", "table_ablation", "table_harder"):
+        if name.startswith("table_") and name[6:] in ("ablation", "harder") and name[6:] not in summary:
+            continue  # a table of its own flag, not made
+        print((out / f"{name}.md").read_text())
     if missing or failed:
         print("[reproduce] NOT COMPLETE; missing: " + "; ".join(missing) +
               ". Run it again to continue (finished runs are kept).", file=sys.stderr)

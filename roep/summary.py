@@ -7,7 +7,7 @@ import json
 import time
 from pathlib import Path
 
-from roep import ablation
+from roep import ablation, harder
 from roep.choices import ACTING_DEFAULTS, NEVER_NAMED, NEVER_SURE
 from roep.io import atomic_write_text
 from roep.report import (
@@ -46,13 +46,14 @@ def evaluation_seconds(files) -> float:
 
 def run_seconds(directory: Path) -> dict:
     """Training episodes and wall-clock seconds of a run (all its stages) and of its evaluations, but
-    for those of the ablation's rows (ablation_seconds)."""
+    for those of the ablation's and the harder world's rows (their own meta)."""
     episodes, training = 0, 0.0
     for results in sorted(directory.glob("L*/results.json")):
         r = json.loads(results.read_text())
         episodes += r["episodes"]
         training += r["wall_clock_seconds"]
-    evaluation = evaluation_seconds(f for f in directory.glob("L*/eval*.json") if not f.match(ablation.EVAL_FILES))
+    evaluation = evaluation_seconds(f for f in directory.glob("L*/eval*.json")
+                                    if not (f.match(ablation.EVAL_FILES) or f.match(harder.EVAL_FILES)))
     training, evaluation = round(training, 1), round(evaluation, 1)  # the total is their sum, as printed
     return {"training_episodes": episodes, "training_seconds": training, "evaluation_seconds": evaluation,
             "seconds": round(training + evaluation, 1)}
@@ -65,6 +66,16 @@ def ablation_seconds(layout: Layout) -> dict:
     return {"runs": own, "training_seconds": round(sum(r["training_seconds"] for r in own.values()), 1),
             "evaluation_seconds": round(sum(r["evaluation_seconds"] for r in own.values()) + of_ours, 1),
             "total_run_seconds": round(sum(r["seconds"] for r in own.values()) + of_ours, 1)}
+
+
+def harder_seconds(layout: Layout) -> dict:
+    """Table VI's runs: its own L5 and L6 (training and evaluation) and its evaluations of other models."""
+    own = {d.name: run_seconds(d) for d in harder.own_runs(layout)}
+    others = [layout.run_dir(seed=s) for s in SEEDS] + [layout.run_dir(b) for b in BASELINES]
+    of_others = evaluation_seconds(f for d in others for f in d.glob(f"L4/{harder.EVAL_FILES}"))
+    return {"runs": own, "training_seconds": round(sum(r["training_seconds"] for r in own.values()), 1),
+            "evaluation_seconds": round(sum(r["evaluation_seconds"] for r in own.values()) + of_others, 1),
+            "total_run_seconds": round(sum(r["seconds"] for r in own.values()) + of_others, 1)}
 
 
 def report(layout: Layout, started: float, report_only: bool = False) -> dict:
@@ -111,6 +122,9 @@ def report(layout: Layout, started: float, report_only: bool = False) -> dict:
     entries = ablation.summary(layout, SEEDS, STAGE_SETS)
     if entries:  # Table V's cost, apart from the paper's tables' (--ablation)
         meta["ablation"] = ablation_seconds(layout)
+    harder_entries = harder.summary(layout)
+    if harder_entries:  # Table VI's (--harder)
+        meta["harder"] = harder_seconds(layout)
     earlier = out / "summary.json"
     if report_only and earlier.is_file():
         kept = json.loads(earlier.read_text()).get("meta", {}).get("this_invocation_seconds")
@@ -158,6 +172,7 @@ def report(layout: Layout, started: float, report_only: bool = False) -> dict:
         "baselines": baseline_rows,
         "generalization": {h: generalization_summary(e) for h, e in holdout_evals.items() if e},
         **({"ablation": entries} if entries else {}),
+        **({"harder": harder_entries} if harder_entries else {}),
         "meta": meta,
     }
     if entries:
@@ -168,6 +183,14 @@ def report(layout: Layout, started: float, report_only: bool = False) -> dict:
             "not as the profile; paper: the published Final beside paper_rule",
             f"the ablation's own curricula: {cost['training_seconds'] / 3600:.2f} h of training; its runs in all "
             f"(training and evaluation): {cost['total_run_seconds'] / 3600:.2f} h (summary.json, meta.ablation)"])
+    if harder_entries:
+        cost = meta["harder"]
+        harder.write_table(layout, harder_entries, [
+            made_by, header[1],
+            f"learned rows: mean and sd over the seeds' models (seed={','.join(map(str, SEEDS))}), acting as the "
+            "profile; passive, exhaustive, oracle: seed 0; L4-random, L5-random: L4's and L5's episodes in random looks",
+            f"its own L5 and L6 runs: {cost['training_seconds'] / 3600:.2f} h of training; its runs in all "
+            f"(training and evaluation): {cost['total_run_seconds'] / 3600:.2f} h (summary.json, meta.harder)"])
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
     return summary
 

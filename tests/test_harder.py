@@ -1,0 +1,77 @@
+"""Table VI (roep.harder) and the levels beyond the paper: its runs are valid train.py commands that
+continue our final models on L5 then L6, its evaluations write apart, and +stage=L5 trains and tests
+on the new sets."""
+import json
+import subprocess
+import sys
+
+import pytest
+from hydra import compose, initialize_config_dir
+
+from conftest import ROOT
+from roep import harder
+from roep.config import register, validate
+from roep.layout import Layout
+
+register()
+
+
+@pytest.fixture()
+def layout(tmp_path):
+    return Layout("smoke", tmp_path / "outputs", tmp_path / "results")
+
+
+def test_runs_continue_our_final_models_on_l5_then_l6(layout):
+    for s in (0, 1, 2):  # validate() asks that init_from is a file, not what is in it
+        final = layout.run_dir(seed=s) / "L4" / "final.pt"
+        final.parent.mkdir(parents=True)
+        final.touch()
+    runs = harder.trained_runs(layout)
+    assert [(d.name, stage) for d, stage, _ in runs] == [
+        (f"harder_{row}-seed{s}", stage) for row in ("ours", "ours_random") for s in (0, 1, 2) for stage in ("L5", "L6")]
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+        for directory, stage, overrides in runs:
+            cfg = compose("config", overrides=["profile=smoke", *overrides])
+            validate(cfg)
+            assert cfg.stage.level == stage and cfg.run_dir == str(directory)
+            assert cfg.env.appearance == ("random" if "random" in directory.name else "fixed")
+            seed = int(directory.name[-1])
+            # L5 starts from our curriculum's final model of its seed; L6 from the run's own L5
+            assert cfg.init_from == (str(layout.run_dir(seed=seed) / "L4" / "final.pt") if stage == "L5" else None)
+
+
+def test_every_row_plays_the_five_sets_into_its_own_file(layout):
+    jobs = harder.evaluations(layout)
+    assert all(job.test_sets == list(harder.SETS) for job in jobs)
+    outs = [job.out for job in jobs]
+    assert len(set(outs)) == len(outs) == 3 * 3 + 3  # three learned rows over three seeds, three single rows
+    assert {o.name for o in outs} == {"eval.json", "eval_harder_zero_shot.json", "eval_harder_passive.json",
+                                      "eval_harder_exhaustive.json", "eval_harder_oracle.json"}
+    zero_shot = [job for job in jobs if job.tag == "harder_zero_shot"]
+    assert [job.checkpoint for job in zero_shot] == [layout.run_dir(seed=s) / "L4" / "final.pt" for s in (0, 1, 2)]
+    assert all(job.acting == layout.acting for job in jobs if job.policy is None)  # learned rows act as the profile
+
+
+def test_the_reproduction_queues_l6_after_its_l5(layout):
+    from roep.reproduce import plan
+
+    step = next(s for s in plan(layout, with_harder=True) if s.title.startswith("Table VI"))
+    names = {run.name: run for run in step.runs}
+    for run in step.runs:
+        if run.name.endswith("-L6"):
+            l5 = names[run.name[:-3] + "-L5"]
+            assert run.after == (l5.name, l5.done) and run.done.parent.name == "L6"
+    assert not any(s.title.startswith("Table VI") for s in plan(layout))  # only with --harder
+
+
+def test_a_stage_of_three_objects_trains_and_tests_on_the_new_sets(smoke_run, tmp_path):
+    run_dir = tmp_path / "run"
+    proc = subprocess.run([sys.executable, "train.py", "profile=smoke", "+stage=L5", f"run_dir={run_dir}",
+                           f"init_from={smoke_run / 'L4' / 'final.pt'}", "env.appearance=random"],
+                          cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    results = json.loads((run_dir / "L5" / "results.json").read_text())
+    assert results["level"] == "L5" and results["episodes"] == 32
+    report = json.loads((run_dir / "L5" / "eval.json").read_text())
+    assert list(report["test_sets"]) == ["L1", "L2", "L3", "L4", "L5", "L6", "L4-random", "L5-random"]
+    assert report["test_sets"]["L4-random"]["seed"] == report["test_sets"]["L4"]["seed"]  # the same episodes
