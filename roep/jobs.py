@@ -23,7 +23,8 @@ class Run:
     """One training run of a step: python train.py `args` (a documented command), finished when `done`
     exists. `after`: the run whose model this one starts from (an L1, or a stage of the same run
     directory), and that file; it starts once the file is there (or that run has ended without it:
-    it then fails, or trains its own L1)."""
+    it then fails, or trains its own L1). With --jobs > 1 its output goes to
+    outputs/<profile>/<name>/reproduce.log (a name DIR/STAGE: that stage's folder)."""
     name: str
     args: list[str]
     done: Path
@@ -90,7 +91,7 @@ def train(queue: list[tuple[str, Run]], start: float, layout, jobs: int) -> list
                 title, run = item
                 out = None
                 if jobs > 1:
-                    log = run.done.parent.parent / "reproduce.log"  # in its run directory
+                    log = layout.outputs / layout.profile / run.name / "reproduce.log"
                     log.parent.mkdir(parents=True, exist_ok=True)
                     out = log.open("a")
                 say(f"[reproduce {hms(time.time() - start)}] {run.name}: python {' '.join(run.args)}"

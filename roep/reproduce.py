@@ -98,8 +98,8 @@ def plan(layout: Layout, with_ablation: bool = False, with_harder: bool = False)
         steps.append(step(f"Table V (the ablation): its rows' own curricula, seed={','.join(map(str, SEEDS))}",
                           [run(d, *overrides) for d, overrides in ablation.trained_runs(layout, SEEDS)]))
     if with_harder:  # each run's L6 starts from its own L5, and waits for it
-        runs = [Run(f"{d.name}-{stage}", ["train.py", *common, *overrides], d / stage / "results.json",
-                    None if stage == harder.STAGES[0] else (f"{d.name}-{harder.STAGES[0]}", d / harder.STAGES[0] / "results.json"))
+        runs = [Run(f"{d.name}/{stage}", ["train.py", *common, *overrides], d / stage / "results.json",
+                    None if stage == harder.STAGES[0] else (f"{d.name}/{harder.STAGES[0]}", d / harder.STAGES[0] / "results.json"))
                 for d, stage, overrides in harder.trained_runs(layout)]
         steps.append(step(f"Table VI (the harder world): our final models trained on {' then '.join(harder.STAGES)}, "
                           f"in fixed and random looks, seed={','.join(map(str, SEEDS))}", runs))

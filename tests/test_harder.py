@@ -58,9 +58,10 @@ def test_the_reproduction_queues_l6_after_its_l5(layout):
     step = next(s for s in plan(layout, with_harder=True) if s.title.startswith("Table VI"))
     names = {run.name: run for run in step.runs}
     for run in step.runs:
-        if run.name.endswith("-L6"):
-            l5 = names[run.name[:-3] + "-L5"]
+        if run.name.endswith("/L6"):  # its log goes beside its stage (outputs/<profile>/<name>/reproduce.log)
+            l5 = names[run.name[:-3] + "/L5"]
             assert run.after == (l5.name, l5.done) and run.done.parent.name == "L6"
+            assert layout.outputs / "smoke" / run.name == run.done.parent
     assert not any(s.title.startswith("Table VI") for s in plan(layout))  # only with --harder
 
 

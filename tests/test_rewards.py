@@ -50,8 +50,9 @@ def test_the_update_follows_the_advantage(played, reward):
     returns = loss_fn.returns(episodes)
     if reward == "paper":
         assert torch.equal(returns, episodes["reward"])  # the environment's own reward
-    else:
-        assert ((returns >= 0) & (returns <= 1.5)).all() and not torch.equal(returns, episodes["reward"])
+    else:  # expected (2p - 1) may go below 0, the others not
+        low = -1.0 if reward == "expected" else 0.0
+        assert ((returns >= low) & (returns <= 1.5)).all() and not torch.equal(returns, episodes["reward"])
     scored = loss_fn.advantages(episodes)
     mask = episodes["steps", "mask"]
     assert scored[mask].abs().sum() > 0 and (scored[~mask] == 0).all()

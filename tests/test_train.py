@@ -57,7 +57,7 @@ def test_checkpoint_contents(curriculum):
     assert {"model", "optimizer", "rng", "episodes", "updates", "meta", "config"} <= set(state)
     # smoke's L2 is wholly taught: one update per batch of 8 parallel episodes the oracle acted
     assert state["episodes"] == 32 and state["updates"] == 32 // 8
-    assert {"torch", "cuda", "numpy", "python", "scenes"} == set(state["rng"])
+    assert {"torch", "cuda", "numpy", "python", "scenes", "looks"} == set(state["rng"])  # looks: env.appearance
     assert state["optimizer"]["state"]  # Adam moments were saved
     assert state["replay"] is None  # the next stage starts its own replay: final.pt stays small
 
