@@ -161,7 +161,6 @@ def stage_meta(cfg, name: str, stage: DictConfig, agent, init: Path | None, devi
         "explore": float(learner.explore.get(name, 0.0)) if learned else 0.0,
         "teacher": share_of(learner.teacher.get(name, 0.0), stage.episodes) if learned else 0,
         "imitation": float(learner.imitation.get(name, 0.0)) if learned else 0.0,
-        "actor_anneal": float(learner.actor_anneal.get(name, 0.0)) if learned else 0.0,
         "reward": str(learner.reward), "prediction_loss": str(learner.prediction_loss),
         **where_it_runs(device, workers), "autocast": bool(cfg.perception.autocast),
     }

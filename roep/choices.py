@@ -27,7 +27,7 @@ NEVER_SURE = 1.0
 # this and the predictor answers no; the catalogue's 21 objects leave at most 20 others, so 20 never does
 NEVER_NAMED = 20.0
 WEIGHT_CHOICES = ("auto", "imagenet", "random")  # roep.modules.perception.Backbone, or a file
-REWARDS = ("paper", "probability", "clipped_linear", "expected")  # roep.losses.internal_reward
+REWARDS = ("paper", "probability", "clipped_linear")  # roep.losses.internal_reward
 PREDICTION_LOSSES = ("final", "every_step")  # roep.losses: after the last view (the paper's), or after each
 FRAMINGS = ("square", "table")  # roep.scenes.geometry: the whole view, or the band that holds the table
 BUILTIN_LEARNERS = ("reinforce",)  # roep.learner.LEARNERS, which a user may extend

@@ -85,9 +85,6 @@ class LearnerConfig:
     # stage -> weight of a cross-entropy of the move policy towards the oracle's move at every state its
     # own episodes reach (DAgger-like: the teacher labels where the policy went)
     imitation: dict[str, float] = field(default_factory=every_stage)
-    # stage -> share of its episodes, at its end, over which the move policy's and its baseline's
-    # learning rate falls linearly to zero (1.0: over the whole stage), so that the policy settles
-    actor_anneal: dict[str, float] = field(default_factory=every_stage)
 
 
 @dataclass
@@ -277,9 +274,6 @@ def validate_learner(learner) -> None:
         _choice("learner.imitation", name, STAGE_ORDER)
         if not weight >= 0:
             raise ConfigError(f"learner.imitation.{name}={weight!r} is not valid; it must be >= 0")
-    for name, share in learner.actor_anneal.items():
-        _choice("learner.actor_anneal", name, STAGE_ORDER)
-        _share(f"learner.actor_anneal.{name}", share)
 
 
 def validate_acting(acting, fusion: str, prefix: str = "acting.") -> None:

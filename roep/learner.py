@@ -101,7 +101,7 @@ class ReinforceLearner(Learner):
         self.agent = agent
         self.acting = agent.policy(mover(policy_name, agent))
         self.explore, self.warmup, self.teacher = meta["explore"], meta["actor_warmup"], meta["teacher"]
-        self.imitation, self.anneal = meta["imitation"], meta.get("actor_anneal", 0.0)
+        self.imitation = meta["imitation"]
         self.exploring = agent.policy(mover("random", agent)) if self.explore > 0 else None
         # the teacher and the imitation targets see objects as the oracle row and the reasoning metrics do
         self.seen = SEEN.at(profile.resolution)
@@ -113,7 +113,6 @@ class ReinforceLearner(Learner):
                                         agent.device)
                        if learner.replay_updates > 0 else None)
         self.optimizer = self.build_optimizer(agent, profile.lr, learner.actor_lr)
-        self.actor_rate = self.optimizer.param_groups[1]["lr"]
         self.episodes_per_update = int(profile.episodes_per_update)
         self.pending: list[TensorDictBase] = []
         self.losses = {}
@@ -128,16 +127,8 @@ class ReinforceLearner(Learner):
                   {"params": [p for p in trainable if id(p) in acting], "lr": actor_lr or lr}]
         return torch.optim.Adam(groups, lr=lr)
 
-    def actor_rate_at(self, episodes: int, total: int) -> float:
-        """The move policy's learning rate after `episodes` of the stage's `total` (learner.actor_anneal):
-        set from the counters alone, so a resumed stage goes on at the same rate."""
-        if self.anneal <= 0:
-            return self.actor_rate
-        return self.actor_rate * min(1.0, max(0.0, total - episodes) / (self.anneal * total))
-
     def collect(self, env, progress: dict, total: int) -> Collected:
         agent = self.agent
-        self.optimizer.param_groups[1]["lr"] = self.actor_rate_at(progress["episodes"], total)
         agent.eval()  # acting: no dropout; the loss recomputes the forward pass in train mode
         if progress["episodes"] < self.teacher:  # the oracle acts; its moves are the actor's targets
             batch = collect_episodes(env, self.teaching, agent.initial_memory(env.batch_size[0]))

@@ -54,9 +54,8 @@ def test_paper_groups_are_the_papers_method():
     assert cfg.perception.fusion == "concat" and cfg.perception.move_input == "memory"  # the actor reads the memory only
     assert cfg.learner.actor_lr is None and cfg.learner.reward == "paper" and cfg.learner.entropy == 0.0
     assert cfg.learner.replay_updates == 0 and cfg.learner.fresh_actor_stages == []
-    off = dict.fromkeys(STAGE_ORDER, 0.0)  # no oracle, no random moves, no annealing, in any stage
+    off = dict.fromkeys(STAGE_ORDER, 0.0)  # no oracle, no random moves, in any stage
     assert cfg.learner.teacher == off and cfg.learner.imitation == off and cfg.learner.explore == off
-    assert cfg.learner.actor_anneal == off
     assert cfg.acting.greedy_moves == "argmax" and cfg.acting.stop_when_sure == 1.0 and cfg.acting.stop_when_named == 20
     assert cfg.profile.episodes.L4 == make("profile=quick").profile.episodes.L4  # the budget stays the profile's
     validate(cfg)

@@ -56,27 +56,3 @@ def test_a_new_learning_rule_slots_in_and_resumes(monkeypatch, tmp_path):
     assert json.loads((stage / "results.json").read_text())["resumed"]
     assert read_checkpoint(stage / "final.pt")["batches"] == 4
 
-
-class RateLearner(ReinforceLearner):
-    """The paper's rule, noting the move policy's and the model's learning rates at every batch."""
-
-    rates: list = []
-
-    def collect(self, env, progress, total):
-        step = super().collect(env, progress, total)
-        RateLearner.rates.append((progress["episodes"], self.optimizer.param_groups[1]["lr"],
-                                  self.optimizer.param_groups[0]["lr"]))
-        return step
-
-
-def test_the_move_policy_rate_falls_to_zero_over_the_annealed_share(monkeypatch, tmp_path):
-    from roep.experiment import Experiment
-
-    monkeypatch.setitem(LEARNERS, "counting", RateLearner)
-    RateLearner.rates = []
-    run_dir = tmp_path / "run"
-    Experiment(_config(run_dir, "learner.actor_anneal.L1=0.5", "learner.actor_lr=0.004")).run()
-    assert json.loads((run_dir / "L1" / "results.json").read_text())["actor_anneal"] == 0.5
-    # smoke: 8 episodes a batch, so the rates at 0, 8, 16, 24 of 32 episodes; the last 16 anneal
-    assert [round(actor, 6) for _, actor, _ in RateLearner.rates] == [0.004, 0.004, 0.004, 0.002]
-    assert {model for *_, model in RateLearner.rates} == {1e-3}  # the model's own rate stays (smoke's lr)

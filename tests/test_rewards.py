@@ -12,8 +12,7 @@ def test_the_rewards_of_three_stops():
     p_correct, correct, moves = torch.tensor([0.3, 0.9, 0.5]), torch.tensor([False, True, True]), torch.tensor([0, 2, 6])
     latency = 1.0 / (moves + 2.0)
     expected = {"paper": torch.tensor([-1.0, 1.0, 1.0]), "probability": p_correct,
-                "clipped_linear": torch.tensor([0.0, 0.4, 0.0]),  # at or below chance: nothing but the latency term
-                "expected": torch.tensor([-0.4, 0.8, 0.0])}  # 2p - 1: the +-1 in expectation
+                "clipped_linear": torch.tensor([0.0, 0.4, 0.0])}  # at or below chance: nothing but the latency term
     for reward in REWARDS:
         assert torch.allclose(internal_reward(reward, p_correct, correct, moves), expected[reward] + latency), reward
 
@@ -50,9 +49,8 @@ def test_the_update_follows_the_advantage(played, reward):
     returns = loss_fn.returns(episodes)
     if reward == "paper":
         assert torch.equal(returns, episodes["reward"])  # the environment's own reward
-    else:  # expected (2p - 1) may go below 0, the others not
-        low = -1.0 if reward == "expected" else 0.0
-        assert ((returns >= low) & (returns <= 1.5)).all() and not torch.equal(returns, episodes["reward"])
+    else:
+        assert ((returns >= 0) & (returns <= 1.5)).all() and not torch.equal(returns, episodes["reward"])
     scored = loss_fn.advantages(episodes)
     mask = episodes["steps", "mask"]
     assert scored[mask].abs().sum() > 0 and (scored[~mask] == 0).all()

@@ -4,7 +4,7 @@
 name: reinforce  # the learning rule (roep.learner.LEARNERS)
 actor_lr: null  # the move policy's and its baseline's learning rate; null: profile.lr
 entropy: 0.0  # entropy bonus of the move policy, relative to REINFORCE
-reward: paper  # the move policy's return: paper (+-1 right / wrong) | probability | clipped_linear (IRRL) | expected (2p - 1), each + 1/(T+2)
+reward: paper  # the move policy's return: paper (+-1 right / wrong) | probability | clipped_linear (IRRL), each + 1/(T+2)
 prediction_loss: final  # where the prediction is supervised: final (after the last view) | every_step
 replay_updates: 4  # prediction-only updates on replayed episodes after each fresh update
 replay_capacity: 1024  # episodes the replay keeps
@@ -13,4 +13,3 @@ actor_warmup: 0.3333333333333333  # share of such a stage's episodes (here a thi
 explore: {L1: 0.0, L2: 0.0, L3: 0.5, L4: 0.25, L5: 0.25, L6: 0.25}  # stage -> share of episodes acted with random moves, which train the prediction only
 teacher: {L1: 0.0, L2: 0.0, L3: 0.0, L4: 0.0, L5: 0.0, L6: 0.0}  # stage -> share of its episodes, at its start, acted by the oracle (ground truth), which the move policy imitates
 imitation: {L1: 0.0, L2: 0.0, L3: 0.0, L4: 0.0, L5: 0.0, L6: 0.0}  # stage -> weight of imitating the oracle's move at every state the policy's own episodes reach
-actor_anneal: {L1: 0.0, L2: 0.0, L3: 0.0, L4: 0.0, L5: 0.0, L6: 0.0}  # stage -> share of its episodes, at its end, over which the move policy's rate falls linearly to zero

@@ -9,10 +9,8 @@ backbone features of the episodes (the frozen backbone is not run again).
 reward= (not in the paper; Li et al., "Internally Rewarded Reinforcement Learning", ICML 2023) sets the
 return the move policy and its baseline learn from, each with the paper's latency term 1/(T+2):
 paper, +1 / -1 for a right / wrong answer; probability, the predictor's probability of the right
-answer; clipped_linear, that probability above chance (max(p - 1/2, 0)); expected, 2p - 1, the
-paper's +-1 in expectation under the predictor (the same objective as paper's, without the noise of
-a right or wrong draw). The predictor's reward is internal: early in a stage it is noisy, and the
-hard +-1 passes all of that noise to the policy.
+answer; clipped_linear, that probability above chance (max(p - 1/2, 0)). The predictor's reward is
+internal: early in a stage it is noisy, and the hard +-1 passes all of that noise to the policy.
 
 """
 from __future__ import annotations
@@ -34,10 +32,7 @@ def internal_reward(reward: str, p_correct: torch.Tensor, correct: torch.Tensor,
     right answer probability `p_correct` (one of REWARDS; paper = the environment's reward)."""
     if reward == "paper":
         return episode_reward(correct, moves)
-    if reward == "expected":
-        base = 2.0 * p_correct - 1.0
-    else:
-        base = p_correct if reward == "probability" else (p_correct - CHANCE).clamp(min=0.0)
+    base = p_correct if reward == "probability" else (p_correct - CHANCE).clamp(min=0.0)
     return base + 1.0 / (moves.to(torch.float32) + 2.0)
 
 
