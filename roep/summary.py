@@ -11,7 +11,6 @@ from roep import ablation, harder
 from roep.choices import ACTING_DEFAULTS, NEVER_NAMED, NEVER_SURE
 from roep.io import atomic_write_text
 from roep.report import (
-    GENERALIZATION_SETS,
     PAPER_BASELINES,
     PAPER_STAGES,
     STAGE_SETS,

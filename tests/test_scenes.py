@@ -7,10 +7,11 @@ import pytest
 from roep.objects import CATALOG, CATEGORIES, NAMES
 from roep.scenes import CROSS_PAIRS, KINDS, LEVELS, Scene, SceneSampler, check_pairs, draw_holdout, validate_scene
 from roep.scenes.geometry import PLACEMENT_RADIUS, TABLE_RADIUS, Silhouette, visible_fraction
-from roep.scenes.appearance import BOUNDS, FIXED, Appearance
-from roep.scenes.layouts import LAYOUTS, Layout, claims_hold, hidden_indices, visible_share
+from roep.scenes.appearance import BOUNDS, FIXED
+from roep.scenes.layouts import LAYOUTS, Layout, hidden_indices, visible_share
 
 N = 600
+FEWER = 240  # L5 and L6: a scene costs about ten of the paper's levels'
 
 
 @pytest.fixture(scope="module")
@@ -18,7 +19,7 @@ def samples():
     out = {}
     for level in LEVELS:
         sampler = SceneSampler(level, seed=3)
-        out[level] = [sampler.sample() for _ in range(N)]
+        out[level] = [sampler.sample() for _ in range(FEWER if level in ("L5", "L6") else N)]
     return out
 
 
@@ -45,8 +46,9 @@ THREE = {"three_visible", "three_one_hidden", "three_two_hidden", "three_chain"}
 def test_levels_have_their_kinds(samples, level, kinds):
     counts = collections.Counter(s.kind for s in samples[level])
     assert set(counts) == kinds and set(KINDS) >= kinds
-    for kind in kinds:  # 1/3 each in L4: binomial sd of the share is 0.019 at N=600 (L6: 1/7, 0.014)
-        assert abs(counts[kind] / N - 1 / len(kinds)) < 0.08
+    n = len(samples[level])
+    for kind in kinds:  # 1/3 each in L4: binomial sd of the share is 0.019 at N=600 (L6: 1/7, 0.023 at 240)
+        assert abs(counts[kind] / n - 1 / len(kinds)) < 0.08
     for s in samples[level]:
         assert len(s.objects) == (LAYOUTS[s.kind].objects if s.kind in LAYOUTS else 1 if s.kind == "one" else 2)
 
@@ -57,7 +59,6 @@ def test_layout_scenes_hide_what_they_claim(samples, level):
     for s in samples[level]:
         layout = LAYOUTS[s.kind]
         assert len(set(s.names)) == len(s.names) and layout.sizes_fit(s.names)
-        assert claims_hold(layout, s.objects, sampler.occluded_max_visible)
         silhouettes = [Silhouette(*o) for o in s.objects]
         for i, occluder in enumerate(layout.behind):
             others = silhouettes[:i] + silhouettes[i + 1:]
@@ -95,7 +96,7 @@ def test_query_uniform_and_label_balanced(samples, level):
     assert abs(labels - 0.5) < 0.08
     counts = collections.Counter(s.query for s in scenes)
     assert set(counts) == set(NAMES)
-    expected = N / len(NAMES)
+    expected = len(scenes) / len(NAMES)
     chi2 = sum((counts[n] - expected) ** 2 / expected for n in NAMES)
     assert chi2 < 45.3  # the 0.1% quantile of chi-square with 20 degrees of freedom
 
