@@ -12,7 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from roep.layout import SEEDS
+from roep.layout import BASELINES, SEEDS
 
 SETS = ("L4", "L5", "L6", "L4-random", "L5-random")
 EVAL_FILES = "eval_harder_*.json"  # its evaluations beside the models of other tables (tag)
@@ -45,7 +45,7 @@ def model(layout, row: Row, seed: int) -> Path:
     """The final model a row plays with at `seed`."""
     if row.training is not None:
         return run_dir(layout, row, seed) / STAGES[-1] / "final.pt"
-    if row.name in ("passive", "exhaustive"):
+    if row.policy in BASELINES:  # the trained baseline of that move rule
         return layout.run_dir(row.name) / "L4" / "final.pt"
     return layout.run_dir(seed=seed) / "L4" / "final.pt"
 

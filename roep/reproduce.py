@@ -98,8 +98,9 @@ def plan(layout: Layout, with_ablation: bool = False, with_harder: bool = False)
         steps.append(step(f"Table V (the ablation): its rows' own curricula, seed={','.join(map(str, SEEDS))}",
                           [run(d, *overrides) for d, overrides in ablation.trained_runs(layout, SEEDS)]))
     if with_harder:  # each run's L6 starts from its own L5, and waits for it
+        first = harder.STAGES[0]
         runs = [Run(f"{d.name}/{stage}", ["train.py", *common, *overrides], d / stage / "results.json",
-                    None if stage == harder.STAGES[0] else (f"{d.name}/{harder.STAGES[0]}", d / harder.STAGES[0] / "results.json"))
+                    None if stage == first else (f"{d.name}/{first}", d / first / "results.json"))
                 for d, stage, overrides in harder.trained_runs(layout)]
         steps.append(step(f"Table VI (the harder world): our final models trained on {' then '.join(harder.STAGES)}, "
                           f"in fixed and random looks, seed={','.join(map(str, SEEDS))}", runs))
@@ -238,10 +239,10 @@ def main(argv=None) -> int:
     summary = report(layout, start, args.report_only)
     if (layout.run_dir() / "L4" / "final.pt").is_file():  # seed 0's
         figures(layout)
-    for name in ("table_stages", "table_baselines", "table_generalization", "table_ablation", "table_harder"):
-        if name.startswith("table_") and name[6:] in ("ablation", "harder") and name[6:] not in summary:
-            continue  # a table of its own flag, not made
-        print((out / f"{name}.md").read_text())
+    flagged = {"table_ablation": "ablation", "table_harder": "harder"}  # a table of its own flag, if made
+    for name in ("table_stages", "table_baselines", "table_generalization", *flagged):
+        if name not in flagged or flagged[name] in summary:
+            print((out / f"{name}.md").read_text())
     if missing or failed:
         print("[reproduce] NOT COMPLETE; missing: " + "; ".join(missing) +
               ". Run it again to continue (finished runs are kept).", file=sys.stderr)

@@ -58,23 +58,26 @@ def run_seconds(directory: Path) -> dict:
             "seconds": round(training + evaluation, 1)}
 
 
-def ablation_seconds(layout: Layout) -> dict:
-    """Table V's runs: its own curricula (training and evaluation) and its evaluations of ours."""
-    own = {d.name: run_seconds(d) for d, _ in ablation.trained_runs(layout, SEEDS)}
-    of_ours = evaluation_seconds(f for s in SEEDS for f in layout.run_dir(seed=s).glob(f"L4/{ablation.EVAL_FILES}"))
-    return {"runs": own, "training_seconds": round(sum(r["training_seconds"] for r in own.values()), 1),
-            "evaluation_seconds": round(sum(r["evaluation_seconds"] for r in own.values()) + of_ours, 1),
-            "total_run_seconds": round(sum(r["seconds"] for r in own.values()) + of_ours, 1)}
-
-
-def harder_seconds(layout: Layout) -> dict:
-    """Table VI's runs: its own L5 and L6 (training and evaluation) and its evaluations of other models."""
-    own = {d.name: run_seconds(d) for d in harder.own_runs(layout)}
-    others = [layout.run_dir(seed=s) for s in SEEDS] + [layout.run_dir(b) for b in BASELINES]
-    of_others = evaluation_seconds(f for d in others for f in d.glob(f"L4/{harder.EVAL_FILES}"))
+def table_seconds(own_runs, others, eval_files: str) -> dict:
+    """An optional table's cost: its own runs (training and evaluation) and its evaluations (files
+    matching `eval_files`) beside the final models of the `others` run directories."""
+    own = {d.name: run_seconds(d) for d in own_runs}
+    of_others = evaluation_seconds(f for d in others for f in d.glob(f"L4/{eval_files}"))
     return {"runs": own, "training_seconds": round(sum(r["training_seconds"] for r in own.values()), 1),
             "evaluation_seconds": round(sum(r["evaluation_seconds"] for r in own.values()) + of_others, 1),
             "total_run_seconds": round(sum(r["seconds"] for r in own.values()) + of_others, 1)}
+
+
+def ablation_seconds(layout: Layout) -> dict:
+    """Table V's runs: its own curricula and its evaluations of ours."""
+    return table_seconds([d for d, _ in ablation.trained_runs(layout, SEEDS)],
+                         [layout.run_dir(seed=s) for s in SEEDS], ablation.EVAL_FILES)
+
+
+def harder_seconds(layout: Layout) -> dict:
+    """Table VI's runs: its own L5 and L6 and its evaluations of our final models and the baselines."""
+    return table_seconds(harder.own_runs(layout), [layout.run_dir(seed=s) for s in SEEDS]
+                         + [layout.run_dir(b) for b in BASELINES], harder.EVAL_FILES)
 
 
 def report(layout: Layout, started: float, report_only: bool = False) -> dict:

@@ -152,7 +152,8 @@ class ROEPEnv(EnvBase):
             action_mask=mask,
             info=TensorDict(label=self._label.clone(), kind=self._kind.clone(), view=self._view.clone(),
                             objects=self._objects.clone(), poses=self._poses.clone(),
-                            most_objects=self._most_objects.clone(), query_pixels=self._query_pixels.clone(), batch_size=self.batch_size),
+                            most_objects=self._most_objects.clone(), query_pixels=self._query_pixels.clone(),
+                            batch_size=self.batch_size),
             batch_size=self.batch_size,
             device=self.device,
         )

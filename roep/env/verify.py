@@ -35,23 +35,18 @@ from .renderer import TabletopRenderer
 MAX_VISIBLE_RATIO = 0.5
 
 
-def occlusion_ratios(renderer: TabletopRenderer, scene: Scene) -> list[float]:
-    """For each object the scene claims hidden: its visible pixels at view 0 relative to its pixels
-    with every other object removed."""
+def claims(renderer: TabletopRenderer, scene: Scene) -> tuple[list[float], list[bool]]:
+    """For each object the scene claims hidden, its visible pixels at view 0 relative to its pixels
+    with every other object removed; for each object it claims in view, whether it shows at least
+    one pixel there."""
     _, visible = renderer.render(scene, 0)
+    hidden = hidden_indices(scene.kind)
     ratios = []
-    for i in hidden_indices(scene.kind):
+    for i in hidden:
         name = scene.objects[i][0]
         _, unoccluded = renderer.render(dataclasses.replace(scene, objects=(scene.objects[i],)), 0)
         ratios.append(visible[name] / max(unoccluded[name], 1))
-    return ratios
-
-
-def in_view(renderer: TabletopRenderer, scene: Scene) -> list[bool]:
-    """For each object the scene claims in view: whether it shows at least one pixel at view 0."""
-    _, visible = renderer.render(scene, 0)
-    hidden = hidden_indices(scene.kind)
-    return [visible[o[0]] > 0 for i, o in enumerate(scene.objects) if i not in hidden]
+    return ratios, [visible[o[0]] > 0 for i, o in enumerate(scene.objects) if i not in hidden]
 
 
 def verify(level: str, scenes: int, seed: int, renderer: TabletopRenderer, progress: bool = True,
@@ -60,9 +55,9 @@ def verify(level: str, scenes: int, seed: int, renderer: TabletopRenderer, progr
     sampler = SceneSampler(level, seed=seed, appearance=appearance)
     ratios, visible = [], []
     for _ in tqdm(range(scenes), desc=f"verify {level}", disable=not progress, leave=False):
-        scene = sampler.sample()
-        ratios += occlusion_ratios(renderer, scene)
-        visible += in_view(renderer, scene)
+        hidden, shown = claims(renderer, scene=sampler.sample())
+        ratios += hidden
+        visible += shown
     out = {"level": level, "scenes": scenes, "seed": seed, "resolution": renderer.resolution,
            "framing": renderer.framing, "appearance": appearance}
     if ratios:

@@ -6,9 +6,8 @@ fixed start view (view 0), without rendering. The renderer checks these claims (
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from typing import Iterable
-
 from itertools import combinations
+from typing import Iterable
 
 import numpy as np
 
@@ -22,7 +21,7 @@ from .layouts import LAYOUTS, claims_hold
 PAPER_KINDS = ("one", "two_visible", "two_occluded")
 KINDS = PAPER_KINDS + tuple(LAYOUTS)  # appended: a kind's index (the env's info.kind) stays
 LEVELS = {"L1": ("one",), "L2": ("two_visible",), "L3": ("two_occluded",), "L4": PAPER_KINDS,
-          "L5": tuple(k for k in LAYOUTS if k.startswith("three")), "L6": tuple(LAYOUTS)}
+          "L5": tuple(k for k, layout in LAYOUTS.items() if layout.objects == 3), "L6": tuple(LAYOUTS)}
 LEVEL_NAMES = {"L1": "L1-1-vis", "L2": "L2-2-vis", "L3": "L3-2-occ", "L4": "L4-overall",
                "L5": "L5-3-obj", "L6": "L6-4-obj"}
 # the most objects a level's scenes hold: the prior the reasoning table and the oracle reason with
