@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
 # The project's main job: ./reproduce.sh [--profile smoke|quick|paper] [--device auto|cpu|cuda|cuda:N] [--workers N|auto]
 #   [--jobs N|auto] [--curriculum-jobs N|auto] [--ablation] [--harder]
-# (defaults: quick, auto = CUDA when there is one, 1 renderer process per run, auto = one training run
-# at once per core, at most 4, auto = our curriculum's runs in the same queue; N: they train first, on
-# their own, N at a time; --ablation: Table V as well, what each departure from the paper buys, with
+# (defaults: quick, auto = CUDA when there is one, 1 renderer process per run, 1 training run at a
+# time with every core (auto: one per core, at most 4: more done per hour, each run slower), auto =
+# our curriculum's runs in the same queue; N: they train first, on their own, N at a time; --ablation: Table V as well, what each departure from the paper buys, with
 # runs of its own; --harder: Table VI, three and four objects and randomised looks, with runs of its own)
 # Sets up the machine, checks the world (the scene generator against the renderer), then trains what
 # is missing, evaluates and writes the paper's tables and figures to results/<profile>/.
@@ -14,7 +14,7 @@ cd "$(dirname "$0")"
 profile=quick
 device=auto
 workers=1
-jobs=auto
+jobs=1
 curriculum_jobs=auto
 ablation=()
 harder=()

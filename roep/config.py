@@ -35,6 +35,8 @@ class StageConfig:
     episodes: int = MISSING
     alpha: float = 1e-2
     beta: float = 1.0
+    rehearse: Optional[str] = None  # training only: a level whose scenes are mixed in (roep.scenes.SceneSampler)
+    rehearse_share: float = 0.0  # the share of the stage's episodes drawn from it
 
 
 @dataclass
@@ -317,6 +319,10 @@ def validate(cfg) -> None:
         _positive(f"{key}.episodes", stage.episodes)
         if stage.alpha < 0 or stage.beta < 0:
             raise ConfigError(f"{key}: alpha={stage.alpha} and beta={stage.beta} must be >= 0")
+        if stage.rehearse is not None:
+            _choice(f"{key}.rehearse", stage.rehearse, LEVELS)
+        if not 0.0 <= stage.rehearse_share <= 1.0:
+            raise ConfigError(f"{key}.rehearse_share={stage.rehearse_share} is not valid; it must be in [0, 1]")
     p = cfg.profile
     for name in ("resolution", "input_size", "parallel_episodes", "episodes_per_update", "log_every",
                  "checkpoint_every", "keep_checkpoints", "test_episodes"):

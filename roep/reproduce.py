@@ -194,7 +194,8 @@ def main(argv=None) -> int:
     parser.add_argument("--report-only", action="store_true", help="rebuild tables and figures from finished runs")
     parser.add_argument("--device", default="auto", help="auto | cpu | cuda | cuda:N (roep.devices)")
     parser.add_argument("--workers", default="1", help="renderer processes: N | auto (roep.env.workers)")
-    parser.add_argument("--jobs", default="auto", help="training runs at once: N | auto (roep.devices.resolve_jobs)")
+    parser.add_argument("--jobs", default="1", help="training runs at once: N | auto (roep.devices.resolve_jobs); "
+                        "1: each run with every core, so that a run's time is its own")
     parser.add_argument("--curriculum-jobs", default="auto",
                         help="our curriculum's runs at once, trained first on their own: N | auto (beside the "
                              "other runs, --jobs at a time)")

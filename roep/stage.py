@@ -97,7 +97,8 @@ def train_stage(cfg, config: dict, name: str, stage: DictConfig, out: Path, init
     random.seed(seed)
     env = ROEPEnv(stage.level, batch_size=profile.parallel_episodes, seed=seed,
                   holdout_pairs=holdout_pairs(cfg.holdout, cfg.seed), renderer=renderer, query_pixels=False,
-                  appearance=cfg.env.appearance, **camera_settings(profile))
+                  appearance=cfg.env.appearance, rehearse=stage.get("rehearse"),
+                  rehearse_share=float(stage.get("rehearse_share", 0.0)), **camera_settings(profile))
     agent = build_agent(cfg, device)
     meta = stage_meta(cfg, name, stage, agent, init, device, workers)
     learner = build_learner(cfg, agent, stage, meta)

@@ -142,6 +142,8 @@ def test_evaluate_config_matches_dataclass():
     (["env.appearance=foggy"], "env.appearance='foggy' is not valid; valid choices: fixed, random"),
     (["stages.L2.episodes=-5"], "stages.L2.episodes=-5 is not valid; it must be an integer >= 1"),
     (["+stage=L2", "stage.level=L7"], "stage.level='L7' is not valid; valid choices: L1, L2, L3, L4, L5, L6"),
+    (["+stage=L5", "stage.rehearse=L0"], "stage.rehearse='L0' is not valid; valid choices: L1, L2, L3, L4, L5, L6"),
+    (["+stage=L5", "stage.rehearse_share=2"], "stage.rehearse_share=2.0 is not valid; it must be in [0, 1]"),
     (["perception.weights=/no/such.pt"], "perception.weights='/no/such.pt' is not valid"),
     (["init_from=/no/such.pt"], "init_from='/no/such.pt': no such checkpoint file"),
     (["profile.resolution=8"], "profile.resolution=8 is not valid"),

@@ -231,6 +231,8 @@ def test_bounded_retries(monkeypatch):
     (dict(level="L3", holdout_pairs=[("marble", "dice", "wine")]), "has two object names"),
     (dict(level="L3", pairs="test"), r"unknown pair set 'test'; valid: train, holdout"),
     (dict(level="L3", pairs="holdout"), "needs a non-empty holdout_pairs"),
+    (dict(level="L5", rehearse="L0", rehearse_share=0.2), r"unknown level 'L0'"),
+    (dict(level="L5", rehearse="L4", rehearse_share=1.5), r"rehearse_share must be in \[0, 1\], got 1.5"),
 ])
 def test_bad_input(kwargs, message):
     with pytest.raises(ValueError, match=message):
@@ -269,3 +271,13 @@ def test_random_looks_are_drawn_per_seed_on_the_same_scenes(level):
             assert ((value >= low) & (value <= high)).all(), name
     with pytest.raises(ValueError, match="unknown appearance 'foggy'; valid appearances: fixed, random"):
         SceneSampler(level, appearance="foggy")
+
+
+def test_rehearsal_mixes_in_the_other_levels_kinds():
+    sampler = SceneSampler("L5", seed=3)
+    plain = [sampler.sample() for _ in range(40)]
+    unshared = SceneSampler("L5", seed=3, rehearse="L4", rehearse_share=0.0)
+    assert [unshared.sample() for _ in range(40)] == plain  # no share: the plain level's very scenes
+    mixed = SceneSampler("L5", seed=3, rehearse="L4", rehearse_share=0.25)
+    kinds = collections.Counter(mixed.sample().kind in LEVELS["L4"] for _ in range(800))
+    assert 0.19 < kinds[True] / 800 < 0.31  # about a quarter of L4's kinds, the rest L5's

@@ -57,13 +57,14 @@ class ROEPEnv(EnvBase):
     def __init__(self, level: str = "L4", batch_size: int = 8, resolution: int = 256, seed: int | None = 0,
                  holdout_pairs: Iterable = (), pairs: str = "train", renderer: TabletopRenderer | None = None,
                  device: str | torch.device = "cpu", query_pixels: bool = True, framing: str = "square",
-                 appearance: str = "fixed"):
+                 appearance: str = "fixed", rehearse: str | None = None, rehearse_share: float = 0.0):
         if not isinstance(batch_size, (int, np.integer)) or isinstance(batch_size, bool) or batch_size < 1:
             raise ValueError(f"batch_size must be an integer >= 1, got {batch_size!r}")
         if renderer is not None and (renderer.resolution, renderer.framing) != (resolution, framing):
             raise ValueError(f"renderer resolution {renderer.resolution}, framing {renderer.framing!r} differ from "
                              f"resolution={resolution}, framing={framing!r}")
-        self.sampler = SceneSampler(level, seed=seed, holdout_pairs=holdout_pairs, pairs=pairs, appearance=appearance)
+        self.sampler = SceneSampler(level, seed=seed, holdout_pairs=holdout_pairs, pairs=pairs, appearance=appearance,
+                                    rehearse=rehearse, rehearse_share=rehearse_share)
         self.renderer = renderer or TabletopRenderer(resolution, framing=framing)
         super().__init__(batch_size=torch.Size([int(batch_size)]), device=device)
         self.level, self.resolution, self.framing = level, int(resolution), framing

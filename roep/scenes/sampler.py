@@ -60,6 +60,8 @@ class SceneSampler:
     `pairs="holdout"` two-object scenes use only these pairs (the paper's holdout test sets).
     occluded_max_visible: in occlusion scenes, the share of the smaller object's silhouette that may
     stay visible from the start view (the paper: "not necessarily fully occluded").
+    rehearse, rehearse_share: training only: that share of the scenes drawn from another level's kinds
+    (L5 and L6 rehearse L4, so that what L4 taught stays); the level's prior (MOST_OBJECTS) holds for all.
     """
 
     level: str
@@ -69,6 +71,8 @@ class SceneSampler:
     occluded_max_visible: float = 0.35
     max_tries: int = 2000
     appearance: str = "fixed"  # random: each scene's looks drawn from a generator of their own (roep.scenes.appearance)
+    rehearse: str | None = None
+    rehearse_share: float = 0.0
     rng: np.random.Generator = field(init=False, repr=False)
 
     def __post_init__(self):
@@ -80,17 +84,25 @@ class SceneSampler:
             raise ValueError(f"occluded_max_visible must be in [0, 1), got {self.occluded_max_visible!r}")
         if self.max_tries < 1:
             raise ValueError(f"max_tries must be >= 1, got {self.max_tries!r}")
+        if self.rehearse is not None:
+            check_level(self.rehearse)
+        if not 0.0 <= self.rehearse_share <= 1.0:
+            raise ValueError(f"rehearse_share must be in [0, 1], got {self.rehearse_share!r}")
         self.holdout_pairs = check_pairs(self.holdout_pairs)
         if self.pairs == "holdout" and not self.holdout_pairs:
             raise ValueError("pairs='holdout' needs a non-empty holdout_pairs")
-        if self.pairs == "holdout" and any(kind in LAYOUTS for kind in LEVELS[self.level]):
+        if self.pairs == "holdout" and any(kind in LAYOUTS for kind in self._kinds()):
             raise ValueError(f"pairs='holdout' draws two-object scenes; level {self.level} has three or more objects")
-        self._pairs = {kind: self._allowed_pairs(kind) for kind in LEVELS[self.level] if kind in PAPER_KINDS[1:]}
+        self._pairs = {kind: self._allowed_pairs(kind) for kind in self._kinds() if kind in PAPER_KINDS[1:]}
         for kind, allowed in self._pairs.items():
             if not allowed:
                 raise ValueError(f"level {self.level} needs {kind} scenes, but no object pair is allowed "
                                  f"(pairs={self.pairs!r}, {len(self.holdout_pairs)} pairs held out)")
         self.reseed(self.seed)
+
+    def _kinds(self) -> tuple[str, ...]:
+        """Every kind it can draw: its level's, and those of the level it rehearses."""
+        return LEVELS[self.level] + (LEVELS[self.rehearse] if self.rehearse and self.rehearse_share > 0 else ())
 
     def reseed(self, seed: int | None) -> None:
         self.seed = seed
@@ -119,7 +131,10 @@ class SceneSampler:
         return scene
 
     def _sample(self) -> Scene:
-        kind = str(self.rng.choice(LEVELS[self.level]))
+        level = self.level
+        if self.rehearse_share > 0 and self.rehearse and self.rng.random() < self.rehearse_share:
+            level = self.rehearse  # without rehearsal the draws are those of the plain level
+        kind = str(self.rng.choice(LEVELS[level]))
         if kind in LAYOUTS:
             return self._sample_layout(kind)
         for _ in range(self.max_tries):
