@@ -43,6 +43,7 @@ from roep.modules.perception import (BACKBONE_PARTS, FEATURE_CHANNELS, IMAGENET_
 from roep.objects import CATALOG, CATEGORIES, NAMES
 from roep.objects.primitives import box, upright_cylinder
 from roep.scenes import SceneSampler
+from roep.scenes.appearance import APPEARANCES
 from roep.scenes.geometry import NUM_VIEWS, TABLE_RADIUS, camera_pose
 from roep.scenes.holdout import CROSS_PAIRS
 from roep.scenes.sampler import GAP
@@ -80,16 +81,17 @@ SCENE_DESCRIPTIONS = {
 class PretrainScenes:
     """Scenes and views of the pretraining frames: single objects (`one`), or the `mixed` kinds."""
 
-    def __init__(self, scenes: str, seed: int):
+    def __init__(self, scenes: str, seed: int, appearance: str = "fixed"):
         if scenes not in SCENE_MIXES:
             raise ValueError(f"unknown scene mix {scenes!r}; valid: {', '.join(SCENE_MIXES)}")
         self.scenes = scenes
         # One stream per choice, so that `one` draws the very frames it drew before the mix existed.
-        self.views, self.single = np.random.default_rng(seed), SceneSampler("L1", seed=seed)
+        # appearance=random: each scene's looks drawn too (their own generator: the same scenes and views)
+        self.views, self.single = np.random.default_rng(seed), SceneSampler("L1", seed=seed, appearance=appearance)
         self.kinds, self.rng = np.random.default_rng(seed + 1), np.random.default_rng(seed + 3)
         every_cross_pair = [p for pairs in CROSS_PAIRS.values() for p in pairs]
         # L2's two-visible scenes with every cross-category pair held out: same-category pairs only
-        self.pairs = SceneSampler("L2", seed=seed + 2, holdout_pairs=every_cross_pair)
+        self.pairs = SceneSampler("L2", seed=seed + 2, holdout_pairs=every_cross_pair, appearance=appearance)
 
     def draw(self):
         """(kind, scene, view, prop) where prop is None or (name, x, y, yaw) in the table frame."""
@@ -122,14 +124,14 @@ class PretrainScenes:
 
 
 def render_frames(n: int, resolution: int, seed: int, scenes: str = "one", progress: bool = True,
-                  framing: str = "square"):
+                  framing: str = "square", appearance: str = "fixed"):
     """n frames from random views with per-cell object labels (0 = none), and each frame's kind."""
     from roep.env import TabletopRenderer
 
     renderer = TabletopRenderer(resolution, framing=framing)
     for name, parts in PROPS:
         renderer.add_prop(name, parts)
-    draws = PretrainScenes(scenes, seed)
+    draws = PretrainScenes(scenes, seed, appearance)
     ids = {renderer.actor_id(name): i + 1 for i, name in enumerate(NAMES)}
     lookup = np.zeros(max(ids) + 1, dtype=np.int64)  # props and the table: no label
     for actor, label in ids.items():
@@ -251,6 +253,8 @@ def main(argv=None) -> int:
     parser.add_argument("--scenes", default="one",
                         help="one: single objects; mixed: also same-category pairs and objects behind props")
     parser.add_argument("--framing", default="square", help="the frames' framing (profile.framing): square | table")
+    parser.add_argument("--appearance", default="fixed",
+                        help="the frames' looks (env.appearance): fixed | random (each frame's drawn, roep.scenes.appearance)")
     parser.add_argument("--classifier-for", type=Path, default=None,
                         help="a saved backbone: fit only its classifier, the backbone frozen, and save both")
     parser.add_argument("--out", type=Path, default=Path("weights/backbone_seg128.pt"))
@@ -259,7 +263,8 @@ def main(argv=None) -> int:
         if getattr(args, name) < 1:
             print(f"error: --{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}", file=sys.stderr)
             return 2
-    for name, choices in (("scenes", SCENE_MIXES), ("framing", FRAMINGS), ("schedule", SCHEDULES)):
+    for name, choices in (("scenes", SCENE_MIXES), ("framing", FRAMINGS), ("schedule", SCHEDULES),
+                          ("appearance", APPEARANCES)):
         if getattr(args, name) not in choices:
             print(f"error: --{name} {getattr(args, name)!r} is not valid; valid choices: {', '.join(choices)}",
                   file=sys.stderr)
@@ -274,7 +279,7 @@ def main(argv=None) -> int:
     seed = PRETRAIN_SEED if args.classifier_for is None else CLASSIFIER_SEED
     torch.manual_seed(seed)
     frames, labels, kinds = render_frames(args.frames + args.val_frames, args.resolution, seed, args.scenes,
-                                          framing=args.framing)
+                                          framing=args.framing, appearance=args.appearance)
     # after the seed: the classifier's initialisation and the batches' order are the seed's, so the
     # provenance (its command, and where it ran, thread count included) names all the weights depend on
     net = SegmentationNet()
@@ -324,7 +329,7 @@ def main(argv=None) -> int:
         "git_commit": commit, "seed": seed, "scenes": SCENE_DESCRIPTIONS[args.scenes],
         "classifier_for": None if args.classifier_for is None else str(args.classifier_for),
         "frames": args.frames, "val_frames": args.val_frames, "epochs": args.epochs,
-        "resolution": args.resolution, "framing": args.framing,
+        "resolution": args.resolution, "framing": args.framing, "appearance": args.appearance,
         "lr": args.lr, "schedule": args.schedule, "batch": args.batch, "object_weight": args.object_weight,
         "background_weight": args.background_weight,
         "seconds": round(time.time() - start, 1), "torch": torch.__version__, "machine": platform.machine(),
