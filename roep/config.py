@@ -47,6 +47,8 @@ class ProfileConfig:
     framing: str = "square"  # roep.scenes.geometry: square (the whole view) | table (the band holding the table)
     input_size: int = MISSING  # the width the backbone reads
     backbone: str = "auto"  # the frozen backbone's weights: auto | imagenet | random | PATH
+    # the backbone of the runs in randomised looks (Table VI's ours_random, roep.harder); null: backbone
+    backbone_random_looks: Optional[str] = None
     lr: float = 1e-4  # Adam's learning rate
     episodes: dict[str, int] = field(default_factory=dict)  # training episodes per stage
     # the L4 training episodes of the fixed-move baselines (passive, random, exhaustive), which have no

@@ -1,8 +1,9 @@
 """Table VI: the harder world, three and four objects and randomised looks (./reproduce.sh --harder).
 
 Rows: `zero_shot`, our final models untouched; `ours`, those models trained on further, L5 then L6
-(runs harder_ours-seed<S>); `ours_random`, the same in randomised looks (env.appearance=random,
-harder_ours_random-seed<S>); the trained `passive` and `exhaustive` baselines; the `oracle`
+(runs harder_ours-seed<S>); `ours_random`, our curriculum L1 -> L6 wholly in randomised looks
+(env.appearance=random, harder_ours_random-seed<S>), on a backbone pretrained in random looks
+(profile.backbone_random_looks: the fixed-look backbone's frozen features do not carry over); the trained `passive` and `exhaustive` baselines; the `oracle`
 (perfect perception's looks, our seed 0 predictor). Columns: L4, L5, L6 and the random-looking L4
 and L5 (the very episodes of L4 and L5). Every learned row acts by the profile's acting; every
 model plays the same test episodes.
@@ -25,12 +26,14 @@ class Row:
     what: str
     training: tuple[str, ...] | None = None  # train.py overrides of its own L5 and L6 runs; None: none
     policy: str | None = None  # the move rule it plays by (None: the model's own)
+    random_looks: bool = False  # its own curriculum L1 -> L4 first, all in random looks, on their backbone
 
 
 ROWS = (
     Row("zero_shot", "our final models (L1-L4), untouched"),
     Row("ours", "our final models trained on: L5, then L6", ()),
-    Row("ours_random", "the same in randomised looks (env.appearance=random)", ("env.appearance=random",)),
+    Row("ours_random", "our curriculum L1 -> L6 in randomised looks (env.appearance=random), on a backbone pretrained "
+        "in them (profile.backbone_random_looks)", (), random_looks=True),
     Row("passive", "the passive baseline (its own L4 training): answers from the start view", policy="passive"),
     Row("exhaustive", "the exhaustive baseline (its own L4 training): six moves", policy="exhaustive"),
     Row("oracle", "ground-truth looks (the reasoning table for N objects), our seed 0 predictor", policy="oracle"),
@@ -60,25 +63,41 @@ def tag(row: Row) -> str | None:
     return None if row.training is not None else f"harder_{row.name}"
 
 
-def trained_runs(layout) -> list[tuple[Path, str, list[str]]]:
-    """(run directory, stage, train.py overrides) of each stage the table trains, in order: a run's L5
-    starts from our final model of its seed, its L6 from its L5."""
+def random_looks_backbone(profile: str) -> list[str]:
+    """The train.py overrides of a run in random looks: the looks, and the profile's backbone for them."""
+    from omegaconf import OmegaConf
+
+    from roep.choices import CONF
+
+    backbone = OmegaConf.load(CONF / "profile" / f"{profile}.yaml").get("backbone_random_looks")
+    return ["env.appearance=random", *([f"profile.backbone={backbone}"] if backbone else [])]
+
+
+def trained_runs(layout) -> list[tuple[Path, str, list[str], str | None]]:
+    """(run directory, stage, train.py overrides, the stage it waits for) of each run the table trains,
+    in order. `ours`: L5 starts from our final model of its seed, L6 from its L5. `ours_random`: its own
+    curriculum (stage "L4": the run that trains L1 -> L4), then L5 and L6 from it."""
     out = []
     for row in ROWS:
         if row.training is None:
             continue
+        extra = [*row.training, *(random_looks_backbone(layout.profile) if row.random_looks else [])]
         for s in SEEDS:
             d = run_dir(layout, row, s)
+            before = None
             start = [f"init_from={layout.run_dir(seed=s) / 'L4' / 'final.pt'}"]
+            if row.random_looks:
+                out.append((d, "L4", [f"seed={s}", f"run_dir={d}", *extra], None))
+                before, start = "L4", []
             for stage in STAGES:
-                out.append((d, stage, [f"seed={s}", f"run_dir={d}", f"+stage={stage}", *start, *row.training]))
-                start = []  # L6 starts from this run's own L5 (train.py's +stage)
+                out.append((d, stage, [f"seed={s}", f"run_dir={d}", f"+stage={stage}", *start, *extra], before))
+                before, start = stage, []  # the next stage starts from this run's own (train.py's +stage)
     return out
 
 
 def own_runs(layout) -> list[Path]:
     """The run directories the table trains (each with its L5 and L6)."""
-    return list(dict.fromkeys(d for d, _, _ in trained_runs(layout)))
+    return list(dict.fromkeys(d for d, *_ in trained_runs(layout)))
 
 
 def evaluations(layout) -> list:

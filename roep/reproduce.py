@@ -97,13 +97,12 @@ def plan(layout: Layout, with_ablation: bool = False, with_harder: bool = False)
     if with_ablation:
         steps.append(step(f"Table V (the ablation): its rows' own curricula, seed={','.join(map(str, SEEDS))}",
                           [run(d, *overrides) for d, overrides in ablation.trained_runs(layout, SEEDS)]))
-    if with_harder:  # each run's L6 starts from its own L5, and waits for it
-        first = harder.STAGES[0]
+    if with_harder:  # each run's stage starts from its own stage before, and waits for it
         runs = [Run(f"{d.name}/{stage}", ["train.py", *common, *overrides], d / stage / "results.json",
-                    None if stage == first else (f"{d.name}/{first}", d / first / "results.json"))
-                for d, stage, overrides in harder.trained_runs(layout)]
+                    None if before is None else (f"{d.name}/{before}", d / before / "results.json"))
+                for d, stage, overrides, before in harder.trained_runs(layout)]
         steps.append(step(f"Table VI (the harder world): our final models trained on {' then '.join(harder.STAGES)}, "
-                          f"in fixed and random looks, seed={','.join(map(str, SEEDS))}", runs))
+                          f"and our curriculum in random looks, seed={','.join(map(str, SEEDS))}", runs))
     steps.append(Step("evaluate every model (stage models, oracle, baselines, holdout models"
                       + (", the ablation's rows" if with_ablation else "")
                       + (", the harder world's rows" if with_harder else "") + "), sharing frames",

@@ -75,7 +75,7 @@ def ablation_seconds(layout: Layout) -> dict:
 
 
 def harder_seconds(layout: Layout) -> dict:
-    """Table VI's runs: its own L5 and L6 and its evaluations of our final models and the baselines."""
+    """Table VI's runs: its own (L5, L6, ours_random's curriculum) and its evaluations of our final models and the baselines."""
     return table_seconds(harder.own_runs(layout), [layout.run_dir(seed=s) for s in SEEDS]
                          + [layout.run_dir(b) for b in BASELINES], harder.EVAL_FILES)
 
@@ -191,7 +191,7 @@ def report(layout: Layout, started: float, report_only: bool = False) -> dict:
             made_by, header[1],
             f"learned rows: mean and sd over the seeds' models (seed={','.join(map(str, SEEDS))}), acting as the "
             "profile; passive, exhaustive, oracle: seed 0; L4-random, L5-random: L4's and L5's episodes in random looks",
-            f"its own L5 and L6 runs: {cost['training_seconds'] / 3600:.2f} h of training; its runs in all "
+            f"its own runs (L5 and L6; ours_random's L1-L4 too): {cost['training_seconds'] / 3600:.2f} h of training; its runs in all "
             f"(training and evaluation): {cost['total_run_seconds'] / 3600:.2f} h (summary.json, meta.harder)"])
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
     return summary

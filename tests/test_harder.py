@@ -21,23 +21,32 @@ def layout(tmp_path):
     return Layout("smoke", tmp_path / "outputs", tmp_path / "results")
 
 
-def test_runs_continue_our_final_models_on_l5_then_l6(layout):
+def test_runs_continue_our_final_models_and_train_a_curriculum_in_random_looks(layout):
     for s in (0, 1, 2):  # validate() asks that init_from is a file, not what is in it
         final = layout.run_dir(seed=s) / "L4" / "final.pt"
         final.parent.mkdir(parents=True)
         final.touch()
     runs = harder.trained_runs(layout)
-    assert [(d.name, stage) for d, stage, _ in runs] == [
-        (f"harder_{row}-seed{s}", stage) for row in ("ours", "ours_random") for s in (0, 1, 2) for stage in ("L5", "L6")]
+    assert [(d.name, stage, before) for d, stage, _, before in runs] == (
+        [(f"harder_ours-seed{s}", stage, before) for s in (0, 1, 2) for stage, before in (("L5", None), ("L6", "L5"))]
+        + [(f"harder_ours_random-seed{s}", stage, before) for s in (0, 1, 2)
+           for stage, before in (("L4", None), ("L5", "L4"), ("L6", "L5"))])
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
-        for directory, stage, overrides in runs:
+        for directory, stage, overrides, _ in runs:
             cfg = compose("config", overrides=["profile=smoke", *overrides])
             validate(cfg)
-            assert cfg.stage.level == stage and cfg.run_dir == str(directory)
-            assert cfg.env.appearance == ("random" if "random" in directory.name else "fixed")
-            seed = int(directory.name[-1])
-            # L5 starts from our curriculum's final model of its seed; L6 from the run's own L5
-            assert cfg.init_from == (str(layout.run_dir(seed=seed) / "L4" / "final.pt") if stage == "L5" else None)
+            assert cfg.run_dir == str(directory)
+            seed, random = int(directory.name[-1]), "random" in directory.name
+            assert cfg.env.appearance == ("random" if random else "fixed")
+            assert cfg.profile.backbone == (cfg.profile.backbone_random_looks if random else
+                                            "weights/backbone_mixed_table160_long_cls.pt")
+            if stage == "L4":  # ours_random's own curriculum, from scratch
+                assert cfg.stage is None and cfg.init_from is None and random
+                continue
+            assert cfg.stage.level == stage
+            # ours' L5 starts from our curriculum's final model of its seed; every other stage from the run's own
+            assert cfg.init_from == (str(layout.run_dir(seed=seed) / "L4" / "final.pt")
+                                     if stage == "L5" and not random else None)
 
 
 def test_every_row_plays_the_five_sets_into_its_own_file(layout):
@@ -52,16 +61,20 @@ def test_every_row_plays_the_five_sets_into_its_own_file(layout):
     assert all(job.acting == layout.acting for job in jobs if job.policy is None)  # learned rows act as the profile
 
 
-def test_the_reproduction_queues_l6_after_its_l5(layout):
+def test_the_reproduction_queues_each_stage_after_the_one_it_starts_from(layout):
     from roep.reproduce import plan
 
     step = next(s for s in plan(layout, with_harder=True) if s.title.startswith("Table VI"))
     names = {run.name: run for run in step.runs}
     for run in step.runs:
-        if run.name.endswith("/L6"):  # its log goes beside its stage (outputs/<profile>/<name>/reproduce.log)
-            l5 = names[run.name[:-3] + "/L5"]
-            assert run.after == (l5.name, l5.done) and run.done.parent.name == "L6"
-            assert layout.outputs / "smoke" / run.name == run.done.parent
+        stage = run.name[-2:]  # its log goes beside its stage (outputs/<profile>/<name>/reproduce.log)
+        assert layout.outputs / "smoke" / run.name == run.done.parent and run.done.parent.name == stage
+        before = {"L6": "L5", "L5": "L4" if "random" in run.name else None, "L4": None}[stage]
+        if before is None:
+            assert run.after is None
+        else:
+            waited = names[run.name[:-2] + before]
+            assert run.after == (waited.name, waited.done)
     assert not any(s.title.startswith("Table VI") for s in plan(layout))  # only with --harder
 
 

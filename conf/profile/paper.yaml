@@ -10,6 +10,7 @@ resolution: 256  # frame width in pixels
 framing: square  # the whole 58-degree view (the paper does not record its camera)
 input_size: 224  # the width the backbone reads
 backbone: auto  # auto (ImageNet when it can be had, else a fixed random backbone) | imagenet | random | PATH
+backbone_random_looks: null  # the backbone of the runs in random looks (Table VI's ours_random); null: backbone
 lr: 1.0e-4  # Adam's learning rate
 episodes: {L1: 900000, L2: 900000, L3: 400000, L4: 400000, L5: 400000, L6: 400000}  # training episodes per stage
 baseline_episodes: null  # the fixed-move baselines' L4; null: episodes.L4

@@ -10,6 +10,7 @@ resolution: 32  # frame width in pixels
 framing: square  # the whole view
 input_size: 32  # the width the backbone reads
 backbone: weights/backbone_mixed_table160_long_cls.pt
+backbone_random_looks: weights/backbone_mixed_table160_long_random.pt  # the backbone of the runs in random looks (Table VI's ours_random): pretrained in random looks
 lr: 1.0e-3  # Adam's learning rate
 episodes: {L1: 32, L2: 32, L3: 32, L4: 32, L5: 32, L6: 32}  # training episodes per stage
 baseline_episodes: 16  # the baselines' L4, shorter than episodes.L4 so that the tests see it used
