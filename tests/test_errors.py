@@ -44,7 +44,7 @@ CASES = [
     (["train.py", "learner=fast"], "learner='fast' is not valid; valid choices: explore, ours, paper"),
     (["train.py", "-m", "acting=paper,greedy"], "acting='greedy' is not valid; valid choices: ours, paper, two_objects"),
     (["train.py", "profile.teacher={L3: 0.5}"],  # the keys that moved from the profiles to the method's groups
-     "unknown setting 'profile.teacher'; valid keys of profile: name, resolution, framing, input_size, backbone, lr"),
+     "unknown setting 'profile.teacher'; valid keys of profile: name, resolution, framing, input_size, backbone, backbone_random_looks, lr"),
     (["train.py", "profile.teacher={L3: 0.5}"], "(teacher is a setting of the learner group now: learner.teacher)"),
     (["train.py", "+stage=L1", "stage.foo=1"], "unknown setting 'stage.foo'; valid keys there: level, episodes,"),
     (["train.py", "test_sets=L1"], "test_sets=L1 is not valid: Invalid value assigned: str is not a ListConfig"),
