@@ -81,16 +81,17 @@ def trained_runs(layout) -> list[tuple[Path, str, list[str], str | None]]:
     for row in ROWS:
         if row.training is None:
             continue
-        extra = [*row.training, *(random_looks_backbone(layout.profile) if row.random_looks else [])]
+        own = [*row.training, *(random_looks_backbone(layout.profile) if row.random_looks else [])]
         for s in SEEDS:
             d = run_dir(layout, row, s)
+            common = [f"seed={s}", f"run_dir={d}", f"experiment={d.name}"]  # experiment: its logs' name
             before = None
             start = [f"init_from={layout.run_dir(seed=s) / 'L4' / 'final.pt'}"]
             if row.random_looks:
-                out.append((d, "L4", [f"seed={s}", f"run_dir={d}", *extra], None))
+                out.append((d, "L4", [*common, *own], None))
                 before, start = "L4", []
             for stage in STAGES:
-                out.append((d, stage, [f"seed={s}", f"run_dir={d}", f"+stage={stage}", *start, *extra], before))
+                out.append((d, stage, [*common, f"+stage={stage}", *start, *own], before))
                 before, start = stage, []  # the next stage starts from this run's own (train.py's +stage)
     return out
 
