@@ -276,6 +276,10 @@ def main(argv=None) -> int:
         print(f"error: --classifier-for {args.classifier_for}: no such file", file=sys.stderr)
         return 2
     start = time.time()
+    try:  # the code it starts with (a commit made while it trains is not its)
+        commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True).stdout.strip()
+    except OSError:
+        commit = ""
     seed = PRETRAIN_SEED if args.classifier_for is None else CLASSIFIER_SEED
     torch.manual_seed(seed)
     frames, labels, kinds = render_frames(args.frames + args.val_frames, args.resolution, seed, args.scenes,
@@ -320,10 +324,6 @@ def main(argv=None) -> int:
         print(json.dumps(history[-1]), flush=True)
     with atomic_path(args.out) as tmp:
         torch.save({"backbone": best[2], "classifier": best[3]}, tmp)
-    try:
-        commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True).stdout.strip()
-    except OSError:
-        commit = ""
     provenance = {
         "command": "python -m roep.pretrain " + " ".join(argv if argv is not None else sys.argv[1:]),
         "git_commit": commit, "seed": seed, "scenes": SCENE_DESCRIPTIONS[args.scenes],
